@@ -1,0 +1,225 @@
+"""Execute keyframe sequences (decomposed pick-and-places or babbling) with motion planning.
+
+The scene camera is rendered only at the keyframes ``I_0..I_T``: this is the cheap path on a CPU
+(rendering every control step costs ~25 ms a step). The result says what happened: ``ok``, or a
+failure reason from ``FAILURE_REASONS``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hl_tasks import geometry as G
+from hl_tasks.decomposer import GRIPPER_CLOSED, PRIMITIVES, Decomposition
+from hl_tasks.motion import MotionError, PandaMotionPlanner, PlannerConfig
+
+FAILURE_REASONS = ("unreachable", "planning_failed", "grasp_missed", "object_dropped", "timeout")
+"""``unreachable``: no IK solution for a keyframe; ``planning_failed``: no path found;
+``grasp_missed``: the fingers closed on nothing; ``object_dropped``: the object fell out of the
+gripper before the release; ``timeout``: the control-step budget ran out. After the first two and
+``timeout`` the sequence stops (``completed`` is False); after a missed grasp or a drop it goes on."""
+
+EMPTY_GAP = 0.004  # finger gap (m) below which the gripper holds nothing
+
+
+@dataclass
+class ExecutorConfig:
+    render: bool = True
+    """render the scene camera at every keyframe"""
+    obstacle_aware: bool = False
+    """plan the travel moves around the points seen in the first depth frame"""
+    obstacle_exclusion_radius: float = 0.09
+    """points this close (xy, m) to the pick or the place are not obstacles (the object, the bowl)"""
+    obstacle_min_height: float = 0.008
+    max_env_steps: int = 500
+    """control-step budget of one sequence"""
+    recover_on_failure: bool = True
+    """after an aborted sequence, open the gripper and go back to the rest pose"""
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+
+
+@dataclass
+class ExecutionResult:
+    status: str
+    """``ok`` or one of FAILURE_REASONS (the first failure seen)"""
+    completed: bool
+    """every keyframe was reached"""
+    message: str
+    rgb: np.ndarray | None
+    """(K, H, W, 3) uint8 keyframe images, K = keyframes reached (T + 1 when completed)"""
+    depth: np.ndarray | None
+    """(K, H, W) int16 depth in millimetres"""
+    keyframes_reached: int
+    env_steps: int
+    plan_seconds: float
+    seconds: float
+    events: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+class KeyframeExecutor:
+    """Drives one env through keyframes; holds one motion planner, reused across sequences."""
+
+    def __init__(self, env, cfg: ExecutorConfig = ExecutorConfig(), on_step=None):
+        self.env = env
+        self.base_env = env.unwrapped
+        self.cfg = cfg
+        self.motion = PandaMotionPlanner(env, cfg.planner, on_step=on_step)
+
+    @property
+    def on_step(self):
+        return self.motion.on_step
+
+    @on_step.setter
+    def on_step(self, fn):
+        self.motion.on_step = fn
+
+    def render(self) -> tuple[np.ndarray, np.ndarray]:
+        out = self.base_env.render_scene_camera()
+        return out["rgb"][0].cpu().numpy(), out["depth"][0, ..., 0].cpu().numpy()
+
+    def _obstacle_points(self, depth_mm: np.ndarray, keep_out_xy: list[np.ndarray]) -> np.ndarray:
+        cam = self.base_env.scene_camera_geometry()
+        d = G.depth_to_meters(depth_mm)
+        jj, ii = np.meshgrid(np.arange(cam.height), np.arange(cam.width), indexing="ij")
+        pts = cam.pixel_to_world(np.stack([ii + 0.5, jj + 0.5], -1), d).reshape(-1, 3)
+        valid = (d.reshape(-1) > 0) & (pts[:, 2] > G.TABLE_Z + self.cfg.obstacle_min_height)
+        for xy in keep_out_xy:
+            w = G.base_to_world(np.r_[xy, 0.0])[:2]
+            valid &= np.linalg.norm(pts[:, :2] - w, axis=1) > self.cfg.obstacle_exclusion_radius
+        pts = pts[valid]
+        # fill the space under each seen surface point down to the table, so the planner sees volumes
+        cols = [pts]
+        for f in (0.66, 0.33):
+            q = pts.copy()
+            q[:, 2] = G.TABLE_Z + (pts[:, 2] - G.TABLE_Z) * f
+            cols.append(q)
+        return np.concatenate(cols)
+
+    def _intermediate_renderer(self, keyframes, run, rgbs, depths):
+        return _RunRenderer(self, keyframes, run, rgbs, depths)
+
+    def execute(self, keyframes: np.ndarray, primitives: np.ndarray | None = None, check_grasp: bool = True) -> ExecutionResult:
+        """Reach ``keyframes[1:]`` in order (``keyframes[0]`` is the current state ``s0``).
+
+        ``primitives[t]`` names the primitive of step ``t`` (indices into ``decomposer.PRIMITIVES``);
+        with it, the gripper is checked after the lift (grasp missed) and before the release (drop).
+        """
+        cfg = self.cfg
+        t_start = time.perf_counter()
+        m = self.motion
+        m.sync_base_pose()
+        m.steps, m.plan_seconds = 0, 0.0
+        m.gripper_cmd = 1.0 if keyframes[0][4] < 0.5 else -1.0
+        rgbs, depths, events = [], [], []
+        status, message = "ok", ""
+        if cfg.render or cfg.obstacle_aware:
+            rgb, depth = self.render()
+            rgbs.append(rgb)
+            depths.append(depth)
+        if cfg.obstacle_aware and primitives is not None:
+            keep = [keyframes[int(np.argmax(primitives == PRIMITIVES.index("descend_pick"))) + 1][:2],
+                    keyframes[int(np.argmax(primitives == PRIMITIVES.index("descend_place"))) + 1][:2]]
+            m.set_obstacle_points(self._obstacle_points(depths[0], keep))
+        else:
+            m.set_obstacle_points(None)
+        reached = 1
+        holding = False
+        completed = True
+        # one planned move per run of keyframes of the same primitive; the intermediate keyframes
+        # are rendered when the TCP has covered their share of the run
+        prims = primitives if primitives is not None else np.arange(len(keyframes) - 1)
+        runs = []
+        for t in range(1, len(keyframes)):
+            if runs and prims[t - 1] == prims[runs[-1][-1] - 1] and primitives is not None:
+                runs[-1].append(t)
+            else:
+                runs.append([t])
+        for run in runs:
+            prim = PRIMITIVES[int(primitives[run[0] - 1])] if primitives is not None else None
+            prev, k = keyframes[run[0] - 1], keyframes[run[-1]]
+            try:
+                if m.steps >= cfg.max_env_steps:
+                    raise MotionError("timeout", f"{m.steps} control steps used before keyframe {run[0]}")
+                if (k[4] >= 0.5) != (prev[4] >= 0.5):
+                    m.set_gripper(k[4] >= 0.5)
+                if np.any(np.abs(k[:4] - prev[:4]) > 1e-9):
+                    collide = prim in ("above_pick", "above_place", "retreat")
+                    hook = self._intermediate_renderer(keyframes, run, rgbs, depths) if cfg.render and len(run) > 1 else None
+                    m.move_to_pose(G.tcp_down_matrix(G.base_to_world(k[:3]), k[3]), collision_aware=collide, after_step=hook)
+                    if hook is not None:
+                        hook.finish()
+            except MotionError as e:
+                status, message, completed = e.reason, e.message, False
+                events.append(f"keyframe {run[0]}: {e}")
+                break
+            reached += len(run)
+            if check_grasp and prim == "lift":
+                holding = m.finger_gap() > EMPTY_GAP
+                if not holding and status == "ok":
+                    status, message = "grasp_missed", f"finger gap {m.finger_gap() * 1000:.1f} mm after the lift"
+                    events.append(f"keyframe {run[-1]}: {message}")
+            if check_grasp and prim == "descend_place" and holding and k[4] >= GRIPPER_CLOSED and m.finger_gap() <= EMPTY_GAP:
+                if status == "ok":
+                    status, message = "object_dropped", "the gripper closed on nothing before the release"
+                    events.append(f"keyframe {run[-1]}: {message}")
+                holding = False
+            if cfg.render and (len(run) == 1 or np.all(np.abs(k[:4] - prev[:4]) <= 1e-9)):
+                for _ in run:
+                    rgb, depth = self.render()
+                    rgbs.append(rgb)
+                    depths.append(depth)
+        if not completed and cfg.recover_on_failure:
+            try:
+                m.set_obstacle_points(None)
+                m.set_gripper(False)
+                m.move_to_pose(G.tcp_down_matrix(G.base_to_world(keyframes[0][:3]), keyframes[0][3]), collision_aware=False)
+            except MotionError as e:
+                events.append(f"recovery: {e}")
+        return ExecutionResult(
+            status=status, completed=completed, message=message,
+            rgb=np.stack(rgbs) if rgbs and cfg.render else None,
+            depth=np.stack(depths) if depths and cfg.render else None,
+            keyframes_reached=reached, env_steps=m.steps, plan_seconds=m.plan_seconds,
+            seconds=time.perf_counter() - t_start, events=events,
+        )
+
+    def execute_decomposition(self, dec: Decomposition) -> ExecutionResult:
+        return self.execute(dec.keyframes(), dec.step_primitive, check_grasp=True)
+
+
+class _RunRenderer:
+    """Renders keyframes ``run[:-1]`` as the TCP passes them during one planned move, then the last."""
+
+    def __init__(self, ex: KeyframeExecutor, keyframes, run, rgbs, depths):
+        self.ex, self.run, self.rgbs, self.depths = ex, run, rgbs, depths
+        self.start = G.base_to_world(keyframes[run[0] - 1][:3])
+        self.end = G.base_to_world(keyframes[run[-1]][:3])
+        self.d = self.end - self.start
+        self.thresholds = [(i + 1) / len(run) for i in range(len(run) - 1)]
+        self.done = 0
+
+    def __call__(self, i: int, n: int) -> None:
+        if self.done >= len(self.thresholds):
+            return
+        dd = float(self.d @ self.d)
+        prog = float((self.ex.motion.tcp_world() - self.start) @ self.d / dd) if dd > 1e-10 else (i + 1) / n
+        while self.done < len(self.thresholds) and prog >= self.thresholds[self.done] - 1e-3:
+            self._grab()
+
+    def _grab(self):
+        rgb, depth = self.ex.render()
+        self.rgbs.append(rgb)
+        self.depths.append(depth)
+        self.done += 1
+
+    def finish(self) -> None:
+        while self.done < len(self.thresholds):
+            self._grab()
+        self._grab()  # the run's last keyframe

@@ -1,0 +1,312 @@
+"""Shared machinery of the hl-tasks tabletop tasks.
+
+A task builds one actor of every object kind it may use; an episode places the kinds it draws on
+the workspace and parks the others far outside the camera's view and the robot's reach. All
+randomness comes from ManiSkill's per-episode RNG, so the same seed reproduces an episode exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import sapien
+import torch
+
+from mani_skill.agents.robots import Panda
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils.structs.pose import Pose
+
+from hl_tasks import geometry as G
+from hl_tasks.layout import Footprint, PlacementError
+from hl_tasks.objects import BUILDERS, OBJECT_SPECS, build_workspace_surface
+
+PARK_X = 3.0  # parked objects rest on the table here, far outside the view and the reach
+
+
+@dataclass
+class Placement:
+    """Where an object of the episode starts: footprint on the table and whether it is upside down."""
+
+    footprint: Footprint
+    flipped: bool = False
+
+
+@dataclass
+class EpisodeLayout:
+    placements: dict[str, Placement]
+    target: str | None = None
+    goal_xy: tuple[float, float] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def yaw_quat(yaw: float, flipped: bool = False) -> np.ndarray:
+    """wxyz quaternion of a rotation about world z by ``yaw``, optionally preceded by a flip about local x."""
+    qz = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+    if not flipped:
+        return qz
+    qx = np.array([0.0, 1.0, 0.0, 0.0])  # pi about x
+    w1, x1, y1, z1 = qz
+    w2, x2, y2, z2 = qx
+    return np.array([
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    ])
+
+
+def quat_yaw(q) -> torch.Tensor:
+    """Yaw (rad) of the local x axis of wxyz quaternions (..., 4)."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def quat_tilt(q) -> torch.Tensor:
+    """Angle (rad) between the local z axis of wxyz quaternions (..., 4) and world +z (or -z if flipped)."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    zz = 1 - 2 * (x * x + y * y)  # world-z component of the local z axis
+    return torch.arccos(torch.clamp(zz.abs(), -1.0, 1.0))
+
+
+class HLTaskEnv(BaseEnv):
+    """Base class of every hl-tasks task (not registered itself)."""
+
+    SUPPORTED_ROBOTS = ["panda"]
+    SUPPORTED_REWARD_MODES = ("normalized_dense", "dense", "sparse", "none")
+    agent: Panda
+    object_kinds: tuple[str, ...] = ()
+    goal_thresh = 0.03
+    has_obstacles = False
+    """whether the motion planner should plan around the objects seen in the depth image"""
+    rest_lin_vel = 0.05  # m/s: an object moving slower is "at rest"
+    rest_ang_vel = 1.0  # rad/s
+
+    def __init__(self, *args, robot_uids="panda", robot_init_qpos_noise: float = 0.0, goal_marker_visible: bool = False, **kwargs):
+        self.robot_init_qpos_noise = robot_init_qpos_noise
+        self.goal_marker_visible = goal_marker_visible
+        self._layouts: list[EpisodeLayout] = []
+        self._init_state: dict | None = None
+        self._goal_images: dict | None = None
+        super().__init__(*args, robot_uids=robot_uids, **kwargs)
+
+    # ------------------------------------------------------------------ scene
+    @property
+    def _default_sim_config(self):
+        from mani_skill.utils.structs.types import SimConfig
+
+        return SimConfig(sim_freq=100, control_freq=20)
+
+    @property
+    def _default_sensor_configs(self):
+        pose = sapien.Pose(G.look_at_matrix(G.SCENE_CAMERA_EYE, G.SCENE_CAMERA_TARGET, G.SCENE_CAMERA_UP))
+        size = G.DEFAULT_IMAGE_SIZE
+        return [CameraConfig(G.SCENE_CAMERA_UID, pose, size, size, G.SCENE_CAMERA_FOV, G.CAMERA_NEAR, G.CAMERA_FAR)]
+
+    @property
+    def _default_human_render_camera_configs(self):
+        pose = sapien.Pose(G.look_at_matrix(G.HUMAN_CAMERA_EYE, G.HUMAN_CAMERA_TARGET, [0, 0, 1]))
+        s = G.HUMAN_CAMERA_SIZE
+        return CameraConfig("render_camera", pose, s, s, 1.0, G.CAMERA_NEAR, G.CAMERA_FAR)
+
+    def _load_agent(self, options: dict):
+        super()._load_agent(options, sapien.Pose(p=G.ROBOT_BASE_XYZ.tolist()))
+
+    def _load_lighting(self, options: dict):
+        self.scene.set_ambient_light([0.45, 0.45, 0.45])
+        self.scene.add_directional_light([0.3, 0.2, -1.0], [0.8, 0.8, 0.8], shadow=self.enable_shadow)
+        self.scene.add_directional_light([-0.2, -0.3, -1.0], [0.3, 0.3, 0.3])
+
+    def _load_scene(self, options: dict):
+        self.table = build_workspace_surface(self.scene)
+        self.objects = {kind: BUILDERS[kind](self.scene, name=kind) for kind in self.object_kinds}
+        b = self.scene.create_actor_builder()
+        b.add_cylinder_visual(
+            sapien.Pose([0, 0, 0.001], [0.7071068, 0.0, 0.7071068, 0.0]), radius=self.goal_thresh, half_length=0.001,
+            material=sapien.render.RenderMaterial(base_color=[0.1, 0.8, 0.1, 1.0]),
+        )
+        b.initial_pose = sapien.Pose([PARK_X, -1.0, 0.0])
+        self.goal_site = b.build_kinematic(name="goal_site")
+        if not self.goal_marker_visible:
+            self._hidden_objects.append(self.goal_site)
+
+    # ------------------------------------------------------------------ episodes
+    def _sample_layout(self, rng: np.random.RandomState) -> EpisodeLayout:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _sample_layout_with_retries(self, rng: np.random.RandomState, tries: int = 100) -> EpisodeLayout:
+        """Resample the whole layout when a crowded draw leaves no room (deterministic per seed)."""
+        for _ in range(tries):
+            try:
+                return self._sample_layout(rng)
+            except PlacementError:
+                continue
+        raise PlacementError(f"{type(self).__name__}: no layout found in {tries} tries")
+
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        b = len(env_idx)
+        if len(self._layouts) != self.num_envs:
+            self._layouts = [None] * self.num_envs  # type: ignore[list-item]
+        qpos = np.tile(G.REST_QPOS, (b, 1))
+        if self.robot_init_qpos_noise > 0:
+            rng0 = self._batched_episode_rng[int(env_idx[0])]
+            qpos[:, :7] += rng0.normal(0, self.robot_init_qpos_noise, (b, 7))
+        self.agent.reset(torch.as_tensor(qpos, dtype=torch.float32, device=self.device))
+        self.agent.robot.set_pose(sapien.Pose(G.ROBOT_BASE_XYZ.tolist()))
+
+        poses = {kind: np.zeros((b, 7)) for kind in self.object_kinds}
+        goal = np.zeros((b, 7))
+        for j, i in enumerate(env_idx.tolist()):
+            layout = self._sample_layout_with_retries(self._batched_episode_rng[i])
+            self._layouts[i] = layout
+            for k, kind in enumerate(self.object_kinds):
+                pl = layout.placements.get(kind)
+                if pl is None:  # parked
+                    poses[kind][j] = [PARK_X, 0.4 * k, 0.0, 1, 0, 0, 0]
+                else:
+                    f = pl.footprint
+                    z = OBJECT_SPECS[kind].height if pl.flipped else 0.0
+                    poses[kind][j, :3] = [f.x, f.y, G.TABLE_Z + z]
+                    poses[kind][j, 3:] = yaw_quat(f.yaw, pl.flipped)
+            if layout.goal_xy is not None:
+                goal[j] = [layout.goal_xy[0], layout.goal_xy[1], G.TABLE_Z, 1, 0, 0, 0]
+            else:
+                goal[j] = [PARK_X, -1.0, 0.0, 1, 0, 0, 0]
+        for kind, P in poses.items():
+            t = torch.as_tensor(P, dtype=torch.float32, device=self.device)
+            self.objects[kind].set_pose(Pose.create_from_pq(t[:, :3], t[:, 3:]))
+            self.objects[kind].set_linear_velocity(torch.zeros((b, 3), device=self.device))
+            self.objects[kind].set_angular_velocity(torch.zeros((b, 3), device=self.device))
+        gt = torch.as_tensor(goal, dtype=torch.float32, device=self.device)
+        self.goal_site.set_pose(Pose.create_from_pq(gt[:, :3], gt[:, 3:]))
+        self._initial_object_pose = {
+            kind: torch.as_tensor(P, dtype=torch.float32, device=self.device) for kind, P in poses.items()
+        } if b == self.num_envs else self._initial_object_pose
+        self._target_index = torch.as_tensor(
+            [self.object_kinds.index(l.target) if l.target in self.object_kinds else -1 for l in self._layouts],
+            device=self.device,
+        )
+
+    def reset(self, seed=None, options=None):
+        obs, info = super().reset(seed=seed, options=options)
+        self._init_state = self.get_state_dict()
+        self._goal_images = None
+        return obs, info
+
+    # ------------------------------------------------------------------ episode facts
+    @property
+    def layouts(self) -> list[EpisodeLayout]:
+        """The sampled layout of every sub-environment's current episode (kinds, footprints, target, goal)."""
+        return self._layouts
+
+    def active_kinds(self, env: int = 0) -> list[str]:
+        return list(self._layouts[env].placements.keys())
+
+    def target_kind(self, env: int = 0) -> str | None:
+        return self._layouts[env].target
+
+    def _select_target(self, values: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Pick, per sub-environment, the entry of ``values`` (kind -> (n, ...)) of its target kind."""
+        stacked = torch.stack([values[k] for k in self.object_kinds], dim=1)  # (n, K, ...)
+        idx = self._target_index.clamp(min=0)
+        return stacked[torch.arange(self.num_envs, device=self.device), idx]
+
+    def target_pose_pq(self) -> tuple[torch.Tensor, torch.Tensor]:
+        p = self._select_target({k: self.objects[k].pose.p for k in self.object_kinds})
+        q = self._select_target({k: self.objects[k].pose.q for k in self.object_kinds})
+        return p, q
+
+    def target_centre_z(self) -> torch.Tensor:
+        """World z of the target's geometric centre (its origin is at the bottom of the rest pose)."""
+        p, q = self.target_pose_pq()
+        h = self._select_target({k: torch.full((self.num_envs,), OBJECT_SPECS[k].height / 2, device=self.device) for k in self.object_kinds})
+        zz = 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2)  # world-z component of the local z axis
+        return p[:, 2] + h * zz
+
+    def _target_released_and_at_rest(self) -> tuple[torch.Tensor, torch.Tensor]:
+        # contact queries are the costly part of evaluate(): ask only about kinds that are a target
+        kinds = {l.target for l in self._layouts if l is not None and l.target is not None}
+        zeros = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        grasped = self._select_target({k: self.agent.is_grasping(self.objects[k]) if k in kinds else zeros for k in self.object_kinds})
+        lin = self._select_target({k: torch.linalg.norm(self.objects[k].linear_velocity, dim=-1) for k in self.object_kinds})
+        ang = self._select_target({k: torch.linalg.norm(self.objects[k].angular_velocity, dim=-1) for k in self.object_kinds})
+        at_rest = (lin <= self.rest_lin_vel) & (ang <= self.rest_ang_vel)
+        return ~grasped, at_rest
+
+    # ------------------------------------------------------------------ goal pose and images
+    def _goal_target_pose(self, env: int) -> np.ndarray:  # pragma: no cover - abstract
+        """(7,) world pose [p, wxyz] of the target once the task is solved."""
+        raise NotImplementedError
+
+    def goal_state_dict(self) -> dict:
+        """The episode's initial state with the target moved to its solved pose and the robot at rest."""
+        if self._init_state is None:
+            raise RuntimeError("reset() the env before asking for its goal")
+        state = {grp: {k: v.clone() for k, v in d.items()} for grp, d in self._init_state.items()}
+        for i in range(self.num_envs):
+            tgt = self._layouts[i].target
+            if tgt is None:
+                continue
+            pose = torch.as_tensor(self._goal_target_pose(i), dtype=state["actors"][tgt].dtype)
+            state["actors"][tgt][i, :7] = pose
+            state["actors"][tgt][i, 7:] = 0.0
+        return state
+
+    def get_goal_images(self) -> dict[str, torch.Tensor]:
+        """Scene-camera ``rgb`` (n, H, W, 3) uint8 and ``depth`` (n, H, W, 1) int16 mm of the solved scene.
+
+        Rendered once per episode (on the first call after ``reset``) from the initial state with the
+        target at its goal and the robot at rest; the simulation state is restored afterwards.
+        """
+        if self._goal_images is None:
+            current = self.get_state_dict()
+            self.set_state_dict(self.goal_state_dict())
+            self._goal_images = self.render_scene_camera()
+            self.set_state_dict(current)
+        return self._goal_images
+
+    # ------------------------------------------------------------------ cameras
+    @property
+    def scene_camera(self):
+        return self.scene.sensors[G.SCENE_CAMERA_UID]
+
+    def render_scene_camera(self, rgb: bool = True, depth: bool = True, segmentation: bool = False) -> dict[str, torch.Tensor]:
+        """Render the scene camera now, whatever ``obs_mode`` is (the cheap path for keyframes)."""
+        for obj in self._hidden_objects:
+            obj.hide_visual()
+        self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
+        cam = self.scene_camera
+        cam.capture()
+        out = cam.get_obs(rgb=rgb, depth=depth, position=False, segmentation=segmentation)
+        return {k: v.clone() for k, v in out.items()}
+
+    def scene_camera_geometry(self) -> G.CameraGeometry:
+        """Intrinsics and extrinsics of the scene camera, read from the simulator."""
+        cam = self.scene_camera
+        cfg = cam.config
+        return G.CameraGeometry.from_sensor_param(cam.get_params(), cfg.width, cfg.height)
+
+    # ------------------------------------------------------------------ rewards
+    def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        p, _ = self.target_pose_pq()
+        goal = self._goal_xy_tensor()
+        reach = 1 - torch.tanh(5 * torch.linalg.norm(p - self.agent.tcp_pose.p, dim=-1))
+        place = 1 - torch.tanh(5 * torch.linalg.norm(p[:, :2] - goal, dim=-1))
+        reward = reach + 2 * place
+        reward[info["success"]] = 4.0
+        return reward
+
+    def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        return self.compute_dense_reward(obs, action, info) / 4.0
+
+    def _goal_xy_tensor(self) -> torch.Tensor:
+        return self.goal_site.pose.p[:, :2]
+
+    def _get_obs_extra(self, info: dict):
+        p, q = self.target_pose_pq()
+        obs = dict(tcp_pose=self.agent.tcp_pose.raw_pose, goal_pos=torch.cat([self._goal_xy_tensor(), torch.zeros_like(p[:, :1])], dim=-1))
+        if "state" in self.obs_mode:
+            obs.update(obj_pose=torch.cat([p, q], dim=-1), tcp_to_obj_pos=p - self.agent.tcp_pose.p)
+        return obs
