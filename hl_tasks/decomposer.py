@@ -2,7 +2,7 @@
 
 A pick-and-place runs through the motion primitives of the method: move above the pick, descend
 to the pick height, close the gripper, lift, move above the place, descend, open the gripper and
-retreat to the rest pose, out of the camera's view. Each primitive spans one or more low-level
+retreat (straight up, then to the rest pose, out of the camera's view). Each primitive spans one or more low-level
 steps; keyframe ``t`` (``t = 0..T``) is the gripper state after ``t`` steps.
 
 * ``s0 = (x, y, z, theta, gripper)``: the starting gripper state (base frame; gripper 0 = open, 1 = closed).
@@ -123,11 +123,19 @@ def decompose(
     keys = [s0.copy()]
     prim_of_step = []
     for p_idx, (tgt, n) in enumerate(zip(targets, counts)):
-        start = keys[-1]
         tgt = np.asarray(tgt, dtype=np.float64)
+        if PRIMITIVES[p_idx] == "retreat" and n >= 2:
+            # first straight up, clear of the released object, then back to the rest pose
+            up = keys[-1].copy()
+            up[2] = tz
+            up[4] = O
+            keys.append(up)
+            prim_of_step.append(p_idx)
+            n -= 1
+        start = keys[-1]
         for i in range(1, n + 1):
             k = start.copy()
-            k[:4] = start[:4] + (tgt[:4] - start[:4]) * (i / n)
+            k[:4] = tgt[:4] if i == n else start[:4] + (tgt[:4] - start[:4]) * (i / n)
             k[4] = tgt[4]
             keys.append(k)
             prim_of_step.append(p_idx)

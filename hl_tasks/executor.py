@@ -53,6 +53,8 @@ class ExecutionResult:
     depth: np.ndarray | None
     """(K, H, W) int16 depth in millimetres"""
     keyframes_reached: int
+    frame_env_steps: np.ndarray
+    """(K,) control steps executed when each keyframe image was taken"""
     env_steps: int
     plan_seconds: float
     seconds: float
@@ -84,6 +86,10 @@ class KeyframeExecutor:
         out = self.base_env.render_scene_camera()
         return out["rgb"][0].cpu().numpy(), out["depth"][0, ..., 0].cpu().numpy()
 
+    def _capture(self, frames: "_Frames") -> None:
+        rgb, depth = self.render()
+        frames.add(rgb, depth, self.motion.steps)
+
     def _obstacle_points(self, depth_mm: np.ndarray, keep_out_xy: list[np.ndarray]) -> np.ndarray:
         cam = self.base_env.scene_camera_geometry()
         d = G.depth_to_meters(depth_mm)
@@ -102,14 +108,15 @@ class KeyframeExecutor:
             cols.append(q)
         return np.concatenate(cols)
 
-    def _intermediate_renderer(self, keyframes, run, rgbs, depths):
-        return _RunRenderer(self, keyframes, run, rgbs, depths)
-
-    def execute(self, keyframes: np.ndarray, primitives: np.ndarray | None = None, check_grasp: bool = True) -> ExecutionResult:
+    def execute(
+        self, keyframes: np.ndarray, primitives: np.ndarray | None = None, check_grasp: bool = True,
+        first_frame: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> ExecutionResult:
         """Reach ``keyframes[1:]`` in order (``keyframes[0]`` is the current state ``s0``).
 
         ``primitives[t]`` names the primitive of step ``t`` (indices into ``decomposer.PRIMITIVES``);
         with it, the gripper is checked after the lift (grasp missed) and before the release (drop).
+        ``first_frame`` (rgb, depth) is the image ``I_0`` when the caller rendered it already.
         """
         cfg = self.cfg
         t_start = time.perf_counter()
@@ -117,12 +124,14 @@ class KeyframeExecutor:
         m.sync_base_pose()
         m.steps, m.plan_seconds = 0, 0.0
         m.gripper_cmd = 1.0 if keyframes[0][4] < 0.5 else -1.0
-        rgbs, depths, events = [], [], []
+        frames = _Frames()
+        events = []
         status, message = "ok", ""
-        if cfg.render or cfg.obstacle_aware:
-            rgb, depth = self.render()
-            rgbs.append(rgb)
-            depths.append(depth)
+        if first_frame is not None:
+            frames.add(first_frame[0], first_frame[1], 0)
+        elif cfg.render or cfg.obstacle_aware:
+            self._capture(frames)
+        depths = frames.depth
         if cfg.obstacle_aware and primitives is not None:
             keep = [keyframes[int(np.argmax(primitives == PRIMITIVES.index("descend_pick"))) + 1][:2],
                     keyframes[int(np.argmax(primitives == PRIMITIVES.index("descend_place"))) + 1][:2]]
@@ -137,7 +146,9 @@ class KeyframeExecutor:
         prims = primitives if primitives is not None else np.arange(len(keyframes) - 1)
         runs = []
         for t in range(1, len(keyframes)):
-            if runs and prims[t - 1] == prims[runs[-1][-1] - 1] and primitives is not None:
+            if runs and primitives is not None and prims[t - 1] == prims[runs[-1][-1] - 1] and _collinear(
+                keyframes[runs[-1][-1]] - keyframes[runs[-1][-1] - 1], keyframes[t] - keyframes[t - 1]
+            ):
                 runs[-1].append(t)
             else:
                 runs.append([t])
@@ -151,7 +162,7 @@ class KeyframeExecutor:
                     m.set_gripper(k[4] >= 0.5)
                 if np.any(np.abs(k[:4] - prev[:4]) > 1e-9):
                     collide = prim in ("above_pick", "above_place", "retreat")
-                    hook = self._intermediate_renderer(keyframes, run, rgbs, depths) if cfg.render and len(run) > 1 else None
+                    hook = _RunRenderer(self, keyframes, run, frames) if cfg.render and len(run) > 1 else None
                     m.move_to_pose(G.tcp_down_matrix(G.base_to_world(k[:3]), k[3]), collision_aware=collide, after_step=hook)
                     if hook is not None:
                         hook.finish()
@@ -172,9 +183,7 @@ class KeyframeExecutor:
                 holding = False
             if cfg.render and (len(run) == 1 or np.all(np.abs(k[:4] - prev[:4]) <= 1e-9)):
                 for _ in run:
-                    rgb, depth = self.render()
-                    rgbs.append(rgb)
-                    depths.append(depth)
+                    self._capture(frames)
         if not completed and cfg.recover_on_failure:
             try:
                 m.set_obstacle_points(None)
@@ -184,21 +193,42 @@ class KeyframeExecutor:
                 events.append(f"recovery: {e}")
         return ExecutionResult(
             status=status, completed=completed, message=message,
-            rgb=np.stack(rgbs) if rgbs and cfg.render else None,
-            depth=np.stack(depths) if depths and cfg.render else None,
-            keyframes_reached=reached, env_steps=m.steps, plan_seconds=m.plan_seconds,
+            rgb=np.stack(frames.rgb) if frames.rgb and cfg.render else None,
+            depth=np.stack(frames.depth) if frames.depth and cfg.render else None,
+            keyframes_reached=reached, frame_env_steps=np.asarray(frames.steps, dtype=np.int32), env_steps=m.steps, plan_seconds=m.plan_seconds,
             seconds=time.perf_counter() - t_start, events=events,
         )
 
-    def execute_decomposition(self, dec: Decomposition) -> ExecutionResult:
-        return self.execute(dec.keyframes(), dec.step_primitive, check_grasp=True)
+    def execute_decomposition(self, dec: Decomposition, first_frame=None) -> ExecutionResult:
+        return self.execute(dec.keyframes(), dec.step_primitive, check_grasp=True, first_frame=first_frame)
+
+
+@dataclass
+class _Frames:
+    rgb: list = field(default_factory=list)
+    depth: list = field(default_factory=list)
+    steps: list = field(default_factory=list)
+
+    def add(self, rgb, depth, step) -> None:
+        self.rgb.append(rgb)
+        self.depth.append(depth)
+        self.steps.append(step)
+
+
+def _collinear(d1: np.ndarray, d2: np.ndarray) -> bool:
+    """Two keyframe displacements (x, y, z, yaw, gripper) along one straight move."""
+    if d1[4] != 0 or d2[4] != 0:
+        return False
+    a, b = d1[:4], d2[:4]
+    na, nb = np.linalg.norm(a), np.linalg.norm(b)
+    return bool(na > 0 and nb > 0 and a @ b / (na * nb) > 0.9999)
 
 
 class _RunRenderer:
     """Renders keyframes ``run[:-1]`` as the TCP passes them during one planned move, then the last."""
 
-    def __init__(self, ex: KeyframeExecutor, keyframes, run, rgbs, depths):
-        self.ex, self.run, self.rgbs, self.depths = ex, run, rgbs, depths
+    def __init__(self, ex: KeyframeExecutor, keyframes, run, frames: "_Frames"):
+        self.ex, self.run, self.frames = ex, run, frames
         self.start = G.base_to_world(keyframes[run[0] - 1][:3])
         self.end = G.base_to_world(keyframes[run[-1]][:3])
         self.d = self.end - self.start
@@ -214,9 +244,7 @@ class _RunRenderer:
             self._grab()
 
     def _grab(self):
-        rgb, depth = self.ex.render()
-        self.rgbs.append(rgb)
-        self.depths.append(depth)
+        self.ex._capture(self.frames)
         self.done += 1
 
     def finish(self) -> None:

@@ -101,7 +101,7 @@ class HighLevelActionWrapper(gym.Wrapper):
         else:
             a.validate()
         plan = plan_pick_place(a, self._last[1], self.camera(), self.cfg)
-        res: ExecutionResult = self.executor.execute_decomposition(plan.decomposition)
+        res: ExecutionResult = self.executor.execute_decomposition(plan.decomposition, first_frame=self._last)
         self._hl_steps += 1
         info = {k: _scalar(v) for k, v in self.env.unwrapped.evaluate().items()}
         info.update(execution=res, plan=plan, clipped=clipped)

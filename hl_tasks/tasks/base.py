@@ -84,8 +84,12 @@ class HLTaskEnv(BaseEnv):
     rest_lin_vel = 0.05  # m/s: an object moving slower is "at rest"
     rest_ang_vel = 1.0  # rad/s
 
-    def __init__(self, *args, robot_uids="panda", robot_init_qpos_noise: float = 0.0, goal_marker_visible: bool = False, **kwargs):
+    def __init__(
+        self, *args, robot_uids="panda", robot_init_qpos_noise: float = 0.0, goal_marker_visible: bool = False,
+        render_goal_at_reset: bool = True, **kwargs,
+    ):
         self.robot_init_qpos_noise = robot_init_qpos_noise
+        self.render_goal_at_reset = render_goal_at_reset
         self.goal_marker_visible = goal_marker_visible
         self._layouts: list[EpisodeLayout] = []
         self._init_state: dict | None = None
@@ -192,8 +196,11 @@ class HLTaskEnv(BaseEnv):
     def reset(self, seed=None, options=None):
         obs, info = super().reset(seed=seed, options=options)
         self._init_state = self.get_state_dict()
-        self._goal_images = None
+        self._goal_images = self._render_goal() if self.render_goal_at_reset and self._can_render() else None
         return obs, info
+
+    def _can_render(self) -> bool:
+        return G.SCENE_CAMERA_UID in self.scene.sensors and self.scene.can_render()
 
     # ------------------------------------------------------------------ episode facts
     @property
@@ -254,13 +261,35 @@ class HLTaskEnv(BaseEnv):
             state["actors"][tgt][i, 7:] = 0.0
         return state
 
+    def _render_goal(self) -> dict[str, torch.Tensor]:
+        """Render the solved scene: the episode's initial state with the target at its goal.
+
+        Only the targets' poses are touched, and restored bit for bit afterwards; this runs inside
+        every ``reset`` (so replays of recorded actions see exactly the same simulation).
+        """
+        saved = {k: self.objects[k].pose.raw_pose.clone() for k in self.object_kinds}
+        for i in range(self.num_envs):
+            tgt = self._layouts[i].target
+            if tgt is None:
+                continue
+            raw = saved[tgt].clone()
+            raw[i] = torch.as_tensor(self._goal_target_pose(i), dtype=raw.dtype, device=raw.device)
+            self.objects[tgt].set_pose(Pose.create(raw))
+        images = self.render_scene_camera()
+        for k, raw in saved.items():
+            self.objects[k].set_pose(Pose.create(raw))
+        return images
+
     def get_goal_images(self) -> dict[str, torch.Tensor]:
         """Scene-camera ``rgb`` (n, H, W, 3) uint8 and ``depth`` (n, H, W, 1) int16 mm of the solved scene.
 
-        Rendered once per episode (on the first call after ``reset``) from the initial state with the
-        target at its goal and the robot at rest; the simulation state is restored afterwards.
+        The goal is the episode's initial scene with the target at its solved pose (at the goal
+        position, or resting in the bowl) and the robot at rest, out of view. It is rendered in
+        ``reset`` (``render_goal_at_reset=True``, the default) or on the first call.
         """
         if self._goal_images is None:
+            if self._init_state is None:
+                raise RuntimeError("reset() the env before asking for its goal images")
             current = self.get_state_dict()
             self.set_state_dict(self.goal_state_dict())
             self._goal_images = self.render_scene_camera()

@@ -12,7 +12,10 @@ from hl_tasks.objects import OBJECT_SPECS, OBSTACLE_KINDS, TARGET_KINDS
 from hl_tasks.tasks.base import EpisodeLayout, Placement, quat_tilt
 from hl_tasks.tasks.relocate import HLRelocateEnv
 
-MIN_PATH = 0.26
+MIN_PATH, MAX_PATH = 0.26, 0.45
+HAND_CLEARANCE = {"plush": 0.05, "hammer": 0.02}
+"""Gap (m) kept between an obstacle and the start and goal footprints: the Panda hand is 20 cm
+wide across its fingers, and must not hit the 13 cm tall plush while it descends."""
 OBSTACLE_MOVE_TOL = 0.02
 OBSTACLE_TILT_TOL = np.deg2rad(30.0)
 
@@ -27,9 +30,10 @@ class HLRelocateObstaclesEnv(HLRelocateEnv):
 
     **Randomizations:**
     - object kind, start pose and flip as in HLRelocate-v1
-    - a goal 26 cm to 40 cm from the start
+    - a goal 26 cm to 45 cm from the start
     - 1 or 2 obstacles (kinds drawn without replacement) placed on the start-goal segment, with a
-      lateral jitter of up to 1.5 cm and a random yaw (the hammer lies across the path, +-0.3 rad)
+      lateral jitter of up to 1.5 cm and a random yaw (the hammer lies across the path, +-0.3 rad),
+      keeping 5 cm (plush) or 2 cm (hammer) clear of the start and the goal for the hand
 
     **Success Conditions:**
     - the object's xy is within 3 cm of the goal, released and at rest (as in HLRelocate-v1)
@@ -48,7 +52,7 @@ class HLRelocateObstaclesEnv(HLRelocateEnv):
             goal = sample_free_footprint(rng, half, [start], yaw=start.yaw, gap=0.0)
             d = np.array([goal.x - start.x, goal.y - start.y])
             L = float(np.linalg.norm(d))
-            if not (MIN_PATH <= L <= 0.40):
+            if not (MIN_PATH <= L <= MAX_PATH):
                 continue
             n_obs = 1 + int(rng.rand() < 0.5)
             kinds = [OBSTACLE_KINDS[i] for i in rng.permutation(len(OBSTACLE_KINDS))[:n_obs]]
@@ -62,7 +66,8 @@ class HLRelocateObstaclesEnv(HLRelocateEnv):
                 c = np.array([start.x, start.y]) + t * L * u + rng.uniform(-0.015, 0.015) * nrm
                 yaw = path_yaw + np.pi / 2 + rng.uniform(-0.3, 0.3) if ok_kind == "hammer" else rng.uniform(-np.pi, np.pi)
                 f = Footprint(float(c[0]), float(c[1]), float(yaw), OBJECT_SPECS[ok_kind].footprint_half)
-                if not inside_workspace(f) or any(footprints_overlap(f, p, 0.01) for p in placed):
+                gap = HAND_CLEARANCE[ok_kind]
+                if not inside_workspace(f) or any(footprints_overlap(f, p, gap if j < 2 else 0.01) for j, p in enumerate(placed)):
                     ok = False
                     break
                 placed.append(f)

@@ -1,0 +1,151 @@
+"""Collect one episode (one high-level example) of a policy and record it in the dataset format.
+
+An episode is: reset with its seed, render ``I_0``, ask the policy for a pick-and-place (or a
+babbling sequence), decompose and execute it with the motion planner while recording every control
+action and env state (ManiSkill's trajectory format), and keep the keyframe images.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from demos.writer import EpisodeRecord, TrajectoryRecord
+from hl_tasks import geometry as G
+from hl_tasks.actions import ActionError, HighLevelAction
+from hl_tasks.decomposer import DecomposerConfig, actions_from_keyframes
+from hl_tasks.executor import ExecutorConfig, KeyframeExecutor
+from hl_tasks.oracles import oracle_action
+from hl_tasks.random_policies import BabblingConfig, RandomPickPlaceConfig, babbling_keyframes, random_pick_place
+from hl_tasks.wrappers import HighLevelConfig, default_executor_config, plan_pick_place
+
+POLICIES = ("oracle", "random", "babbling")
+NO_STAGE = -1  # babbling frames belong to no pick-and-place stage
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    env_id: str
+    policy: str = "oracle"
+    image_size: int = G.DEFAULT_IMAGE_SIZE
+    T: int = 20
+    pick_object_prob: float = 0.8
+
+    def env_kwargs(self) -> dict:
+        """The kwargs of ``gym.make`` (also stored in the ManiSkill json, for replays)."""
+        return dict(
+            obs_mode="none", control_mode="pd_joint_pos", reward_mode="sparse", sim_backend="physx_cpu",
+            sensor_configs=dict(width=self.image_size, height=self.image_size),
+        )
+
+
+def make_collection_env(cfg: CollectConfig):
+    import hl_tasks  # noqa: F401
+
+    return gym.make(cfg.env_id, **cfg.env_kwargs())
+
+
+def _state_numpy(env) -> dict:
+    s = env.unwrapped.get_state_dict()
+    return {grp: {k: v[0].cpu().numpy().copy() for k, v in d.items()} for grp, d in s.items()}
+
+
+class EpisodeCollector:
+    """Holds one env and one executor; ``collect(index, seed)`` returns an ``EpisodeRecord``."""
+
+    def __init__(self, cfg: CollectConfig, source: str | None = None):
+        if cfg.policy not in POLICIES:
+            raise ValueError(f"unknown policy {cfg.policy!r}; expected one of {POLICIES}")
+        self.cfg = cfg
+        self.source = source or cfg.policy
+        self.env = make_collection_env(cfg)
+        self.hl_cfg = HighLevelConfig(decomposer=DecomposerConfig(T=cfg.T))
+        ex_cfg: ExecutorConfig = default_executor_config(self.env)
+        self.executor = KeyframeExecutor(self.env, ex_cfg, on_step=self._on_step)
+        self._traj: TrajectoryRecord | None = None
+
+    def close(self) -> None:
+        self.env.close()
+
+    def _on_step(self, action, out) -> None:
+        if self._traj is None:
+            return
+        _, _, terminated, truncated, info = out
+        t = self._traj
+        t.actions.append(np.asarray(action, dtype=np.float32))
+        t.env_states.append(_state_numpy(self.env))
+        t.terminated.append(bool(np.asarray(terminated).reshape(-1)[0]))
+        t.truncated.append(bool(np.asarray(truncated).reshape(-1)[0]))
+        t.success.append(bool(np.asarray(info["success"]).reshape(-1)[0]))
+        t.fail.append(bool(np.asarray(info.get("fail", False)).reshape(-1)[0]))
+
+    def collect(self, index: int, seed: int, action: HighLevelAction | None = None) -> EpisodeRecord:
+        """Collect episode ``index`` with ``seed``; ``action`` overrides the policy (teleop)."""
+        cfg = self.cfg
+        t0 = time.perf_counter()
+        env = self.env
+        env.reset(seed=seed)
+        u = env.unwrapped
+        self._traj = TrajectoryRecord(env_states=[_state_numpy(env)])
+        rng = np.random.RandomState(seed + 7919)  # the policy's own randomness, fixed by the episode seed
+        cam = u.scene_camera_geometry()
+        hl: dict[str, np.ndarray] = {}
+        nan6 = np.full(6, np.nan)
+        try:
+            if cfg.policy == "babbling" and action is None:
+                keys = babbling_keyframes(rng, BabblingConfig(T=cfg.T))
+                # move (recorded in the trajectory, not as a frame) to the babbling start
+                self.executor.motion.sync_base_pose()
+                self.executor.motion.move_to_pose(G.tcp_down_matrix(G.base_to_world(keys[0][:3]), keys[0][3]), collision_aware=False)
+                steps_before = self.executor.motion.steps
+                res = self.executor.execute(keys, None, check_grasp=False)
+                s0, a_low = actions_from_keyframes(keys)
+                hl.update(action_base=nan6, action_world=nan6, action_pixels=np.full((2, 2), np.nan), heights=np.full(2, np.nan))
+                stages = np.full(cfg.T, NO_STAGE, np.int8)
+                hl.update(step_stage=stages, step_primitive=stages.copy(), frame_stage=np.full(cfg.T + 1, NO_STAGE, np.int8))
+                frame_steps = res.frame_env_steps + steps_before
+            else:
+                first = self.executor.render()
+                if action is None:
+                    action = oracle_action(env) if cfg.policy == "oracle" else random_pick_place(
+                        env, rng, RandomPickPlaceConfig(pick_object_prob=cfg.pick_object_prob))
+                plan = plan_pick_place(action, first[1], cam, self.hl_cfg)
+                res = self.executor.execute_decomposition(plan.decomposition, first_frame=first)
+                dec = plan.decomposition
+                s0, a_low, keys = dec.s0, dec.a_low, dec.keyframes()
+                a_base = action.to_array()
+                a_world = a_base.copy()
+                a_world[[0, 1]] = G.base_to_world(np.r_[a_base[:2], 0.0])[:2]
+                a_world[[3, 4]] = G.base_to_world(np.r_[a_base[3:5], 0.0])[:2]
+                hl.update(action_base=a_base, action_world=a_world, action_pixels=action.to_pixels(cam),
+                          heights=np.array([plan.pick_z, plan.place_z]))
+                hl.update(step_stage=dec.step_stage.astype(np.int8), step_primitive=dec.step_primitive.astype(np.int8),
+                          frame_stage=dec.frame_stage.astype(np.int8))
+                frame_steps = res.frame_env_steps
+        except ActionError as e:
+            raise ActionError(f"episode {index} (seed {seed}): {e}") from e
+        info = u.evaluate()
+        success = bool(info["success"][0])
+        goal = u.get_goal_images()
+        hl.update(
+            s0=np.asarray(s0, np.float64), a_low=np.asarray(a_low, np.float64), keyframes=np.asarray(keys, np.float64),
+            rgb=res.rgb, depth=res.depth.astype(np.int16), keyframe_env_step=np.asarray(frame_steps, np.int32),
+            goal_rgb=goal["rgb"][0].cpu().numpy(), goal_depth=goal["depth"][0, ..., 0].cpu().numpy().astype(np.int16),
+        )
+        traj, self._traj = self._traj, None
+        meta = dict(
+            env_kwargs=cfg.env_kwargs(), max_episode_steps=int(env.spec.max_episode_steps or 0), policy=cfg.policy,
+            collect_config=asdict(cfg), decomposer=asdict(self.hl_cfg.decomposer), heights=asdict(self.hl_cfg.heights),
+            obstacle_aware=self.executor.cfg.obstacle_aware, message=res.message, events=res.events,
+            seconds=time.perf_counter() - t0, plan_seconds=res.plan_seconds, env_steps=res.env_steps,
+            layout_kinds=u.active_kinds(), target=u.target_kind(0),
+            camera=dict(K=cam.K.tolist(), extrinsic=cam.extrinsic.tolist()),
+        )
+        return EpisodeRecord(
+            env_id=cfg.env_id, episode_index=index, seed=seed, source=self.source, success=success,
+            status=res.status, completed=res.completed, T=cfg.T, image_size=cfg.image_size,
+            trajectory=traj, hl=hl, meta=meta,
+        )
