@@ -1,7 +1,7 @@
 # hl-tasks: the two commands a fresh machine needs are `make demo` and `make test`.
 VENV := .venv
 PY := $(VENV)/bin/python
-DEMO_OUT ?= runs/demo
+DEMO_OUT ?= runs/demos/HLPlaceRoundBowl-v1-oracle
 
 .PHONY: setup demo test test-fast pictures clean
 
@@ -10,7 +10,7 @@ setup:
 
 ## Set up, then collect a few oracle demos of the default task and write a preview (contact sheet + video).
 demo: setup
-	$(PY) -m hl_tasks.collect_demos --out $(DEMO_OUT)
+	$(PY) -m hl_tasks.collect_demos --out $(DEMO_OUT) --resume
 	$(PY) -m demos.export $(DEMO_OUT) --out $(DEMO_OUT)/preview
 	$(PY) -m hl_tasks.render_tasks --out docs/images
 

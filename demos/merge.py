@@ -11,11 +11,10 @@ registered) can replay and convert it.
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import h5py
 import tyro
@@ -92,7 +91,6 @@ class Args:
     """dataset folders"""
     out: str | None = None
     """with several datasets: the new folder to merge them into (episodes renumbered)"""
-    extra: list[str] = field(default_factory=list)
 
 
 def main(args: Args) -> int:

@@ -100,7 +100,7 @@ class EpisodeCollector:
                 # move (recorded in the trajectory, not as a frame) to the babbling start
                 self.executor.motion.sync_base_pose()
                 self.executor.motion.move_to_pose(G.tcp_down_matrix(G.base_to_world(keys[0][:3]), keys[0][3]), collision_aware=False)
-                steps_before = self.executor.motion.steps
+                steps_before = len(self._traj)  # control steps recorded before I_0
                 res = self.executor.execute(keys, None, check_grasp=False)
                 s0, a_low = actions_from_keyframes(keys)
                 hl.update(action_base=nan6, action_world=nan6, action_pixels=np.full((2, 2), np.nan), heights=np.full(2, np.nan))

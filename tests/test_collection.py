@@ -1,0 +1,187 @@
+"""Motion-planned execution, oracles and `collect_demos` in the real simulator."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import make_env
+from demos.reader import episode_paths, read_episode
+from demos.validate import validate
+
+PY = sys.executable
+ENV = dict(os.environ, OMP_NUM_THREADS="1")
+
+
+def _run(*args, timeout=600):
+    return subprocess.run([PY, "-m", *args], capture_output=True, text=True, timeout=timeout, env=ENV)
+
+
+@pytest.mark.parametrize("env_id,seeds", [
+    ("HLRelocate-v1", (0, 1)), ("HLRelocateObstacles-v1", (0, 1)), ("HLPlaceRoundBowl-v1", (0, 1)), ("HLPlaceRectBowl-v1", (0, 1)),
+])
+def test_oracle_action_solves_fixed_seeds(env_id, seeds):
+    from hl_tasks.oracles import oracle_action
+    from hl_tasks.wrappers import HighLevelActionWrapper
+
+    env = HighLevelActionWrapper(make_env(env_id))
+    try:
+        for seed in seeds:
+            obs, _ = env.reset(seed=seed)
+            assert obs["rgb"].shape == (64, 64, 3) and obs["goal_rgb"].shape == (64, 64, 3)
+            obs, reward, terminated, truncated, info = env.step(oracle_action(env))
+            res = info["execution"]
+            assert res.ok and res.completed, res.events
+            assert info["success"] and reward == 1.0 and terminated
+            assert res.rgb.shape == (21, 64, 64, 3) and res.depth.shape == (21, 64, 64)
+            assert np.all(np.diff(res.frame_env_steps) >= 0)
+    finally:
+        env.close()
+
+
+def test_out_of_workspace_action_is_a_clear_error_and_clipping_is_reported():
+    from hl_tasks.actions import ActionError
+    from hl_tasks.wrappers import HighLevelActionWrapper, HighLevelConfig
+
+    env = HighLevelActionWrapper(make_env("HLRelocate-v1"))
+    try:
+        env.reset(seed=0)
+        with pytest.raises(ActionError, match="outside the workspace"):
+            env.step(np.array([0.05, 0.0, 0.0, 0.5, 0.0, 0.0]))
+    finally:
+        env.close()
+    env = HighLevelActionWrapper(make_env("HLRelocate-v1"), HighLevelConfig(clip_actions=True))
+    try:
+        env.reset(seed=0)
+        _, _, _, _, info = env.step(np.array([0.5, 0.0, 0.0, 0.5, 0.5, 0.0]))
+        assert info["clipped"]
+    finally:
+        env.close()
+
+
+def test_grasping_nothing_is_reported_as_a_missed_grasp():
+    from hl_tasks.actions import HighLevelAction
+    from hl_tasks.wrappers import HighLevelActionWrapper
+
+    env = HighLevelActionWrapper(make_env("HLRelocate-v1"))
+    try:
+        env.reset(seed=0)
+        u = env.unwrapped
+        obj = u.objects[u.target_kind(0)].pose.p[0].numpy()
+        # pick the workspace corner farthest from the object
+        from hl_tasks import geometry as G
+
+        corners = [np.array([x, y]) for x in (-0.17, 0.17) for y in (-0.17, 0.17)]
+        far = max(corners, key=lambda c: np.linalg.norm(c - obj[:2]))
+        pick = G.world_to_base(np.r_[far, 0])[:2]
+        _, _, _, _, info = env.step(HighLevelAction(pick[0], pick[1], 0.0, 0.5, 0.0, 0.0))
+        assert info["execution"].status == "grasp_missed" and info["execution"].completed
+        assert not info["success"]
+    finally:
+        env.close()
+
+
+def test_collect_validate_and_replay_with_maniskill(tmp_path):
+    out = tmp_path / "oracle"
+    r = _run("hl_tasks.collect_demos", "--env", "HLRelocate-v1", "--num-episodes", "4", "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "collected 4 oracle episode(s)" in r.stdout
+    rep = validate(str(out))
+    assert rep.ok, rep.problems
+    eps = [read_episode(p) for p in episode_paths(str(out))]
+    assert [e.seed for e in eps] == [0, 1, 2, 3]
+    assert all(e.source == "oracle" and e.rgb.shape == (21, 64, 64, 3) for e in eps)
+    recorded = sum(e.success for e in eps)
+    assert recorded == 4
+    r = _run("hl_tasks.replay_trajectory", "--traj-path", str(out / "trajectory.h5"))
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert f"Replayed 4 episodes, {recorded}/4" in r.stdout + r.stderr
+
+
+def test_random_and_babbling_datasets_share_one_format(tmp_path):
+    from demos.torch_dataset import KeyframeDataset
+
+    for policy in ("random", "babbling"):
+        out = tmp_path / policy
+        r = _run("hl_tasks.collect_demos", "--env", "HLPickPlaceRandom-v1", "--policy", policy, "--num-episodes", "3",
+                 "--out", str(out), "--quiet")
+        assert r.returncode == 0, r.stderr[-3000:]
+        assert validate(str(out)).ok
+        ds = KeyframeDataset(str(out))
+        assert len(ds) + ds.skipped == 3
+        item = ds[0]
+        assert item["frames"].shape == (21, 3, 64, 64) and item["a_low"].shape == (20, 5) and item["s0"].shape == (5,)
+        if policy == "babbling":
+            assert bool(np.isnan(item["a_high"].numpy()).all()) and (item["frame_stage"] == -1).all()
+        else:
+            assert set(item["frame_stage"].tolist()) == {0, 1, 2, 3}
+
+
+def test_killed_worker_then_resume_gives_exactly_n_valid_episodes(tmp_path):
+    import psutil
+
+    out = tmp_path / "killed"
+    n = 6
+    proc = subprocess.Popen([PY, "-m", "hl_tasks.collect_demos", "--env", "HLRelocate-v1", "--num-episodes", str(n),
+                             "--num-procs", "2", "--out", str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=ENV)
+    deadline = time.time() + 300
+    while time.time() < deadline and len(list((out / "episodes").glob("ep_*.h5"))) < 1:
+        time.sleep(0.5)
+    workers = psutil.Process(proc.pid).children(recursive=True)
+    workers = [w for w in workers if "python" in w.name().lower() and w.pid != proc.pid]
+    assert workers, "no worker processes found"
+    os.kill(workers[-1].pid, signal.SIGKILL)
+    _, err = proc.communicate(timeout=600)
+    found_before = {os.path.basename(p) for p in episode_paths(str(out))}
+    if proc.returncode != 0:
+        assert "--resume" in err
+    r = _run("hl_tasks.collect_demos", "--env", "HLRelocate-v1", "--num-episodes", str(n), "--num-procs", "2",
+             "--out", str(out), "--quiet", "--resume")
+    assert r.returncode == 0, r.stderr[-3000:]
+    paths = episode_paths(str(out))
+    names = [os.path.basename(p) for p in paths]
+    assert names == [f"ep_{i:06d}.h5" for i in range(n)]
+    assert found_before <= set(names)
+    assert validate(str(out)).ok
+
+
+def test_bad_inputs_are_clear_errors_and_lose_nothing(tmp_path):
+    r = _run("hl_tasks.collect_demos", "--env", "NoSuchTask-v9", "--out", str(tmp_path / "x"))
+    assert r.returncode == 1 and "unknown env id 'NoSuchTask-v9'" in r.stderr
+    r = _run("hl_tasks.collect_demos", "--num-episodes", "0", "--out", str(tmp_path / "x"))
+    assert r.returncode == 1 and "--num-episodes must be at least 1" in r.stderr
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    r = _run("hl_tasks.collect_demos", "--out", str(blocker / "sub"))
+    assert r.returncode == 1 and "cannot write to --out" in r.stderr
+
+    out = tmp_path / "ds"
+    r = _run("hl_tasks.collect_demos", "--env", "HLRelocate-v1", "--num-episodes", "2", "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr[-2000:]
+    # collecting again into the same folder without --resume refuses, and keeps what is there
+    r = _run("hl_tasks.collect_demos", "--env", "HLRelocate-v1", "--num-episodes", "2", "--out", str(out), "--quiet")
+    assert r.returncode == 1 and "pass --resume" in r.stderr
+    assert len(episode_paths(str(out))) == 2
+    # a truncated episode file is reported by name by the validator and recollected on resume
+    victim = episode_paths(str(out))[1]
+    good = episode_paths(str(out))[0]
+    size = os.path.getsize(victim)
+    with open(victim, "r+b") as f:
+        f.truncate(size // 3)
+    r = _run("demos.validate", str(out))
+    assert r.returncode == 1 and os.path.basename(victim) in r.stdout
+    mtime_good = os.path.getmtime(good)
+    r = _run("hl_tasks.collect_demos", "--env", "HLRelocate-v1", "--num-episodes", "2", "--out", str(out), "--quiet", "--resume")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "corrupt episode file" in r.stdout and os.path.basename(victim) in r.stdout
+    assert os.path.getmtime(good) == mtime_good  # the good episode was kept, not rewritten
+    assert validate(str(out)).ok
+    assert list((out / "episodes" / "corrupt").iterdir())  # the bad file was moved aside, not deleted
+    with h5py.File(victim) as f:
+        assert f.attrs["episode_index"] == 1
