@@ -87,8 +87,11 @@ class KeyframeExecutor:
         return out["rgb"][0].cpu().numpy(), out["depth"][0, ..., 0].cpu().numpy()
 
     def _capture(self, frames: "_Frames") -> None:
-        rgb, depth = self.render()
-        frames.add(rgb, depth, self.motion.steps)
+        """Start rendering a keyframe; it is fetched at the next capture or at ``frames.flush()``,
+        so that the CPU renderer works while the simulation steps on."""
+        frames.flush()
+        self.base_env.begin_scene_capture()
+        frames.pending = (self.base_env, self.motion.steps)
 
     def _obstacle_points(self, depth_mm: np.ndarray, keep_out_xy: list[np.ndarray]) -> np.ndarray:
         cam = self.base_env.scene_camera_geometry()
@@ -131,6 +134,8 @@ class KeyframeExecutor:
             frames.add(first_frame[0], first_frame[1], 0)
         elif cfg.render or cfg.obstacle_aware:
             self._capture(frames)
+            if cfg.obstacle_aware:
+                frames.flush()
         depths = frames.depth
         if cfg.obstacle_aware and primitives is not None:
             keep = [keyframes[int(np.argmax(primitives == PRIMITIVES.index("descend_pick"))) + 1][:2],
@@ -184,6 +189,7 @@ class KeyframeExecutor:
             if cfg.render and (len(run) == 1 or np.all(np.abs(k[:4] - prev[:4]) <= 1e-9)):
                 for _ in run:
                     self._capture(frames)
+        frames.flush()
         if not completed and cfg.recover_on_failure:
             try:
                 m.set_obstacle_points(None)
@@ -208,11 +214,21 @@ class _Frames:
     rgb: list = field(default_factory=list)
     depth: list = field(default_factory=list)
     steps: list = field(default_factory=list)
+    pending: tuple | None = None
 
     def add(self, rgb, depth, step) -> None:
+        self.flush()
         self.rgb.append(rgb)
         self.depth.append(depth)
         self.steps.append(step)
+
+    def flush(self) -> None:
+        if self.pending is None:
+            return
+        env, step = self.pending
+        self.pending = None
+        out = env.finish_scene_capture()
+        self.add(out["rgb"][0].cpu().numpy(), out["depth"][0, ..., 0].cpu().numpy(), step)
 
 
 def _collinear(d1: np.ndarray, d2: np.ndarray) -> bool:

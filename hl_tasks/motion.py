@@ -29,15 +29,15 @@ class MotionError(RuntimeError):
 
 @dataclass
 class PlannerConfig:
-    joint_vel_scale: float = 0.9
+    joint_vel_scale: float = 1.0
     """fraction of the Panda's joint velocity limits used by planned paths"""
-    joint_acc_scale: float = 0.9
+    joint_acc_scale: float = 1.0
     rrt_planning_time: float = 1.0
     """seconds RRTConnect may search when the screw motion fails"""
     settle_steps: int = 1
     """extra control steps holding the last waypoint of every move"""
-    gripper_close_steps: int = 8
-    gripper_open_steps: int = 6
+    gripper_close_steps: int = 6
+    gripper_open_steps: int = 5
 
 
 class PandaMotionPlanner:

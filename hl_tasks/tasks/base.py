@@ -83,6 +83,8 @@ class HLTaskEnv(BaseEnv):
     """whether the motion planner should plan around the objects seen in the depth image"""
     rest_lin_vel = 0.05  # m/s: an object moving slower is "at rest"
     rest_ang_vel = 1.0  # rad/s
+    grasp_query_radius = 0.1
+    """an object whose origin is farther than this (m) from the TCP is not in the gripper"""
 
     def __init__(
         self, *args, robot_uids="panda", robot_init_qpos_noise: float = 0.0, goal_marker_visible: bool = False,
@@ -233,14 +235,21 @@ class HLTaskEnv(BaseEnv):
         return p[:, 2] + h * zz
 
     def _target_released_and_at_rest(self) -> tuple[torch.Tensor, torch.Tensor]:
-        # contact queries are the costly part of evaluate(): ask only about kinds that are a target
-        kinds = {l.target for l in self._layouts if l is not None and l.target is not None}
-        zeros = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        grasped = self._select_target({k: self.agent.is_grasping(self.objects[k]) if k in kinds else zeros for k in self.object_kinds})
+        """Released: the fingers are open wider than the target's grasp width, or it is far from the TCP.
+
+        (A geometric test instead of ManiSkill's contact-force ``is_grasping``, which costs about 1 ms a
+        step on the CPU; an object cannot be held by fingers opened wider than it.)
+        """
+        p, _ = self.target_pose_pq()
+        q = self.agent.robot.get_qpos()
+        gap = q[:, -1] + q[:, -2]
+        width = self._select_target({k: torch.full((self.num_envs,), OBJECT_SPECS[k].grasp_width, device=self.device) for k in self.object_kinds})
+        far = torch.linalg.norm(p - self.agent.tcp_pose.p, dim=-1) > self.grasp_query_radius
+        released = far | (gap > width + 0.005)
         lin = self._select_target({k: torch.linalg.norm(self.objects[k].linear_velocity, dim=-1) for k in self.object_kinds})
         ang = self._select_target({k: torch.linalg.norm(self.objects[k].angular_velocity, dim=-1) for k in self.object_kinds})
         at_rest = (lin <= self.rest_lin_vel) & (ang <= self.rest_ang_vel)
-        return ~grasped, at_rest
+        return released, at_rest
 
     # ------------------------------------------------------------------ goal pose and images
     def _goal_target_pose(self, env: int) -> np.ndarray:  # pragma: no cover - abstract
@@ -303,12 +312,23 @@ class HLTaskEnv(BaseEnv):
 
     def render_scene_camera(self, rgb: bool = True, depth: bool = True, segmentation: bool = False) -> dict[str, torch.Tensor]:
         """Render the scene camera now, whatever ``obs_mode`` is (the cheap path for keyframes)."""
+        self.begin_scene_capture()
+        return self.finish_scene_capture(rgb=rgb, depth=depth, segmentation=segmentation)
+
+    def begin_scene_capture(self) -> None:
+        """Snapshot the scene for the scene camera and start rendering it.
+
+        The picture shows the scene as it is now, even if the simulation steps on before
+        ``finish_scene_capture`` fetches it: on a CPU renderer the rendering then overlaps the physics.
+        Nothing else may render in between.
+        """
         for obj in self._hidden_objects:
             obj.hide_visual()
         self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
-        cam = self.scene_camera
-        cam.capture()
-        out = cam.get_obs(rgb=rgb, depth=depth, position=False, segmentation=segmentation)
+        self.scene_camera.capture()
+
+    def finish_scene_capture(self, rgb: bool = True, depth: bool = True, segmentation: bool = False) -> dict[str, torch.Tensor]:
+        out = self.scene_camera.get_obs(rgb=rgb, depth=depth, position=False, segmentation=segmentation)
         return {k: v.clone() for k, v in out.items()}
 
     def scene_camera_geometry(self) -> G.CameraGeometry:
