@@ -190,10 +190,9 @@ class HLTaskEnv(BaseEnv):
         self._initial_object_pose = {
             kind: torch.as_tensor(P, dtype=torch.float32, device=self.device) for kind, P in poses.items()
         } if b == self.num_envs else self._initial_object_pose
-        self._target_index = torch.as_tensor(
-            [self.object_kinds.index(l.target) if l.target in self.object_kinds else -1 for l in self._layouts],
-            device=self.device,
-        )
+        targets = [l.target if l is not None and l.target in self.object_kinds else self.object_kinds[0] for l in self._layouts]
+        self._target_kinds = sorted(set(targets), key=self.object_kinds.index)
+        self._target_slot = torch.as_tensor([self._target_kinds.index(t) for t in targets], device=self.device)
 
     def reset(self, seed=None, options=None):
         obs, info = super().reset(seed=seed, options=options)
@@ -216,21 +215,26 @@ class HLTaskEnv(BaseEnv):
     def target_kind(self, env: int = 0) -> str | None:
         return self._layouts[env].target
 
-    def _select_target(self, values: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Pick, per sub-environment, the entry of ``values`` (kind -> (n, ...)) of its target kind."""
-        stacked = torch.stack([values[k] for k in self.object_kinds], dim=1)  # (n, K, ...)
-        idx = self._target_index.clamp(min=0)
-        return stacked[torch.arange(self.num_envs, device=self.device), idx]
+    def _select_target(self, fn) -> torch.Tensor:
+        """Per sub-environment, ``fn(kind)`` (an (n, ...) tensor) of its target kind.
+
+        ``fn`` is evaluated only for kinds that are a target in some sub-environment (reading actor
+        state costs tens of microseconds a call on the CPU, and evaluate() runs every step).
+        """
+        kinds = self._target_kinds
+        if len(kinds) == 1:
+            return fn(kinds[0])
+        stacked = torch.stack([fn(k) for k in kinds], dim=1)
+        return stacked[torch.arange(self.num_envs, device=self.device), self._target_slot]
 
     def target_pose_pq(self) -> tuple[torch.Tensor, torch.Tensor]:
-        p = self._select_target({k: self.objects[k].pose.p for k in self.object_kinds})
-        q = self._select_target({k: self.objects[k].pose.q for k in self.object_kinds})
-        return p, q
+        raw = self._select_target(lambda k: self.objects[k].pose.raw_pose)
+        return raw[:, :3], raw[:, 3:]
 
     def target_centre_z(self) -> torch.Tensor:
         """World z of the target's geometric centre (its origin is at the bottom of the rest pose)."""
         p, q = self.target_pose_pq()
-        h = self._select_target({k: torch.full((self.num_envs,), OBJECT_SPECS[k].height / 2, device=self.device) for k in self.object_kinds})
+        h = self._select_target(lambda k: torch.full((self.num_envs,), OBJECT_SPECS[k].height / 2, device=self.device))
         zz = 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2)  # world-z component of the local z axis
         return p[:, 2] + h * zz
 
@@ -243,11 +247,11 @@ class HLTaskEnv(BaseEnv):
         p, _ = self.target_pose_pq()
         q = self.agent.robot.get_qpos()
         gap = q[:, -1] + q[:, -2]
-        width = self._select_target({k: torch.full((self.num_envs,), OBJECT_SPECS[k].grasp_width, device=self.device) for k in self.object_kinds})
+        width = self._select_target(lambda k: torch.full((self.num_envs,), OBJECT_SPECS[k].grasp_width, device=self.device))
         far = torch.linalg.norm(p - self.agent.tcp_pose.p, dim=-1) > self.grasp_query_radius
         released = far | (gap > width + 0.005)
-        lin = self._select_target({k: torch.linalg.norm(self.objects[k].linear_velocity, dim=-1) for k in self.object_kinds})
-        ang = self._select_target({k: torch.linalg.norm(self.objects[k].angular_velocity, dim=-1) for k in self.object_kinds})
+        lin = self._select_target(lambda k: torch.linalg.norm(self.objects[k].linear_velocity, dim=-1))
+        ang = self._select_target(lambda k: torch.linalg.norm(self.objects[k].angular_velocity, dim=-1))
         at_rest = (lin <= self.rest_lin_vel) & (ang <= self.rest_ang_vel)
         return released, at_rest
 
