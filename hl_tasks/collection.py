@@ -33,13 +33,18 @@ class CollectConfig:
     image_size: int = G.DEFAULT_IMAGE_SIZE
     T: int = 20
     pick_object_prob: float = 0.8
+    view_camera_size: int | None = None
+    """also create the high-resolution view camera (teleop)"""
 
     def env_kwargs(self) -> dict:
         """The kwargs of ``gym.make`` (also stored in the ManiSkill json, for replays)."""
-        return dict(
+        kw = dict(
             obs_mode="none", control_mode="pd_joint_pos", reward_mode="sparse", sim_backend="physx_cpu",
-            sensor_configs=dict(width=self.image_size, height=self.image_size),
+            sensor_configs={G.SCENE_CAMERA_UID: dict(width=self.image_size, height=self.image_size)},
         )
+        if self.view_camera_size:
+            kw["view_camera_size"] = int(self.view_camera_size)
+        return kw
 
 
 def make_collection_env(cfg: CollectConfig):
@@ -82,12 +87,16 @@ class EpisodeCollector:
         t.success.append(bool(np.asarray(info["success"]).reshape(-1)[0]))
         t.fail.append(bool(np.asarray(info.get("fail", False)).reshape(-1)[0]))
 
-    def collect(self, index: int, seed: int, action: HighLevelAction | None = None) -> EpisodeRecord:
-        """Collect episode ``index`` with ``seed``; ``action`` overrides the policy (teleop)."""
+    def collect(self, index: int, seed: int, action: HighLevelAction | None = None, reset: bool = True) -> EpisodeRecord:
+        """Collect episode ``index`` with ``seed``; ``action`` overrides the policy (teleop).
+
+        ``reset=False`` continues from a reset the caller made with the same seed just before.
+        """
         cfg = self.cfg
         t0 = time.perf_counter()
         env = self.env
-        env.reset(seed=seed)
+        if reset:
+            env.reset(seed=seed)
         u = env.unwrapped
         self._traj = TrajectoryRecord(env_states=[_state_numpy(env)])
         rng = np.random.RandomState(seed + 7919)  # the policy's own randomness, fixed by the episode seed

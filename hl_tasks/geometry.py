@@ -45,6 +45,8 @@ REST_QPOS = np.array([0.0, -0.8, 0.0, -2.8, 0.0, 2.0, np.pi / 4, 0.04, 0.04])
 
 # --------------------------------------------------------------------------- scene camera
 SCENE_CAMERA_UID = "scene_camera"
+VIEW_CAMERA_UID = "scene_camera_view"
+"""The scene camera's pose at a higher resolution (teleop), created with ``view_camera_size=N``."""
 SCENE_CAMERA_EYE = np.array([0.0, 0.0, 1.0])
 SCENE_CAMERA_TARGET = np.array([0.0, 0.0, 0.0])
 SCENE_CAMERA_UP = np.array([1.0, 0.0, 0.0])

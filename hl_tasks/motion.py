@@ -53,7 +53,6 @@ class PandaMotionPlanner:
         self.cfg = cfg
         self.on_step = on_step
         agent = self.base_env.agent
-        self.robot = agent.robot
         links = [link.get_name() for link in self.robot.get_links()]
         joints = [j.get_name() for j in self.robot.get_active_joints()]
         self.planner = mplib.Planner(
@@ -67,6 +66,11 @@ class PandaMotionPlanner:
         self.use_point_cloud = False
         self.steps = 0
         self.plan_seconds = 0.0
+
+    @property
+    def robot(self):
+        """The env's robot now (a reset that reconfigures the scene builds a new one)."""
+        return self.base_env.agent.robot
 
     def sync_base_pose(self) -> None:
         p = self.robot.pose.sp

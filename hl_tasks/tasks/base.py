@@ -88,28 +88,39 @@ class HLTaskEnv(BaseEnv):
 
     def __init__(
         self, *args, robot_uids="panda", robot_init_qpos_noise: float = 0.0, goal_marker_visible: bool = False,
-        render_goal_at_reset: bool = True, **kwargs,
+        render_goal_at_reset: bool = True, view_camera_size: int | None = None, **kwargs,
     ):
         self.robot_init_qpos_noise = robot_init_qpos_noise
+        self.view_camera_size = view_camera_size
         self.render_goal_at_reset = render_goal_at_reset
         self.goal_marker_visible = goal_marker_visible
         self._layouts: list[EpisodeLayout] = []
         self._init_state: dict | None = None
         self._goal_images: dict | None = None
+        # Rebuild the scene at every reset: PhysX's CPU solver otherwise carries state across resets and
+        # the same seed can end differently after other episodes (seen in about 2% of grasps). Costs
+        # about 0.15 s a reset; pass reconfiguration_freq=0 to trade exactness for speed.
+        kwargs.setdefault("reconfiguration_freq", 1)
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
 
     # ------------------------------------------------------------------ scene
     @property
     def _default_sim_config(self):
-        from mani_skill.utils.structs.types import SimConfig
+        from mani_skill.utils.structs.types import SceneConfig, SimConfig
 
-        return SimConfig(sim_freq=100, control_freq=20)
+        # enhanced determinism: an episode's dynamics do not depend on the episodes simulated before it
+        # (PhysX otherwise carries contact caches across resets), so a seed reproduces an episode exactly
+        return SimConfig(sim_freq=100, control_freq=20, scene_config=SceneConfig(enable_enhanced_determinism=True))
 
     @property
     def _default_sensor_configs(self):
         pose = sapien.Pose(G.look_at_matrix(G.SCENE_CAMERA_EYE, G.SCENE_CAMERA_TARGET, G.SCENE_CAMERA_UP))
         size = G.DEFAULT_IMAGE_SIZE
-        return [CameraConfig(G.SCENE_CAMERA_UID, pose, size, size, G.SCENE_CAMERA_FOV, G.CAMERA_NEAR, G.CAMERA_FAR)]
+        cams = [CameraConfig(G.SCENE_CAMERA_UID, pose, size, size, G.SCENE_CAMERA_FOV, G.CAMERA_NEAR, G.CAMERA_FAR)]
+        if self.view_camera_size:  # the same view at a higher resolution, rendered only on request (teleop)
+            s = int(self.view_camera_size)
+            cams.append(CameraConfig(G.VIEW_CAMERA_UID, pose, s, s, G.SCENE_CAMERA_FOV, G.CAMERA_NEAR, G.CAMERA_FAR))
+        return cams
 
     @property
     def _default_human_render_camera_configs(self):
@@ -274,7 +285,7 @@ class HLTaskEnv(BaseEnv):
             state["actors"][tgt][i, 7:] = 0.0
         return state
 
-    def _render_goal(self) -> dict[str, torch.Tensor]:
+    def _render_goal(self, camera_uid: str = G.SCENE_CAMERA_UID) -> dict[str, torch.Tensor]:
         """Render the solved scene: the episode's initial state with the target at its goal.
 
         Only the targets' poses are touched, and restored bit for bit afterwards; this runs inside
@@ -288,7 +299,7 @@ class HLTaskEnv(BaseEnv):
             raw = saved[tgt].clone()
             raw[i] = torch.as_tensor(self._goal_target_pose(i), dtype=raw.dtype, device=raw.device)
             self.objects[tgt].set_pose(Pose.create(raw))
-        images = self.render_scene_camera()
+        images = self.render_scene_camera(camera_uid=camera_uid)
         for k, raw in saved.items():
             self.objects[k].set_pose(Pose.create(raw))
         return images
@@ -314,12 +325,18 @@ class HLTaskEnv(BaseEnv):
     def scene_camera(self):
         return self.scene.sensors[G.SCENE_CAMERA_UID]
 
-    def render_scene_camera(self, rgb: bool = True, depth: bool = True, segmentation: bool = False) -> dict[str, torch.Tensor]:
-        """Render the scene camera now, whatever ``obs_mode`` is (the cheap path for keyframes)."""
-        self.begin_scene_capture()
-        return self.finish_scene_capture(rgb=rgb, depth=depth, segmentation=segmentation)
+    def render_scene_camera(
+        self, rgb: bool = True, depth: bool = True, segmentation: bool = False, camera_uid: str = G.SCENE_CAMERA_UID,
+    ) -> dict[str, torch.Tensor]:
+        """Render the scene camera (or the view camera) now, whatever ``obs_mode`` is."""
+        self.begin_scene_capture(camera_uid)
+        return self.finish_scene_capture(rgb=rgb, depth=depth, segmentation=segmentation, camera_uid=camera_uid)
 
-    def begin_scene_capture(self) -> None:
+    def render_goal_view(self, camera_uid: str = G.VIEW_CAMERA_UID) -> dict[str, torch.Tensor]:
+        """The goal image of another camera (e.g. the teleop view); call it before the robot moves."""
+        return self._render_goal(camera_uid)
+
+    def begin_scene_capture(self, camera_uid: str = G.SCENE_CAMERA_UID) -> None:
         """Snapshot the scene for the scene camera and start rendering it.
 
         The picture shows the scene as it is now, even if the simulation steps on before
@@ -329,15 +346,17 @@ class HLTaskEnv(BaseEnv):
         for obj in self._hidden_objects:
             obj.hide_visual()
         self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
-        self.scene_camera.capture()
+        self.scene.sensors[camera_uid].capture()
 
-    def finish_scene_capture(self, rgb: bool = True, depth: bool = True, segmentation: bool = False) -> dict[str, torch.Tensor]:
-        out = self.scene_camera.get_obs(rgb=rgb, depth=depth, position=False, segmentation=segmentation)
+    def finish_scene_capture(
+        self, rgb: bool = True, depth: bool = True, segmentation: bool = False, camera_uid: str = G.SCENE_CAMERA_UID,
+    ) -> dict[str, torch.Tensor]:
+        out = self.scene.sensors[camera_uid].get_obs(rgb=rgb, depth=depth, position=False, segmentation=segmentation)
         return {k: v.clone() for k, v in out.items()}
 
-    def scene_camera_geometry(self) -> G.CameraGeometry:
-        """Intrinsics and extrinsics of the scene camera, read from the simulator."""
-        cam = self.scene_camera
+    def scene_camera_geometry(self, camera_uid: str = G.SCENE_CAMERA_UID) -> G.CameraGeometry:
+        """Intrinsics and extrinsics of the scene camera (or another camera), read from the simulator."""
+        cam = self.scene.sensors[camera_uid]
         cfg = cam.config
         return G.CameraGeometry.from_sensor_param(cam.get_params(), cfg.width, cfg.height)
 

@@ -1,0 +1,3 @@
+from hl_tasks.teleop.server import main
+
+main()
