@@ -76,5 +76,17 @@ else
   on other systems: Mesa >= 24.3 (lavapipe) or a GPU driver with Vulkan 1.2, then rerun make setup."
     fi
 fi
+# ---------------------------------------------------------------- 3. a browser for the teleop tests
+if ! command -v chromium >/dev/null 2>&1; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+        log "installing Debian's chromium (headless browser for the teleop end-to-end test)"
+        export DEBIAN_FRONTEND=noninteractive
+        apt-get update -qq
+        apt-get install -y -qq chromium >/dev/null
+    else
+        log "note: no chromium on PATH; the teleop browser test will be skipped (install Debian's 'chromium')"
+    fi
+fi
+
 "$VENV/bin/python" -c "import hl_tasks" || die "import hl_tasks failed"
 log "done. Activate with: source .venv/bin/activate"

@@ -35,6 +35,20 @@ class TeleopError(Exception):
         self.message = message
 
 
+def _plain(text: str) -> str:
+    """A task-card section as plain text: markdown marks dropped, list items one per line."""
+    out: list[str] = []
+    for line in text.replace("**", "").replace("``", "").splitlines():
+        line = line.strip()
+        if not line:
+            continue
+        if line.startswith("-") or not out:
+            out.append(line)
+        else:
+            out[-1] += " " + line
+    return "\n".join(out)
+
+
 def png_bytes(img: np.ndarray) -> bytes:
     from PIL import Image
 
@@ -146,11 +160,11 @@ class TeleopSession:
         with self.lock:
             doc = (type(self.base).__doc__ or "").strip()
             success_text = doc.split("**Success Conditions:**", 1)[-1].strip() if "**Success Conditions:**" in doc else ""
+            task_text = doc.split("**Randomizations:**", 1)[0].replace("**Task Description:**", "")
             return dict(
                 env_id=self.cfg.env_id, episode_id=self.episode_id, seed=self.seed, phase=self.phase,
                 steps=1 if self.record is not None else 0, progress_env_steps=self.progress_steps,
-                task=doc.split("**Randomizations:**", 1)[0].replace("**Task Description:**", "").strip(),
-                success_condition=success_text, image_size=self.cfg.image_size, version=self.version,
+                task=_plain(task_text), success_condition=_plain(success_text), image_size=self.cfg.image_size, version=self.version,
                 result=self.result, saved_this_session=len(self.saved), saved_in_dataset=self.saved_before + len(self.saved),
                 out=os.path.abspath(self.cfg.out),
             )
