@@ -66,7 +66,7 @@ def quat_yaw(q) -> torch.Tensor:
 
 def quat_tilt(q) -> torch.Tensor:
     """Angle (rad) between the local z axis of wxyz quaternions (..., 4) and world +z (or -z if flipped)."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    x, y = q[..., 1], q[..., 2]
     zz = 1 - 2 * (x * x + y * y)  # world-z component of the local z axis
     return torch.arccos(torch.clamp(zz.abs(), -1.0, 1.0))
 
@@ -108,8 +108,8 @@ class HLTaskEnv(BaseEnv):
     def _default_sim_config(self):
         from mani_skill.utils.structs.types import SceneConfig, SimConfig
 
-        # enhanced determinism: an episode's dynamics do not depend on the episodes simulated before it
-        # (PhysX otherwise carries contact caches across resets), so a seed reproduces an episode exactly
+        # PhysX's enhanced-determinism mode; on its own it does not make an episode independent of the
+        # episodes simulated before it in the same scene, hence reconfiguration_freq=1 in __init__
         return SimConfig(sim_freq=100, control_freq=20, scene_config=SceneConfig(enable_enhanced_determinism=True))
 
     @property
@@ -198,9 +198,10 @@ class HLTaskEnv(BaseEnv):
             self.objects[kind].set_angular_velocity(torch.zeros((b, 3), device=self.device))
         gt = torch.as_tensor(goal, dtype=torch.float32, device=self.device)
         self.goal_site.set_pose(Pose.create_from_pq(gt[:, :3], gt[:, 3:]))
-        self._initial_object_pose = {
-            kind: torch.as_tensor(P, dtype=torch.float32, device=self.device) for kind, P in poses.items()
-        } if b == self.num_envs else self._initial_object_pose
+        if b == self.num_envs or not hasattr(self, "_initial_object_pose"):
+            self._initial_object_pose = {k: torch.zeros((self.num_envs, 7), device=self.device) for k in poses}
+        for kind, P in poses.items():  # where every object started (the obstacles task measures moves from it)
+            self._initial_object_pose[kind][env_idx] = torch.as_tensor(P, dtype=torch.float32, device=self.device)
         targets = [l.target if l is not None and l.target in self.object_kinds else self.object_kinds[0] for l in self._layouts]
         self._target_kinds = sorted(set(targets), key=self.object_kinds.index)
         self._target_slot = torch.as_tensor([self._target_kinds.index(t) for t in targets], device=self.device)
