@@ -241,21 +241,28 @@ def _collinear(d1: np.ndarray, d2: np.ndarray) -> bool:
 
 
 class _RunRenderer:
-    """Renders keyframes ``run[:-1]`` as the TCP passes them during one planned move, then the last."""
+    """Renders keyframes ``run[:-1]`` as the planned move passes them, then the run's last keyframe.
+
+    A keyframe at fraction f of the run is taken at the first control step whose waypoint has covered
+    fraction f of the path's joint-space length (a screw motion is straight in task space, so this
+    tracks the TCP closely without querying the simulator every step).
+    """
 
     def __init__(self, ex: KeyframeExecutor, keyframes, run, frames: "_Frames"):
         self.ex, self.run, self.frames = ex, run, frames
-        self.start = G.base_to_world(keyframes[run[0] - 1][:3])
-        self.end = G.base_to_world(keyframes[run[-1]][:3])
-        self.d = self.end - self.start
         self.thresholds = [(i + 1) / len(run) for i in range(len(run) - 1)]
         self.done = 0
+        self.progress = None
+
+    def on_path(self, joint_path: np.ndarray) -> None:
+        seg = np.linalg.norm(np.diff(joint_path, axis=0), axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        self.progress = cum / cum[-1] if cum[-1] > 1e-12 else np.linspace(0.0, 1.0, len(cum))
 
     def __call__(self, i: int, n: int) -> None:
         if self.done >= len(self.thresholds):
             return
-        dd = float(self.d @ self.d)
-        prog = float((self.ex.motion.tcp_world() - self.start) @ self.d / dd) if dd > 1e-10 else (i + 1) / n
+        prog = self.progress[min(i, len(self.progress) - 1)] if self.progress is not None else (i + 1) / n
         while self.done < len(self.thresholds) and prog >= self.thresholds[self.done] - 1e-3:
             self._grab()
 

@@ -110,7 +110,8 @@ class PandaMotionPlanner:
     def move_to_pose(self, pose_world: np.ndarray, collision_aware: bool | None = None, after_step=None) -> int:
         """Move the TCP to a 4x4 world pose. Returns the control steps used; raises ``MotionError``.
 
-        ``after_step(i, n)`` is called after each of the n control steps (for keyframe rendering).
+        ``after_step(i, n)`` is called after each of the n control steps (for keyframe rendering);
+        if it has ``on_path(joint_path)``, that is called first with the planned (n, 7) joint path.
         """
         pose = sapien.Pose(pose_world)
         target = np.concatenate([pose.p, pose.q])
@@ -131,6 +132,8 @@ class PandaMotionPlanner:
         path = res["position"]
         n = len(path)
         total = n + self.cfg.settle_steps
+        if after_step is not None and hasattr(after_step, "on_path"):
+            after_step.on_path(np.asarray(path)[:, :7])
         for i in range(total):
             self._step(path[min(i, n - 1)])
             if after_step is not None:
