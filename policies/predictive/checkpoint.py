@@ -1,0 +1,60 @@
+"""Checkpoints: ``state_dict`` + config + training progress, never pickled modules.
+
+``load_model(name_or_path)`` takes a path or a shipped name: ``predictive`` and ``cvae`` resolve to
+``policies/checkpoints/<name>.pt``.
+"""
+
+from __future__ import annotations
+
+import os
+
+import torch
+
+from policies.predictive.config import PredictiveConfig
+from policies.predictive.cvae import CVAE
+from policies.predictive.model import SVGPredictor
+
+KINDS = {"svg": SVGPredictor, "cvae": CVAE}
+SHIPPED_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "checkpoints")
+SHIPPED = {"predictive": "predictive.pt", "cvae": "cvae.pt"}
+
+
+def resolve(name_or_path: str) -> str:
+    if name_or_path in SHIPPED:
+        path = os.path.join(SHIPPED_DIR, SHIPPED[name_or_path])
+        if not os.path.exists(path):
+            raise FileNotFoundError(f"shipped checkpoint {name_or_path!r} not found at {path}")
+        return path
+    if not os.path.exists(name_or_path):
+        raise FileNotFoundError(f"checkpoint {name_or_path!r}: no such file (shipped names: {sorted(SHIPPED)})")
+    return name_or_path
+
+
+def save_checkpoint(path: str, model, optimizer=None, step: int = 0, extra: dict | None = None) -> None:
+    data = dict(kind=model.kind, config=model.cfg.to_dict(), state_dict=model.state_dict(), step=step, extra=extra or {})
+    if optimizer is not None:
+        data["optimizer"] = optimizer.state_dict()
+    tmp = path + ".tmp"
+    torch.save(data, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(name_or_path: str, map_location="cpu") -> dict:
+    path = resolve(name_or_path)
+    try:
+        data = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from e
+    for key in ("kind", "config", "state_dict"):
+        if key not in data:
+            raise ValueError(f"{path}: missing {key!r}; not an hl-tasks predictive checkpoint")
+    return data
+
+
+def load_model(name_or_path: str, map_location="cpu"):
+    data = load_checkpoint(name_or_path, map_location)
+    cls = KINDS[data["kind"]]
+    model = cls(PredictiveConfig.from_dict(data["config"]))
+    model.load_state_dict(data["state_dict"])
+    model.eval()
+    return model, data

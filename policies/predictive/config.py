@@ -1,0 +1,43 @@
+"""Typed configurations of the predictive models (stored in every checkpoint)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+
+@dataclass(frozen=True)
+class PredictiveConfig:
+    image_size: int = 64
+    enc_channels: tuple[int, ...] = (32, 64, 128)
+    """encoder widths; each halves the resolution (64 -> 8 with three)"""
+    hidden: int = 96
+    """channels of the convolutional-LSTM predictor, prior and posterior"""
+    z_channels: int = 8
+    """channels of the latent z_t (a map at the feature resolution)"""
+    action_dim: int = 5
+    state_dim: int = 5
+    high_action_dim: int = 6
+    beta: float = 1e-4
+    """weight of KL(posterior || prior)"""
+    lr: float = 5e-4
+    batch_size: int = 16
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PredictiveConfig":
+        d = dict(d)
+        d["enc_channels"] = tuple(d["enc_channels"])
+        return cls(**d)
+
+    @property
+    def feat_size(self) -> int:
+        return self.image_size // (2 ** len(self.enc_channels))
+
+
+PRESETS = {
+    "tiny": PredictiveConfig(enc_channels=(8, 16, 16), hidden=16, z_channels=2, batch_size=4),
+    "small": PredictiveConfig(enc_channels=(16, 32, 64), hidden=48, z_channels=4, batch_size=16),
+    "full": PredictiveConfig(),
+}

@@ -1,0 +1,113 @@
+"""Building blocks: a convolutional encoder/decoder with skips, and convolutional LSTMs.
+
+No layer depends on the batch (GroupNorm, not BatchNorm), so a batched rollout equals a loop over
+its samples.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+def _block(cin: int, cout: int, down: bool) -> nn.Sequential:
+    conv = nn.Conv2d(cin, cout, 4, 2, 1) if down else nn.ConvTranspose2d(cin, cout, 4, 2, 1)
+    return nn.Sequential(conv, nn.GroupNorm(min(8, cout), cout), nn.LeakyReLU(0.2, inplace=True))
+
+
+class Encoder(nn.Module):
+    """(B, 3, H, W) in [0, 1] -> feature map (B, C, H/2^k, W/2^k) and the skip maps of every level."""
+
+    def __init__(self, channels: tuple[int, ...]):
+        super().__init__()
+        cs = (3,) + tuple(channels)
+        self.blocks = nn.ModuleList(_block(cs[i], cs[i + 1], True) for i in range(len(channels)))
+
+    def forward(self, x: torch.Tensor):
+        skips = []
+        h = x * 2 - 1
+        for b in self.blocks:
+            h = b(h)
+            skips.append(h)
+        return h, skips
+
+
+class Decoder(nn.Module):
+    """Feature map (B, C_in, h, w) + encoder skips -> image (B, 3, H, W) in [0, 1]."""
+
+    def __init__(self, channels: tuple[int, ...], c_in: int):
+        super().__init__()
+        rev = tuple(reversed(channels))
+        self.inp = nn.Conv2d(c_in, rev[0], 3, 1, 1)
+        ups = []
+        for i in range(len(rev)):
+            cin = rev[i] * 2  # concatenated skip
+            cout = rev[i + 1] if i + 1 < len(rev) else rev[-1]
+            ups.append(_block(cin, cout, False))
+        self.ups = nn.ModuleList(ups)
+        self.out = nn.Conv2d(rev[-1], 3, 3, 1, 1)
+
+    def forward(self, h: torch.Tensor, skips: list[torch.Tensor]) -> torch.Tensor:
+        x = self.inp(h)
+        for up, s in zip(self.ups, reversed(skips)):
+            x = up(torch.cat([x, s], dim=1))
+        return torch.sigmoid(self.out(x))
+
+
+class ConvLSTMCell(nn.Module):
+    def __init__(self, c_in: int, c_hidden: int):
+        super().__init__()
+        self.c_hidden = c_hidden
+        self.conv = nn.Conv2d(c_in + c_hidden, 4 * c_hidden, 3, 1, 1)
+
+    def forward(self, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None):
+        if state is None:
+            z = x.new_zeros(x.shape[0], self.c_hidden, x.shape[2], x.shape[3])
+            state = (z, z)
+        h, c = state
+        i, f, o, g = self.conv(torch.cat([x, h], dim=1)).chunk(4, dim=1)
+        c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+        h = torch.sigmoid(o) * torch.tanh(c)
+        return h, (h, c)
+
+
+class ConvLSTM(nn.Module):
+    """Stacked ConvLSTM cells with a 1x1 output head; the state is a list (one per layer)."""
+
+    def __init__(self, c_in: int, c_hidden: int, c_out: int, layers: int = 2):
+        super().__init__()
+        self.embed = nn.Conv2d(c_in, c_hidden, 3, 1, 1)
+        self.cells = nn.ModuleList(ConvLSTMCell(c_hidden, c_hidden) for _ in range(layers))
+        self.head = nn.Conv2d(c_hidden, c_out, 1)
+
+    def forward(self, x: torch.Tensor, state: list | None):
+        state = state or [None] * len(self.cells)
+        h = self.embed(x)
+        new = []
+        for cell, s in zip(self.cells, state):
+            h, s2 = cell(h, s)
+            new.append(s2)
+        return self.head(h), new
+
+
+class GaussianConvLSTM(ConvLSTM):
+    """A ConvLSTM whose output is the mean and log-variance of a diagonal Gaussian map."""
+
+    def __init__(self, c_in: int, c_hidden: int, c_z: int, layers: int = 1):
+        super().__init__(c_in, c_hidden, 2 * c_z, layers)
+
+    def forward(self, x, state):
+        out, state = super().forward(x, state)
+        mu, logvar = out.chunk(2, dim=1)
+        return mu, logvar.clamp(-10, 10), state
+
+
+def kl_gaussians(mu_q, logvar_q, mu_p, logvar_p) -> torch.Tensor:
+    """KL(q || p) of diagonal Gaussians, summed over all but the batch dimension: (B,)."""
+    kl = 0.5 * (logvar_p - logvar_q + (logvar_q.exp() + (mu_q - mu_p) ** 2) / logvar_p.exp() - 1)
+    return kl.flatten(1).sum(1)
+
+
+def tile(v: torch.Tensor, size: int) -> torch.Tensor:
+    """(B, D) -> (B, D, size, size): a vector broadcast over a feature map."""
+    return v[:, :, None, None].expand(-1, -1, size, size)

@@ -1,0 +1,208 @@
+"""Train the action-conditioned video predictor (``--model svg``) or the CVAE baseline (``--model cvae``).
+
+    python -m policies.train_predictive --data runs/data/random800 --out runs/train/predictive [--config small]
+    python -m policies.train_predictive --data runs/data/babbling400 --out runs/train/babbling
+    python -m policies.train_predictive --data runs/data/random800 --out runs/train/finetune --init runs/train/babbling/last.pt
+    python -m policies.train_predictive --data runs/data/random800 --out runs/train/cvae --model cvae
+    python -m policies.train_predictive ... --resume    # continue from OUT/last.pt
+
+Every ``--val-every`` steps: validation PSNR/SSIM of prior rollouts (last frame, and the sequence
+average for the predictor) on the held-out episodes (index % 10 == 0), a row in ``OUT/log.csv``,
+``OUT/last.pt`` (state_dict + config + optimizer + step) and ``OUT/loss.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, replace
+from typing import Literal
+
+import numpy as np
+import torch
+import tyro
+
+from policies.predictive.checkpoint import load_checkpoint, save_checkpoint
+from policies.predictive.config import PRESETS
+from policies.predictive.cvae import CVAE
+from policies.predictive.metrics import psnr, ssim
+from policies.predictive.model import SVGPredictor
+
+
+@dataclass
+class Args:
+    data: list[str]
+    """dataset folders (hl-tasks format)"""
+    out: str
+    """output folder (checkpoints, log.csv, loss.png)"""
+    model: Literal["svg", "cvae"] = "svg"
+    config: Literal["tiny", "small", "full"] = "small"
+    steps: int = 3000
+    """total optimisation steps"""
+    batch_size: int | None = None
+    lr: float | None = None
+    seed: int = 0
+    resume: bool = False
+    init: str | None = None
+    """checkpoint whose weights start the training (fine-tuning)"""
+    val_every: int = 250
+    val_examples: int = 64
+    threads: int = 2
+    quiet: bool = False
+
+
+def split_indices(ds) -> tuple[list[int], list[int]]:
+    """Training and validation positions in ``ds``: episodes whose index is a multiple of 10 validate."""
+    from demos.reader import episode_index_of
+
+    val = [i for i, p in enumerate(ds.paths) if episode_index_of(p) % 10 == 0]
+    held = set(val)
+    return [i for i in range(len(ds)) if i not in held], val
+
+
+def batch_of(ds, ids) -> dict:
+    items = [ds[i] for i in ids]
+    return {k: torch.stack([it[k] for it in items]) for k in ("frames", "s0", "a_low", "a_high", "frame_stage")}
+
+
+def predict(model, b, generator=None):
+    """Predicted frames (B, T+1 or 1, 3, H, W) from I_0 and the actions, z from the prior."""
+    if model.kind == "svg":
+        return model.rollout(b["frames"][:, 0], b["s0"], b["a_low"], generator=generator)
+    return model.predict_last(b["frames"][:, 0], torch.nan_to_num(b["a_high"]), generator=generator)[:, None]
+
+
+@torch.no_grad()
+def validate(model, ds, ids, bs: int = 16) -> dict:
+    model.eval()
+    g = torch.Generator().manual_seed(1234)
+    pl, sl, ps = [], [], []
+    for k in range(0, len(ids), bs):
+        b = batch_of(ds, ids[k:k + bs])
+        pred = predict(model, b, g)
+        gt = b["frames"]
+        pl.append(psnr(pred[:, -1], gt[:, -1]))
+        sl.append(ssim(pred[:, -1], gt[:, -1]))
+        if pred.shape[1] == gt.shape[1]:
+            ps.append(psnr(pred[:, 1:], gt[:, 1:]).mean(1))
+    model.train()
+    out = dict(val_psnr_last=float(torch.cat(pl).mean()), val_ssim_last=float(torch.cat(sl).mean()))
+    out["val_psnr_seq"] = float(torch.cat(ps).mean()) if ps else float("nan")
+    return out
+
+
+def plot(log_path: str, png: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(log_path) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return
+    s = [int(r["step"]) for r in rows]
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.2))
+    ax[0].plot(s, [float(r["train_mse"]) for r in rows])
+    ax[0].set_yscale("log")
+    ax[0].set_xlabel("step")
+    ax[0].set_ylabel("train per-pixel MSE")
+    ax[1].plot(s, [float(r["val_psnr_last"]) for r in rows], label="last frame")
+    if rows[0]["val_psnr_seq"] != "nan":
+        ax[1].plot(s, [float(r["val_psnr_seq"]) for r in rows], label="sequence")
+    ax[1].set_xlabel("step")
+    ax[1].set_ylabel("val PSNR (dB)")
+    ax[1].legend()
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+
+
+def train(args: Args) -> dict:
+    from demos.torch_dataset import KeyframeDataset
+
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    os.makedirs(args.out, exist_ok=True)
+    ds = KeyframeDataset(args.data)
+    train_ids, val_ids = split_indices(ds)
+    if not train_ids:
+        raise SystemExit(f"error: no training episodes in {args.data}")
+    val_ids = val_ids[: args.val_examples] or train_ids[: min(8, len(train_ids))]
+    cfg = PRESETS[args.config]
+    cfg = replace(cfg, **{k: v for k, v in (("batch_size", args.batch_size), ("lr", args.lr)) if v is not None})
+    last = os.path.join(args.out, "last.pt")
+    step = 0
+    state = None
+    if args.resume:
+        if not os.path.exists(last):
+            raise SystemExit(f"error: --resume but no {last}")
+        state = load_checkpoint(last)
+        from policies.predictive.config import PredictiveConfig
+
+        cfg = PredictiveConfig.from_dict(state["config"])
+        step = int(state["step"])
+    model = (SVGPredictor if args.model == "svg" else CVAE)(cfg)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    if state is not None:
+        model.load_state_dict(state["state_dict"])
+        opt.load_state_dict(state["optimizer"])
+    elif args.init:
+        init = load_checkpoint(args.init)
+        if init["kind"] != model.kind or init["config"] != cfg.to_dict():
+            raise SystemExit(f"error: --init {args.init} is a {init['kind']} with another config; use --config matching it")
+        model.load_state_dict(init["state_dict"])
+    log_path = os.path.join(args.out, "log.csv")
+    fields = ["step", "train_loss", "train_mse", "train_kl", "val_psnr_last", "val_ssim_last", "val_psnr_seq", "seconds", "seq_per_s"]
+    if not args.resume or not os.path.exists(log_path):
+        with open(log_path, "w", newline="") as f:
+            csv.writer(f).writerow(fields)
+    rng = np.random.default_rng(args.seed + step)
+    from tqdm import tqdm
+
+    bar = tqdm(total=args.steps, initial=step, desc=f"train {args.model}", disable=args.quiet, dynamic_ncols=True)
+    t0, seen, acc = time.time(), 0, []
+    model.train()
+    result = {}
+    while step < args.steps:
+        ids = rng.choice(train_ids, size=cfg.batch_size, replace=len(train_ids) < cfg.batch_size).tolist()
+        b = batch_of(ds, ids)
+        if model.kind == "svg":
+            out = model(b["frames"], b["s0"], b["a_low"])
+        else:
+            out = model(b["frames"], a_high=torch.nan_to_num(b["a_high"]))
+        opt.zero_grad(set_to_none=True)
+        out["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 100.0)
+        opt.step()
+        step += 1
+        seen += cfg.batch_size
+        acc.append((out["loss"].item(), out["mse"].item(), out["kl"].item()))
+        bar.update(1)
+        bar.set_postfix(mse=f"{out['mse'].item():.4f}")
+        if step % args.val_every == 0 or step == args.steps:
+            v = validate(model, ds, val_ids)
+            el = time.time() - t0
+            row = dict(step=step, train_loss=np.mean([a[0] for a in acc]), train_mse=np.mean([a[1] for a in acc]),
+                       train_kl=np.mean([a[2] for a in acc]), **v, seconds=el, seq_per_s=seen / el)
+            acc = []
+            with open(log_path, "a", newline="") as f:
+                csv.writer(f).writerow([row[k] for k in fields])
+            save_checkpoint(last, model, opt, step, extra=dict(args=asdict(args), train_episodes=len(train_ids),
+                                                               val_episodes=len(val_ids), **v))
+            plot(log_path, os.path.join(args.out, "loss.png"))
+            result = row
+    bar.close()
+    return result
+
+
+def main(args: Args) -> int:
+    r = train(args)
+    print(f"done: {r}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(tyro.cli(Args, description=__doc__)))

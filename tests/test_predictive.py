@@ -1,0 +1,135 @@
+"""The predictive model and the CVAE: shapes, batched rollouts, training steps, checkpoints, evaluation."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from policies.predictive import CVAE, PRESETS, SVGPredictor
+from policies.predictive.checkpoint import load_model, save_checkpoint
+from policies.predictive.metrics import psnr, ssim
+from policies.predictive.model import gripper_states
+
+CFG = PRESETS["tiny"]
+ENV = dict(os.environ, OMP_NUM_THREADS="1")
+
+
+def _batch(B=3, T=6, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return torch.rand(B, T + 1, 3, 64, 64, generator=g), torch.rand(B, 5, generator=g), torch.rand(B, T, 5, generator=g)
+
+
+def test_shapes_and_dtypes_through_encoder_decoder_and_rollout():
+    m = SVGPredictor(CFG)
+    frames, s0, a = _batch()
+    h, skips = m.encoder(frames[:, 0])
+    assert h.shape == (3, CFG.enc_channels[-1], 8, 8) and [s.shape[-1] for s in skips] == [32, 16, 8]
+    x = m.decoder(h, skips)
+    assert x.shape == (3, 3, 64, 64) and x.dtype == torch.float32 and 0 <= x.min() and x.max() <= 1
+    out = m(frames, s0, a)
+    assert out["preds"].shape == (3, 6, 3, 64, 64) and out["loss"].ndim == 0
+    r = m.rollout(frames[:, 0], s0, a)
+    assert r.shape == (3, 7, 3, 64, 64)
+    torch.testing.assert_close(r[:, 0], frames[:, 0])
+    c = CVAE(CFG)
+    assert c.predict_last(frames[:, 0], torch.rand(3, 6)).shape == (3, 3, 64, 64)
+
+
+def test_gripper_states_accumulate_the_actions():
+    s0 = torch.tensor([[0.3, 0.0, 0.3, 0.0, 0.0]])
+    a = torch.tensor([[[0.1, 0, 0, 0, 0], [0, 0.1, 0, 0, 1], [0, 0, -0.1, 0, 1]]])
+    s = gripper_states(s0, a)
+    torch.testing.assert_close(s[0, 2], torch.tensor([0.4, 0.1, 0.3, 0.0, 1.0]))
+
+
+def test_batched_rollout_equals_one_by_one_under_fixed_noise():
+    torch.manual_seed(0)
+    m = SVGPredictor(CFG).eval()
+    frames, s0, a = _batch(B=4)
+    noise = m.sample_noise(4, a.shape[1], torch.Generator().manual_seed(3))
+    batched = m.rollout(frames[:, 0], s0, a, noise=noise)
+    for i in range(4):
+        one = m.rollout(frames[i:i + 1, 0], s0[i:i + 1], a[i:i + 1], noise=noise[i:i + 1])
+        torch.testing.assert_close(one[0], batched[i], atol=1e-5, rtol=1e-4)
+
+
+def test_metrics():
+    x = torch.rand(2, 3, 64, 64)
+    assert torch.all(psnr(x, x) > 90) and torch.allclose(ssim(x, x), torch.ones(2), atol=1e-4)
+    y = (x + 0.1).clamp(0, 1)
+    assert torch.all(psnr(x, y) < 30) and torch.all(ssim(x, y) < 1)
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    from demos.writer import write_episode
+    from hl_tasks.collection import CollectConfig, EpisodeCollector
+
+    out = tmp_path_factory.mktemp("pp")
+    col = EpisodeCollector(CollectConfig("HLPickPlaceRandom-v1", "random", T=8))
+    for i in range(3):
+        write_episode(str(out), col.collect(i, 500 + i))
+    col.close()
+    return str(out)
+
+
+@pytest.mark.parametrize("kind", ["svg", "cvae"])
+def test_a_few_dozen_training_steps_lower_the_loss(tiny_dataset, kind):
+    from demos.torch_dataset import KeyframeDataset
+    from policies.train_predictive import batch_of
+
+    torch.manual_seed(0)
+    ds = KeyframeDataset(tiny_dataset)
+    b = batch_of(ds, list(range(len(ds))))
+    m = SVGPredictor(CFG) if kind == "svg" else CVAE(CFG)
+    opt = torch.optim.Adam(m.parameters(), lr=2e-3)
+
+    def loss():
+        if kind == "svg":
+            return m(b["frames"], b["s0"], b["a_low"])
+        return m(b["frames"], a_high=torch.nan_to_num(b["a_high"]))
+
+    first = None
+    for _ in range(30):
+        out = loss()
+        first = out["mse"].item() if first is None else first
+        opt.zero_grad()
+        out["loss"].backward()
+        opt.step()
+    assert loss()["mse"].item() < 0.7 * first
+
+
+def test_checkpoint_round_trip_resume_and_eval(tiny_dataset, tmp_path):
+    m = SVGPredictor(CFG)
+    p = tmp_path / "m.pt"
+    save_checkpoint(str(p), m, step=7)
+    m2, data = load_model(str(p))
+    assert data["step"] == 7 and data["config"] == CFG.to_dict()
+    for (k, v), (_, w) in zip(m.state_dict().items(), m2.state_dict().items()):
+        torch.testing.assert_close(v, w)
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        load_model(str(tmp_path / "missing.pt"))
+    out = tmp_path / "train"
+    base = [sys.executable, "-m", "policies.train_predictive", "--data", tiny_dataset, "--out", str(out), "--config", "tiny",
+            "--val-every", "2", "--quiet", "--threads", "1"]
+    r = subprocess.run(base + ["--steps", "2"], capture_output=True, text=True, env=ENV, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = subprocess.run(base + ["--steps", "4", "--resume"], capture_output=True, text=True, env=ENV, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = (out / "log.csv").read_text().strip().splitlines()
+    assert [row.split(",")[0] for row in rows[1:]] == ["2", "4"]
+    assert (out / "loss.png").exists()
+    res = tmp_path / "eval.json"
+    r = subprocess.run([sys.executable, "-m", "policies.eval_prediction", "--ckpt", str(out / "last.pt"), "--data", tiny_dataset,
+                        "--out", str(res)], capture_output=True, text=True, env=ENV, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    d = json.loads(res.read_text())
+    for key in ("psnr_last", "ssim_last", "psnr_seq", "ssim_seq", "per_stage"):
+        assert d[key] is not None, key
+    assert d["examples"] == 3 and set(d["per_stage"]) == {"approach", "grasp", "move", "release"}
+    assert np.isfinite(d["psnr_last"]["mean"])
+    assert (tmp_path / "eval_strips.png").exists()
