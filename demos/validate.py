@@ -146,6 +146,9 @@ def validate(path: str) -> Report:
 
 def main(paths: list[str]) -> int:
     """Validate hl-tasks datasets (folders) or episode files."""
+    if not paths:
+        print("error: give at least one dataset folder or episode file (python -m demos.validate PATH ...)", file=sys.stderr)
+        return 2
     bad = 0
     for path in paths:
         r = validate(path)

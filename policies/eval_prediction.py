@@ -44,6 +44,8 @@ class Args:
     """prediction strips to write"""
     seed: int = 0
     batch_size: int = 16
+    split: str = "all"
+    """all: every usable episode; val: only the held-out episodes of train_predictive (index % 10 == 0)"""
 
 
 def _mean_se(x: list[float]) -> dict:
@@ -60,7 +62,15 @@ def evaluate(args: Args) -> dict:
 
     model, ck = load_model(args.ckpt)
     ds = KeyframeDataset(args.data)
-    ids = list(range(len(ds)))[: args.max_examples or None]
+    if args.split == "val":
+        from policies.train_predictive import split_indices
+
+        ids = split_indices(ds)[1]
+    elif args.split == "all":
+        ids = list(range(len(ds)))
+    else:
+        raise SystemExit(f"error: --split must be 'all' or 'val', got {args.split!r}")
+    ids = ids[: args.max_examples or None]
     g = torch.Generator().manual_seed(args.seed)
     per = dict(psnr_last=[], ssim_last=[], psnr_seq=[], ssim_seq=[])
     stage_vals = {s: dict(psnr=[], ssim=[]) for s in STAGES}
@@ -96,7 +106,7 @@ def evaluate(args: Args) -> dict:
                 strips.append((gt[i], pred[i]))
     res = dict(
         ckpt=args.ckpt, kind=model.kind, config=model.cfg.to_dict(), step=int(ck.get("step", 0)), data=args.data,
-        examples=len(ids), samples=args.samples, seed=args.seed,
+        examples=len(ids), split=args.split, samples=args.samples, seed=args.seed,
         psnr_last=_mean_se(per["psnr_last"]), ssim_last=_mean_se(per["ssim_last"]),
         psnr_seq=_mean_se(per["psnr_seq"]) if per["psnr_seq"] else None,
         ssim_seq=_mean_se(per["ssim_seq"]) if per["ssim_seq"] else None,
