@@ -151,7 +151,8 @@ class HLTaskEnv(BaseEnv):
 
     # ------------------------------------------------------------------ episodes
     def _sample_layout(self, rng: np.random.RandomState) -> EpisodeLayout:  # pragma: no cover - abstract
-        raise NotImplementedError
+        """Each task draws its episode layout here (overridden by every registered task)."""
+        raise NotImplementedError(f"{type(self).__name__} must define _sample_layout")
 
     def _sample_layout_with_retries(self, rng: np.random.RandomState, tries: int = 100) -> EpisodeLayout:
         """Resample the whole layout when a crowded draw leaves no room (deterministic per seed)."""
@@ -270,7 +271,7 @@ class HLTaskEnv(BaseEnv):
     # ------------------------------------------------------------------ goal pose and images
     def _goal_target_pose(self, env: int) -> np.ndarray:  # pragma: no cover - abstract
         """(7,) world pose [p, wxyz] of the target once the task is solved."""
-        raise NotImplementedError
+        raise NotImplementedError(f"{type(self).__name__} must define _goal_target_pose")
 
     def goal_state_dict(self) -> dict:
         """The episode's initial state with the target moved to its solved pose and the robot at rest."""
