@@ -167,7 +167,7 @@ class KeyframeExecutor:
                     m.set_gripper(k[4] >= 0.5)
                 if np.any(np.abs(k[:4] - prev[:4]) > 1e-9):
                     collide = prim in ("above_pick", "above_place", "retreat")
-                    hook = _RunRenderer(self, keyframes, run, frames) if cfg.render and len(run) > 1 else None
+                    hook = _RunRenderer(self, run, frames) if cfg.render and len(run) > 1 else None
                     m.move_to_pose(G.tcp_down_matrix(G.base_to_world(k[:3]), k[3]), collision_aware=collide, after_step=hook)
                     if hook is not None:
                         hook.finish()
@@ -248,8 +248,8 @@ class _RunRenderer:
     tracks the TCP closely without querying the simulator every step).
     """
 
-    def __init__(self, ex: KeyframeExecutor, keyframes, run, frames: "_Frames"):
-        self.ex, self.run, self.frames = ex, run, frames
+    def __init__(self, ex: KeyframeExecutor, run, frames: "_Frames"):
+        self.ex, self.frames = ex, frames
         self.thresholds = [(i + 1) / len(run) for i in range(len(run) - 1)]
         self.done = 0
         self.progress = None

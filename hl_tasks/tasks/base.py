@@ -206,6 +206,9 @@ class HLTaskEnv(BaseEnv):
         targets = [l.target if l is not None and l.target in self.object_kinds else self.object_kinds[0] for l in self._layouts]
         self._target_kinds = sorted(set(targets), key=self.object_kinds.index)
         self._target_slot = torch.as_tensor([self._target_kinds.index(t) for t in targets], device=self.device)
+        # per-episode constants of the targets, so evaluate() (every control step) does not rebuild them
+        self._target_half_height = torch.as_tensor([OBJECT_SPECS[t].height / 2 for t in targets], device=self.device)
+        self._target_grasp_width = torch.as_tensor([OBJECT_SPECS[t].grasp_width for t in targets], device=self.device)
 
     def reset(self, seed=None, options=None):
         obs, info = super().reset(seed=seed, options=options)
@@ -247,7 +250,7 @@ class HLTaskEnv(BaseEnv):
     def target_centre_z(self) -> torch.Tensor:
         """World z of the target's geometric centre (its origin is at the bottom of the rest pose)."""
         p, q = self.target_pose_pq()
-        h = self._select_target(lambda k: torch.full((self.num_envs,), OBJECT_SPECS[k].height / 2, device=self.device))
+        h = self._target_half_height
         zz = 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2)  # world-z component of the local z axis
         return p[:, 2] + h * zz
 
@@ -260,7 +263,7 @@ class HLTaskEnv(BaseEnv):
         p, _ = self.target_pose_pq()
         q = self.agent.robot.get_qpos()
         gap = q[:, -1] + q[:, -2]
-        width = self._select_target(lambda k: torch.full((self.num_envs,), OBJECT_SPECS[k].grasp_width, device=self.device))
+        width = self._target_grasp_width
         far = torch.linalg.norm(p - self.agent.tcp_pose.p, dim=-1) > self.grasp_query_radius
         released = far | (gap > width + 0.005)
         lin = self._select_target(lambda k: torch.linalg.norm(self.objects[k].linear_velocity, dim=-1))
