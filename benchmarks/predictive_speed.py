@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from policies.predictive import PRESETS, SVGPredictor
-from policies.predictive.networks import Decoder, Encoder
+from policies.predictive.networks import DCGANDecoder, Encoder
 
 
 class _LSTM(nn.Module):
@@ -52,7 +52,7 @@ class SVGLPReference(nn.Module):
         self.encoder = Encoder(channels)
         self.to_vec = nn.Linear(channels[-1] * 64, g_dim)
         self.from_vec = nn.Linear(g_dim, channels[-1] * 64)
-        self.decoder = Decoder(channels, channels[-1])
+        self.decoder = DCGANDecoder(channels, channels[-1])
         self.predictor = _LSTM(g_dim + z_dim + a_dim, hidden, g_dim, 2)
         self.posterior = _LSTM(g_dim, hidden, 2 * z_dim, 1)
         self.prior = _LSTM(g_dim, hidden, 2 * z_dim, 1)

@@ -115,14 +115,16 @@ def surface_height(heightmap: np.ndarray, cam: G.CameraGeometry, xy_base, window
     return float(win.max()) if win.size else 0.0
 
 
-def resolve_heights(action: HighLevelAction, depth_m: np.ndarray, cam: G.CameraGeometry, cfg: HeightConfig = HeightConfig()) -> tuple[float, float]:
+def resolve_heights(action: HighLevelAction, depth_m: np.ndarray | None, cam: G.CameraGeometry, cfg: HeightConfig = HeightConfig(),
+                    heightmap: np.ndarray | None = None) -> tuple[float, float]:
     """TCP heights (base frame z) of the grasp at the pick and of the release at the place.
 
     The grasp closes ``min(max_grasp_depth, h/2)`` below the top ``h`` seen at the pick; the object
     is assumed to rest on the table, so it hangs ``z_pick`` below the TCP and is released
-    ``place_clearance`` above the surface seen at the place.
+    ``place_clearance`` above the surface seen at the place. ``heightmap`` (from
+    ``cam.depth_to_heightmap``) replaces ``depth_m`` when many actions share one image.
     """
-    hm = cam.depth_to_heightmap(depth_m)
+    hm = heightmap if heightmap is not None else cam.depth_to_heightmap(depth_m)
     h_pick = surface_height(hm, cam, action.pick_xy, cfg.window_m)
     h_place = surface_height(hm, cam, action.place_xy, cfg.window_m)
     z_pick = max(h_pick - min(cfg.max_grasp_depth, h_pick / 2), cfg.min_tcp_z)

@@ -37,11 +37,13 @@ class PlannedPickPlace:
     decomposition: Decomposition
 
 
-def plan_pick_place(action: HighLevelAction, depth_mm: np.ndarray, cam: G.CameraGeometry, cfg: HighLevelConfig, s0=None) -> PlannedPickPlace:
-    """Resolve the heights of an action from a depth image and decompose it."""
+def plan_pick_place(action: HighLevelAction, depth_mm: np.ndarray | None, cam: G.CameraGeometry, cfg: HighLevelConfig, s0=None,
+                    heightmap: np.ndarray | None = None) -> PlannedPickPlace:
+    """Resolve the heights of an action from a depth image (or its ``heightmap``) and decompose it."""
     from hl_tasks.decomposer import DEFAULT_S0
 
-    pz, qz = resolve_heights(action, G.depth_to_meters(depth_mm), cam, cfg.heights)
+    depth_m = None if heightmap is not None else G.depth_to_meters(depth_mm)
+    pz, qz = resolve_heights(action, depth_m, cam, cfg.heights, heightmap=heightmap)
     dec = decompose((action.pick_x, action.pick_y, pz, action.pick_theta), (action.place_x, action.place_y, qz, action.place_theta),
                     s0=DEFAULT_S0 if s0 is None else s0, cfg=cfg.decomposer)
     return PlannedPickPlace(action, pz, qz, dec)
@@ -115,6 +117,61 @@ class HighLevelActionWrapper(gym.Wrapper):
         return obs, float(success), success or fail, truncated, info
 
 
+class LowLevelActionWrapper(HighLevelActionWrapper):
+    """One gym step = one low-level end-effector displacement ``(dx, dy, dz, dtheta, gripper)``
+    (base frame; gripper 0 open, 1 closed), motion-planned to the next keyframe, as in babbling data.
+
+    At reset the arm moves (unrecorded) from the rest pose to ``start`` above the workspace so that the
+    first frame shows it as babbling frames do. Targets are clipped to the babbling box
+    (``hl_tasks.random_policies.BabblingConfig``); ``info['clipped']`` says when.
+    """
+
+    picks = False
+
+    def __init__(self, env, max_steps: int = 40, start=None, on_step=None):
+        from hl_tasks.random_policies import BabblingConfig
+
+        super().__init__(env, HighLevelConfig(max_high_level_steps=max_steps), on_step=on_step)
+        b = BabblingConfig()
+        base_z = G.TABLE_Z - G.ROBOT_BASE_XYZ[2]
+        self.low = np.r_[G.WORKSPACE_LOW_BASE + b.margin, base_z + b.z_range[0], -np.pi / 2]
+        self.high = np.r_[G.WORKSPACE_HIGH_BASE - b.margin, base_z + b.z_range[1], np.pi / 2]
+        c = (G.WORKSPACE_LOW_BASE + G.WORKSPACE_HIGH_BASE) / 2
+        self.start = np.asarray(start if start is not None else [c[0], c[1], base_z + 0.15, 0.0, 0.0], dtype=np.float64)
+        step = np.array([b.max_step_xy, b.max_step_xy, b.max_step_z, b.max_step_yaw, 1.0], np.float32)
+        self.action_space = gym.spaces.Box(np.r_[-step[:4], 0.0].astype(np.float32), step)
+        self.state = self.start.copy()
+
+    def reset(self, **kwargs):
+        _, info = self.env.reset(**kwargs)
+        self._hl_steps = 0
+        m = self.executor.motion
+        m.sync_base_pose()
+        m.gripper_cmd = 1.0
+        m.move_to_pose(G.tcp_down_matrix(G.base_to_world(self.start[:3]), self.start[3]), collision_aware=False)
+        self.state = self.start.copy()
+        return self._observation(), info
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64).reshape(5)
+        target = self.state.copy()
+        target[:4] = self.state[:4] + a[:4]
+        clipped_t = np.clip(target[:4], self.low, self.high)
+        clipped = bool(np.any(np.abs(clipped_t - target[:4]) > 1e-9))
+        target[:4] = clipped_t
+        target[4] = 1.0 if a[4] >= 0.5 else 0.0
+        res = self.executor.execute(np.stack([self.state, target]), None, check_grasp=False, first_frame=self._last)
+        if res.completed:
+            self.state = target
+        self._hl_steps += 1
+        info = {k: _scalar(v) for k, v in self.env.unwrapped.evaluate().items()}
+        info.update(execution=res, clipped=clipped, state=self.state.copy())
+        success, fail = bool(info["success"]), bool(info.get("fail", False))
+        obs = self._observation(res.rgb[-1], res.depth[-1]) if res.completed and res.rgb is not None else self._observation()
+        truncated = self._hl_steps >= self.cfg.max_high_level_steps and not success
+        return obs, float(success), success or fail, truncated, info
+
+
 def _scalar(v):
     """A one-element tensor as a Python bool/float (single-env info), anything else unchanged."""
     if hasattr(v, "numel") and v.numel() == 1:
@@ -122,4 +179,4 @@ def _scalar(v):
     return v
 
 
-__all__ = ["ActionError", "HighLevelActionWrapper", "HighLevelConfig", "plan_pick_place", "PlannedPickPlace"]
+__all__ = ["ActionError", "HighLevelActionWrapper", "LowLevelActionWrapper", "HighLevelConfig", "plan_pick_place", "PlannedPickPlace"]

@@ -2,7 +2,8 @@
 
     python -m policies.eval_prediction --ckpt predictive --data runs/data/random_test --out runs/eval/predictive.json
 
-``--ckpt`` takes a path or a shipped name (``predictive``, ``cvae``). The JSON holds the mean and the
+``--ckpt`` takes a path, a shipped name (``predictive``, ``cvae``), or ``copy``: the trivial baseline
+that predicts every frame to equal I_0 ("nothing moves"). The JSON holds the mean and the
 standard error over test examples of: the last frame (``psnr_last``, ``ssim_last``), the average over
 the predicted frames I_1..I_T (``psnr_seq``, ``ssim_seq``) and per stage (``per_stage``: approach,
 grasp, move, release, each over the frames of that stage). Every example is rolled out
@@ -44,8 +45,9 @@ class Args:
     """prediction strips to write"""
     seed: int = 0
     batch_size: int = 16
-    split: str = "all"
-    """all: every usable episode; val: only the held-out episodes of train_predictive (index % 10 == 0)"""
+    split: str = "test"
+    """test: the held-out test episodes (index % 10 == 0); val: the validation episodes (index % 10 == 5);
+    all: every usable episode (for a dataset collected only for testing)"""
 
 
 def _mean_se(x: list[float]) -> dict:
@@ -56,20 +58,32 @@ def _mean_se(x: list[float]) -> dict:
     return dict(mean=float(a.mean()), se=float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else 0.0, n=int(a.size))
 
 
+class CopyFirstFrame:
+    """The no-model baseline: I_t = I_0 for every t."""
+
+    kind = "copy"
+    cfg = None
+
+    def rollout(self, frame0, s0, a_low, generator=None, **_):
+        return frame0[:, None].expand(-1, a_low.shape[1] + 1, -1, -1, -1)
+
+
 def evaluate(args: Args) -> dict:
     from demos.torch_dataset import KeyframeDataset
     from policies.train_predictive import batch_of, predict
 
-    model, ck = load_model(args.ckpt)
+    model, ck = (CopyFirstFrame(), {}) if args.ckpt == "copy" else load_model(args.ckpt)
     ds = KeyframeDataset(args.data)
-    if args.split == "val":
+    if args.split in ("val", "test"):
         from policies.train_predictive import split_indices
 
-        ids = split_indices(ds)[1]
+        ids = split_indices(ds)[1 if args.split == "val" else 2]
     elif args.split == "all":
         ids = list(range(len(ds)))
     else:
-        raise SystemExit(f"error: --split must be 'all' or 'val', got {args.split!r}")
+        raise SystemExit(f"error: --split must be 'test', 'val' or 'all', got {args.split!r}")
+    if not ids:
+        raise SystemExit(f"error: the {args.split} split of {args.data} is empty")
     ids = ids[: args.max_examples or None]
     g = torch.Generator().manual_seed(args.seed)
     per = dict(psnr_last=[], ssim_last=[], psnr_seq=[], ssim_seq=[])
@@ -105,7 +119,7 @@ def evaluate(args: Args) -> dict:
             for i in range(min(args.strips - len(strips), gt.shape[0])):
                 strips.append((gt[i], pred[i]))
     res = dict(
-        ckpt=args.ckpt, kind=model.kind, config=model.cfg.to_dict(), step=int(ck.get("step", 0)), data=args.data,
+        ckpt=args.ckpt, kind=model.kind, config=model.cfg.to_dict() if model.cfg else None, step=int(ck.get("step", 0)), data=args.data,
         examples=len(ids), split=args.split, samples=args.samples, seed=args.seed,
         psnr_last=_mean_se(per["psnr_last"]), ssim_last=_mean_se(per["ssim_last"]),
         psnr_seq=_mean_se(per["psnr_seq"]) if per["psnr_seq"] else None,

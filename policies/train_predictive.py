@@ -7,7 +7,7 @@
     python -m policies.train_predictive ... --resume    # continue from OUT/last.pt
 
 Every ``--val-every`` steps: validation PSNR/SSIM of prior rollouts (last frame, and the sequence
-average for the predictor) on the held-out episodes (index % 10 == 0), a row in ``OUT/log.csv``,
+average for the predictor) on the validation episodes (index % 10 == 5; index % 10 == 0 is the test split, see ``split_indices``), a row in ``OUT/log.csv``,
 ``OUT/last.pt`` (state_dict + config + optimizer + step) and ``OUT/loss.png``.
 """
 
@@ -45,6 +45,9 @@ class Args:
     lr: float | None = None
     seed: int = 0
     resume: bool = False
+    """continue from OUT/last.pt (an error when there is none)"""
+    auto_resume: bool = False
+    """continue from OUT/last.pt when it exists, else start (for restartable background jobs)"""
     init: str | None = None
     """checkpoint whose weights start the training (fine-tuning)"""
     val_every: int = 250
@@ -53,13 +56,22 @@ class Args:
     quiet: bool = False
 
 
-def split_indices(ds) -> tuple[list[int], list[int]]:
-    """Training and validation positions in ``ds``: episodes whose index is a multiple of 10 validate."""
+TEST_RESIDUE, VAL_RESIDUE = 0, 5
+
+
+def split_indices(ds) -> tuple[list[int], list[int], list[int]]:
+    """Training, validation and test positions in ``ds``, by episode index modulo 10.
+
+    Episodes with index % 10 == 0 are the held-out test split (never trained on, never used to choose
+    anything); index % 10 == 5 validate during training; the other 80% train.
+    """
     from demos.reader import episode_index_of
 
-    val = [i for i, p in enumerate(ds.paths) if episode_index_of(p) % 10 == 0]
-    held = set(val)
-    return [i for i in range(len(ds)) if i not in held], val
+    res = [episode_index_of(p) % 10 for p in ds.paths]
+    test = [i for i, r in enumerate(res) if r == TEST_RESIDUE]
+    val = [i for i, r in enumerate(res) if r == VAL_RESIDUE]
+    train = [i for i, r in enumerate(res) if r not in (TEST_RESIDUE, VAL_RESIDUE)]
+    return train, val, test
 
 
 def batch_of(ds, ids) -> dict:
@@ -69,7 +81,7 @@ def batch_of(ds, ids) -> dict:
 
 def predict(model, b, generator=None):
     """Predicted frames (B, T+1 or 1, 3, H, W) from I_0 and the actions, z from the prior."""
-    if model.kind == "svg":
+    if model.kind in ("svg", "copy"):
         return model.rollout(b["frames"][:, 0], b["s0"], b["a_low"], generator=generator)
     return model.predict_last(b["frames"][:, 0], torch.nan_to_num(b["a_high"]), generator=generator)[:, None]
 
@@ -127,13 +139,15 @@ def train(args: Args) -> dict:
     torch.manual_seed(args.seed)
     os.makedirs(args.out, exist_ok=True)
     ds = KeyframeDataset(args.data)
-    train_ids, val_ids = split_indices(ds)
+    train_ids, val_ids, _ = split_indices(ds)
     if not train_ids:
         raise SystemExit(f"error: no training episodes in {args.data}")
     val_ids = val_ids[: args.val_examples] or train_ids[: min(8, len(train_ids))]
     cfg = PRESETS[args.config]
     cfg = replace(cfg, **{k: v for k, v in (("batch_size", args.batch_size), ("lr", args.lr)) if v is not None})
     last = os.path.join(args.out, "last.pt")
+    if args.auto_resume and os.path.exists(last):
+        args = replace(args, resume=True)
     step = 0
     state = None
     if args.resume:

@@ -28,8 +28,10 @@ def test_shapes_and_dtypes_through_encoder_decoder_and_rollout():
     frames, s0, a = _batch()
     h, skips = m.encoder(frames[:, 0])
     assert h.shape == (3, CFG.enc_channels[-1], 8, 8) and [s.shape[-1] for s in skips] == [32, 16, 8]
-    x = m.decoder(h, skips)
+    x = m.decoder(h, skips, frames[:, 0])
     assert x.shape == (3, 3, 64, 64) and x.dtype == torch.float32 and 0 <= x.min() and x.max() <= 1
+    # the compositing decoder starts close to copying its background
+    assert (x - frames[:, 0]).abs().mean() < 0.1
     out = m(frames, s0, a)
     assert out["preds"].shape == (3, 6, 3, 64, 64) and out["loss"].ndim == 0
     r = m.rollout(frames[:, 0], s0, a)
@@ -125,7 +127,7 @@ def test_checkpoint_round_trip_resume_and_eval(tiny_dataset, tmp_path):
     assert (out / "loss.png").exists()
     res = tmp_path / "eval.json"
     r = subprocess.run([sys.executable, "-m", "policies.eval_prediction", "--ckpt", str(out / "last.pt"), "--data", tiny_dataset,
-                        "--out", str(res)], capture_output=True, text=True, env=ENV, timeout=600)
+                        "--out", str(res), "--split", "all"], capture_output=True, text=True, env=ENV, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     d = json.loads(res.read_text())
     for key in ("psnr_last", "ssim_last", "psnr_seq", "ssim_seq", "per_stage"):
@@ -133,3 +135,9 @@ def test_checkpoint_round_trip_resume_and_eval(tiny_dataset, tmp_path):
     assert d["examples"] == 3 and set(d["per_stage"]) == {"approach", "grasp", "move", "release"}
     assert np.isfinite(d["psnr_last"]["mean"])
     assert (tmp_path / "eval_strips.png").exists()
+    # the trivial "nothing moves" baseline goes through the same evaluation
+    r = subprocess.run([sys.executable, "-m", "policies.eval_prediction", "--ckpt", "copy", "--data", tiny_dataset,
+                        "--out", str(tmp_path / "copy.json"), "--split", "all", "--strips", "0"], capture_output=True, text=True, env=ENV, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    c = json.loads((tmp_path / "copy.json").read_text())
+    assert c["kind"] == "copy" and c["psnr_seq"]["n"] == 3

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from hl_tasks import geometry as G
+
+_CENTER = tuple(float(v) for v in (G.WORKSPACE_CENTER_WORLD - G.ROBOT_BASE_XYZ[:2]))
+
 
 @dataclass(frozen=True)
 class PredictiveConfig:
@@ -17,6 +21,11 @@ class PredictiveConfig:
     action_dim: int = 5
     state_dim: int = 5
     high_action_dim: int = 6
+    xy_center: tuple[float, float] = _CENTER
+    """workspace centre in the base frame: gripper positions are fed as (xy - centre) / xy_scale"""
+    xy_scale: float = float(G.WORKSPACE_HALF_EXTENT[0])
+    delta_scale: float = 0.05
+    """low-level displacements are fed divided by this (metres, radians)"""
     beta: float = 1e-4
     """weight of KL(posterior || prior)"""
     lr: float = 5e-4
@@ -29,6 +38,8 @@ class PredictiveConfig:
     def from_dict(cls, d: dict) -> "PredictiveConfig":
         d = dict(d)
         d["enc_channels"] = tuple(d["enc_channels"])
+        if "xy_center" in d:
+            d["xy_center"] = tuple(d["xy_center"])
         return cls(**d)
 
     @property
@@ -38,6 +49,6 @@ class PredictiveConfig:
 
 PRESETS = {
     "tiny": PredictiveConfig(enc_channels=(8, 16, 16), hidden=16, z_channels=2, batch_size=4),
-    "small": PredictiveConfig(enc_channels=(16, 32, 64), hidden=48, z_channels=4, batch_size=16),
-    "full": PredictiveConfig(),
+    "small": PredictiveConfig(enc_channels=(16, 32, 64), hidden=32, z_channels=4, batch_size=16),
+    "full": PredictiveConfig(enc_channels=(32, 64, 128), hidden=64, z_channels=8, batch_size=16),
 }

@@ -1,4 +1,5 @@
-"""CVAE baseline: (I_0, high-level action) -> the last frame I_T, with the predictor's encoder/decoder."""
+"""CVAE baseline: (I_0, high-level action) -> the last frame I_T, with the predictor's encoder and
+compositing decoder; z ~ N(0, I) at test time."""
 
 from __future__ import annotations
 
@@ -6,7 +7,18 @@ import torch
 from torch import nn
 
 from policies.predictive.config import PredictiveConfig
-from policies.predictive.networks import Decoder, Encoder, kl_gaussians, tile
+from policies.predictive.networks import CompositingDecoder, Encoder, coords, kl_gaussians, tile
+
+HIGH_COND_DIM = 8 + 2  # pick and place (x, y, sin, cos) normalised, coordinates
+
+
+def normalize_high_action(cfg: PredictiveConfig, a: torch.Tensor) -> torch.Tensor:
+    """(B, 6) pick/place (x, y, theta) in the base frame -> (B, 8) at network scale."""
+    c = torch.tensor(cfg.xy_center, dtype=a.dtype, device=a.device)
+    parts = []
+    for o in (0, 3):
+        parts += [(a[:, o:o + 2] - c) / cfg.xy_scale, torch.sin(a[:, o + 2:o + 3]), torch.cos(a[:, o + 2:o + 3])]
+    return torch.cat(parts, 1)
 
 
 class CVAE(nn.Module):
@@ -15,24 +27,31 @@ class CVAE(nn.Module):
     def __init__(self, cfg: PredictiveConfig):
         super().__init__()
         self.cfg = cfg
-        C, Z, F, A = cfg.enc_channels[-1], cfg.z_channels, cfg.feat_size, cfg.high_action_dim
+        C, Z, F, A = cfg.enc_channels[-1], cfg.z_channels, cfg.feat_size, HIGH_COND_DIM
         self.encoder = Encoder(cfg.enc_channels)
-        self.decoder = Decoder(cfg.enc_channels, C)
+        self.decoder = CompositingDecoder(cfg.enc_channels, C)
         self.posterior = nn.Sequential(nn.Conv2d(2 * C + A, cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2), nn.Conv2d(cfg.hidden, 2 * Z, 3, 1, 1))
-        self.fuse = nn.Sequential(nn.Conv2d(C + Z + A, cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2), nn.Conv2d(cfg.hidden, C, 3, 1, 1))
+        self.fuse = nn.Sequential(nn.Conv2d(C + Z + A, 2 * cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2),
+                                  nn.Conv2d(2 * cfg.hidden, 2 * cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2),
+                                  nn.Conv2d(2 * cfg.hidden, C, 3, 1, 1))
         self.F = F
 
-    def _decode(self, h0, skips, z, a):
-        return self.decoder(self.fuse(torch.cat([h0, z, tile(a, self.F)], 1)), skips)
+    def _cond(self, a_high):
+        v = normalize_high_action(self.cfg, a_high)
+        return torch.cat([tile(v, self.F), coords(v.shape[0], self.F, v)], 1)
+
+    def _decode(self, f0, h0, skips, z, c):
+        return self.decoder(self.fuse(torch.cat([h0, z, c], 1)), skips, f0)
 
     def forward(self, frames: torch.Tensor, a_high: torch.Tensor, **_) -> dict:
         f0, fT = frames[:, 0], frames[:, -1]
         h0, skips = self.encoder(f0)
         hT, _ = self.encoder(fT)
-        mu, lv = self.posterior(torch.cat([h0, hT, tile(a_high, self.F)], 1)).chunk(2, 1)
+        c = self._cond(a_high)
+        mu, lv = self.posterior(torch.cat([h0, hT, c], 1)).chunk(2, 1)
         lv = lv.clamp(-10, 10)
         z = mu + torch.randn_like(mu) * (0.5 * lv).exp()
-        x = self._decode(h0, skips, z, a_high)
+        x = self._decode(f0, h0, skips, z, c)
         mse = ((x - fT) ** 2).flatten(1).sum(1)
         kl = kl_gaussians(mu, lv, torch.zeros_like(mu), torch.zeros_like(lv))
         loss = (mse + self.cfg.beta * kl).mean()
@@ -45,4 +64,4 @@ class CVAE(nn.Module):
         h0, skips = self.encoder(frame0)
         if noise is None:
             noise = torch.randn(B, self.cfg.z_channels, self.F, self.F, generator=generator, device=frame0.device)
-        return self._decode(h0, skips, noise, a_high)
+        return self._decode(frame0, h0, skips, noise, self._cond(a_high))

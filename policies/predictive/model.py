@@ -1,15 +1,18 @@
 """SVG-LP-style action-conditioned video prediction of a decomposed pick-and-place.
 
-Per step t = 1..T, with h_t = Enc(I_t) (an 8x8 feature map at 64x64):
+Per step t = 1..T, with h_t = Enc(I_t) (an 8x8 feature map at 64x64) and c_{t-1} the conditioning map
+(the decomposer's low-level action a_{t-1} and the gripper state s_{t-1} = s0 + sum a_0..t-2, broadcast
+over the map, plus two coordinate channels so a convolution can relate the gripper's xy to places on
+the map):
 
-* posterior ``q(z_t | I_0..t, a_0..t-1)``: ConvLSTM over [h_t, a_{t-1}, s_{t-1}]
-* learned prior ``p(z_t | I_0..t-1, a_0..t-1)``: ConvLSTM over [h_{t-1}, a_{t-1}, s_{t-1}]
-* predictor: ConvLSTM over [h_{t-1}, z_t, a_{t-1}, s_{t-1}] -> g_t, and I_t = Dec(g_t, skips of I_0)
+* posterior ``q(z_t | I_0..t, a_0..t-1)``: ConvLSTM over [h_t, c_{t-1}]
+* learned prior ``p(z_t | I_0..t-1, a_0..t-1)``: ConvLSTM over [h_{t-1}, c_{t-1}]
+* predictor: ConvLSTM over [h_{t-1}, z_t, c_{t-1}] -> g_t, and I_t = Dec(g_t, skips of I_0) composited
+  over I_0 (``CompositingDecoder``)
 
-where ``a_{t-1}`` is the decomposer's low-level action and ``s_{t-1} = s0 + sum a_0..t-2`` the gripper
-state it starts from, both broadcast over the feature map. Loss: per-frame MSE summed over pixels and
-predicted frames, plus beta times KL(posterior || prior). At test time z is drawn from the learned
-prior and the rollout is autoregressive from I_0 (the predicted frame is encoded back).
+Loss: per-frame squared error summed over pixels and predicted frames, plus beta times
+KL(posterior || prior). At test time z is drawn from the learned prior and the rollout is
+autoregressive from I_0 (each predicted frame is encoded back).
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import torch
 from torch import nn
 
 from policies.predictive.config import PredictiveConfig
-from policies.predictive.networks import ConvLSTM, Decoder, Encoder, GaussianConvLSTM, kl_gaussians, tile
+from policies.predictive.networks import CompositingDecoder, ConvLSTM, Encoder, GaussianConvLSTM, coords, kl_gaussians, tile
 
 
 def gripper_states(s0: torch.Tensor, a_low: torch.Tensor) -> torch.Tensor:
@@ -29,6 +32,17 @@ def gripper_states(s0: torch.Tensor, a_low: torch.Tensor) -> torch.Tensor:
     return torch.cat([pos, grip], dim=-1)
 
 
+def normalize_conditioning(cfg: PredictiveConfig, a: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+    """[a, s] (..., 10) -> network scale: displacements / delta_scale, xy centred on the workspace."""
+    c = torch.tensor(cfg.xy_center, dtype=s.dtype, device=s.device)
+    s = torch.cat([(s[..., :2] - c) / cfg.xy_scale, s[..., 2:3] / cfg.xy_scale, torch.sin(s[..., 3:4]), torch.cos(s[..., 3:4]), s[..., 4:]], -1)
+    a = torch.cat([a[..., :4] / cfg.delta_scale, a[..., 4:]], -1)
+    return torch.cat([a, s], -1)
+
+
+COND_DIM = 5 + 6 + 2  # action, normalised state (theta as sin/cos), coordinates
+
+
 class SVGPredictor(nn.Module):
     kind = "svg"
 
@@ -36,37 +50,35 @@ class SVGPredictor(nn.Module):
         super().__init__()
         self.cfg = cfg
         C, H, Z, F = cfg.enc_channels[-1], cfg.hidden, cfg.z_channels, cfg.feat_size
-        cond = cfg.action_dim + cfg.state_dim
         self.encoder = Encoder(cfg.enc_channels)
-        self.decoder = Decoder(cfg.enc_channels, C)
-        self.predictor = ConvLSTM(C + Z + cond, H, C, layers=2)
-        self.posterior = GaussianConvLSTM(C + cond, H, Z)
-        self.prior = GaussianConvLSTM(C + cond, H, Z)
+        self.decoder = CompositingDecoder(cfg.enc_channels, C)
+        self.predictor = ConvLSTM(C + Z + COND_DIM, H, C, layers=2)
+        Hz = max(8, H // 2)  # the latent networks are smaller than the predictor, as in SVG-LP
+        self.posterior = GaussianConvLSTM(C + COND_DIM, Hz, Z)
+        self.prior = GaussianConvLSTM(C + COND_DIM, Hz, Z)
         self.F = F
 
     def _cond(self, a_t, s_t):
-        return tile(torch.cat([a_t, s_t], dim=-1), self.F)
+        v = normalize_conditioning(self.cfg, a_t, s_t)
+        return torch.cat([tile(v, self.F), coords(v.shape[0], self.F, v)], 1)
 
     def forward(self, frames: torch.Tensor, s0: torch.Tensor, a_low: torch.Tensor) -> dict:
         """Teacher-forced pass over a batch of sequences; returns the loss terms and the reconstructions."""
         B, K = frames.shape[:2]
         T = K - 1
         states = gripper_states(s0, a_low)
-        feats, skips = [], None
-        for t in range(K):
-            h, sk = self.encoder(frames[:, t])
-            feats.append(h)
-            if t == 0:
-                skips = sk
+        hs, sk = self.encoder(frames.flatten(0, 1))
+        feats = hs.unflatten(0, (B, K))
+        skips = [s.unflatten(0, (B, K))[:, 0] for s in sk]
         sp = sq = sg = None
         mse, kl, preds = 0.0, 0.0, []
         for t in range(1, T + 1):
             c = self._cond(a_low[:, t - 1], states[:, t - 1])
-            mu_q, lv_q, sq = self.posterior(torch.cat([feats[t], c], 1), sq)
-            mu_p, lv_p, sp = self.prior(torch.cat([feats[t - 1], c], 1), sp)
+            mu_q, lv_q, sq = self.posterior(torch.cat([feats[:, t], c], 1), sq)
+            mu_p, lv_p, sp = self.prior(torch.cat([feats[:, t - 1], c], 1), sp)
             z = mu_q + torch.randn_like(mu_q) * (0.5 * lv_q).exp()
-            g, sg = self.predictor(torch.cat([feats[t - 1], z, c], 1), sg)
-            x = self.decoder(g, skips)
+            g, sg = self.predictor(torch.cat([feats[:, t - 1], z, c], 1), sg)
+            x = self.decoder(g, skips, frames[:, 0])
             preds.append(x)
             mse = mse + ((x - frames[:, t]) ** 2).flatten(1).sum(1)
             kl = kl + kl_gaussians(mu_q, lv_q, mu_p, lv_p)
@@ -79,8 +91,9 @@ class SVGPredictor(nn.Module):
 
     @torch.no_grad()
     def rollout(self, frame0: torch.Tensor, s0: torch.Tensor, a_low: torch.Tensor, noise: torch.Tensor | None = None,
-                generator: torch.Generator | None = None) -> torch.Tensor:
-        """Predict I_1..I_T from I_0 (B, 3, H, W) and the decomposition; returns (B, T + 1, 3, H, W).
+                generator: torch.Generator | None = None, last_only: bool = False) -> torch.Tensor:
+        """Predict I_1..I_T from I_0 (B, 3, H, W) and the decomposition; returns (B, T + 1, 3, H, W)
+        (or only I_T, (B, 3, H, W), with ``last_only``, which the planner uses to save memory).
 
         z_t ~ learned prior (``mu + sigma * noise``). Any batch size: the planner rolls out hundreds of
         candidate actions at once.
@@ -92,12 +105,15 @@ class SVGPredictor(nn.Module):
         h, skips = self.encoder(frame0)
         out = [frame0]
         sp = sg = None
+        x = frame0
         for t in range(1, T + 1):
             c = self._cond(a_low[:, t - 1], states[:, t - 1])
             mu_p, lv_p, sp = self.prior(torch.cat([h, c], 1), sp)
             z = mu_p + noise[:, t - 1] * (0.5 * lv_p).exp()
             g, sg = self.predictor(torch.cat([h, z, c], 1), sg)
-            x = self.decoder(g, skips)
-            out.append(x)
-            h, _ = self.encoder(x)
-        return torch.stack(out, 1)
+            x = self.decoder(g, skips, frame0)
+            if not last_only:
+                out.append(x)
+            if t < T:
+                h, _ = self.encoder(x)
+        return x if last_only else torch.stack(out, 1)

@@ -32,8 +32,12 @@ class Encoder(nn.Module):
         return h, skips
 
 
-class Decoder(nn.Module):
-    """Feature map (B, C_in, h, w) + encoder skips -> image (B, 3, H, W) in [0, 1]."""
+class DCGANDecoder(nn.Module):
+    """The published SVG decoder: 4x4 transposed convolutions with the encoder's skips.
+
+    Feature map (B, C_in, h, w) + skips -> image (B, 3, H, W) in [0, 1]. Kept for the SVG-LP reference
+    of ``benchmarks/predictive_speed.py``; the models of this package use ``CompositingDecoder``.
+    """
 
     def __init__(self, channels: tuple[int, ...], c_in: int):
         super().__init__()
@@ -52,6 +56,48 @@ class Decoder(nn.Module):
         for up, s in zip(self.ups, reversed(skips)):
             x = up(torch.cat([x, s], dim=1))
         return torch.sigmoid(self.out(x))
+
+
+class _Up(nn.Module):
+    """3x3 convolution at the input resolution, then a 2x2 stride-2 transposed convolution to twice the
+    resolution: several times cheaper on the CPU than convolving after an interpolation."""
+
+    def __init__(self, cin: int, cout: int):
+        super().__init__()
+        self.conv = nn.Sequential(nn.Conv2d(cin, cout, 3, 1, 1), nn.GroupNorm(min(8, cout), cout), nn.LeakyReLU(0.2, inplace=True))
+        self.up = nn.ConvTranspose2d(cout, cout, 2, 2)
+
+    def forward(self, x):
+        return self.up(self.conv(x))
+
+
+class CompositingDecoder(nn.Module):
+    """Feature map + encoder skips of a context frame -> image, composited over that frame.
+
+    The network draws an image ``g`` and a mask ``m`` and returns ``m * g + (1 - m) * background``
+    (the background is the context frame ``I_0``), so pixels that nothing changes are copied exactly and
+    the capacity goes to the arm and the moved objects (the compositing of Finn et al. 2016). The last
+    level is predicted at half resolution and unfolded by a pixel shuffle (no convolution runs at full
+    resolution). The mask's bias starts at -3 (m ~ 0.05): an untrained model predicts "nothing moves".
+    """
+
+    def __init__(self, channels: tuple[int, ...], c_in: int):
+        super().__init__()
+        rev = tuple(reversed(channels))
+        self.inp = nn.Conv2d(c_in, rev[0], 3, 1, 1)
+        self.ups = nn.ModuleList(_Up(rev[i] * 2, rev[i + 1]) for i in range(len(rev) - 1))
+        self.out = nn.Conv2d(rev[-1] * 2, 4 * 4, 3, 1, 1)  # 4 channels (rgb, mask) x 2x2 pixels
+        with torch.no_grad():
+            self.out.bias.view(4, 4)[3] = -3.0
+
+    def forward(self, h: torch.Tensor, skips: list[torch.Tensor], background: torch.Tensor) -> torch.Tensor:
+        x = self.inp(h)
+        rs = list(reversed(skips))
+        for up, s in zip(self.ups, rs):
+            x = up(torch.cat([x, s], dim=1))
+        o = nn.functional.pixel_shuffle(self.out(torch.cat([x, rs[-1]], dim=1)), 2)
+        m = torch.sigmoid(o[:, 3:])
+        return m * torch.sigmoid(o[:, :3]) + (1 - m) * background
 
 
 class ConvLSTMCell(nn.Module):
@@ -106,6 +152,14 @@ def kl_gaussians(mu_q, logvar_q, mu_p, logvar_p) -> torch.Tensor:
     """KL(q || p) of diagonal Gaussians, summed over all but the batch dimension: (B,)."""
     kl = 0.5 * (logvar_p - logvar_q + (logvar_q.exp() + (mu_q - mu_p) ** 2) / logvar_p.exp() - 1)
     return kl.flatten(1).sum(1)
+
+
+def coords(batch: int, size: int, like: torch.Tensor) -> torch.Tensor:
+    """(B, 2, size, size) pixel-centre coordinates in [-1, 1] (x then y): lets convolutions relate a
+    broadcast gripper position to places on the map (CoordConv)."""
+    r = (torch.arange(size, dtype=like.dtype, device=like.device) + 0.5) / size * 2 - 1
+    yy, xx = torch.meshgrid(r, r, indexing="ij")
+    return torch.stack([xx, yy])[None].expand(batch, -1, -1, -1)
 
 
 def tile(v: torch.Tensor, size: int) -> torch.Tensor:

@@ -1,0 +1,68 @@
+"""``visual_planner`` (CEM over pick-and-places with the predictive model), ``visual_mpc`` (CEM over
+low-level displacements, replanned after every one) and ``perfect_planner`` (the visual planner with
+the simulator as its model)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+
+from policies.planning.cem import CEMConfig
+from policies.planning.high_level import HighLevelVisualPlanner, VisualPlannerConfig
+from policies.planning.predictors import LearnedPredictor, Observation, PerfectPredictor
+from policies.registry import Decision, Policy, register
+
+
+def _observation(obs: dict) -> Observation:
+    return Observation(obs["rgb"], obs["depth"], obs["camera"])
+
+
+def _cem_config(options: dict, base: CEMConfig) -> CEMConfig:
+    keys = {"samples": int, "elites": int, "max_iters": int, "min_iters": int, "patience": int, "min_improvement": float,
+            "cost_threshold": float}
+    return replace(base, **{k: t(options[k]) for k, t in keys.items() if k in options})
+
+
+@register("visual_planner")
+class VisualPlannerPolicy(Policy):
+    """Options: ``ckpt`` (default: the shipped ``predictive``), CEM sizes (``samples``, ``elites``,
+    ``max_iters``, ...), ``proposal`` (1: image-informed first draw, 0: workspace Gaussian only)."""
+
+    plans = True
+
+    def __init__(self, **options):
+        super().__init__(**options)
+        from policies.predictive.checkpoint import load_model
+
+        self.model, _ = load_model(options.get("ckpt", "predictive"))
+        base = VisualPlannerConfig()
+        self.cfg = replace(base, cem=_cem_config(options, base.cem), use_proposal=bool(int(options.get("proposal", 1))))
+        self.planner = HighLevelVisualPlanner(LearnedPredictor(self.model, seed=int(options.get("model_seed", 0))), self.cfg)
+
+    def act(self, obs, env) -> Decision:
+        out = self.planner.plan(_observation(obs), obs["goal_rgb"], self.rng)
+        return Decision(out.action, iterations=out.iterations, plan_seconds=out.seconds, predicted=out.predicted,
+                        info=dict(cost=out.cost, cem_history=out.cem.history, stop_reason=out.cem.stop_reason))
+
+
+@register("perfect_planner")
+class PerfectPlannerPolicy(Policy):
+    """The visual planner whose "model" executes every candidate in the simulator (slow: use small
+    ``samples``); its failures are planner failures, not model errors."""
+
+    plans = True
+
+    def reset(self, env, seed):
+        super().reset(env, seed)
+        if not hasattr(self, "planner"):
+            base = VisualPlannerConfig(cem=CEMConfig(samples=12, elites=3, max_iters=2))
+            cfg = replace(base, cem=_cem_config(self.options, base.cem))
+            self.planner = HighLevelVisualPlanner(PerfectPredictor(env), cfg)
+
+    def act(self, obs, env) -> Decision:
+        out = self.planner.plan(_observation(obs), obs["goal_rgb"], self.rng)
+        return Decision(out.action, iterations=out.iterations, plan_seconds=out.seconds, predicted=out.predicted,
+                        info=dict(cost=out.cost, cem_history=out.cem.history))
+
+
+__all__ = ["VisualPlannerPolicy", "PerfectPlannerPolicy"]

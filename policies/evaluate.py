@@ -1,0 +1,251 @@
+"""Run any registered policy on any task over fixed seeds and write the results.
+
+    python -m policies.evaluate --policy visual_planner --env HLRelocate-v1 --episodes 20 --seed 0 --out runs/eval/vp_relocate
+    python -m policies.evaluate --policy oracle --env HLPlaceRoundBowl-v1 --episodes 100 --out runs/eval/oracle_round
+    python -m policies.evaluate ... --resume               # continue an interrupted evaluation
+    python -m policies.evaluate ... --opt samples=100 --opt ckpt=runs/train/pp/last.pt   # policy options
+
+Episode ``i`` uses seed ``--seed + i``. Writes, in ``--out``:
+
+* ``episodes.jsonl``: one line per finished episode (seed, success, steps, iterations, seconds,
+  failure reason, pick outcomes); appended as each episode ends, so an interruption loses nothing and
+  ``--resume`` skips the seeds already there;
+* ``summary.json`` and ``summary.md``: policy, env_id, episodes, seeds, success_rate,
+  avg_cem_iterations (planning policies), avg_plan_seconds (per decision), pick_success_rate, ...;
+* ``strips/seed_XXXX.png``: per episode and step, the current image, the goal, the predicted outcome of
+  the chosen action (where the policy predicts one) and the real outcome;
+* ``videos/seed_XXXX.gif``: the executed keyframes (``--videos``).
+
+Policies: ``oracle``, ``random``, ``visual_planner``, ``perfect_planner``, ``visual_mpc`` (and those
+registered by later modules; an unknown name lists them).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import tyro
+
+from demos.writer import write_json_atomic
+
+
+@dataclass
+class Args:
+    policy: str
+    """registered policy name"""
+    env: str
+    """task id, e.g. HLRelocate-v1"""
+    out: str
+    """output folder"""
+    episodes: int = 20
+    seed: int = 0
+    """first seed; episode i uses seed + i"""
+    max_steps: int = 3
+    """decisions per episode for high-level policies (pick-and-places)"""
+    max_low_level_steps: int = 40
+    """decisions per episode for low-level policies"""
+    opt: list[str] = field(default_factory=list)
+    """policy options as key=value (repeatable)"""
+    resume: bool = False
+    videos: bool = True
+    strips: bool = True
+    threads: int = 2
+    quiet: bool = False
+
+
+def parse_options(items: list[str]) -> dict:
+    out = {}
+    for it in items:
+        if "=" not in it:
+            raise SystemExit(f"error: --opt {it!r} is not key=value")
+        k, v = it.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def _finished(path: str) -> dict[int, dict]:
+    done = {}
+    if not os.path.exists(path):
+        return done
+    with open(path) as f:
+        for n, line in enumerate(f, 1):
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError as e:
+                raise SystemExit(f"error: {path} line {n} is not JSON ({e}); fix or remove the line, then --resume") from e
+            done[int(r["seed"])] = r
+    return done
+
+
+def make_env(env_id: str, policy_kind: str, max_steps: int):
+    import gymnasium as gym
+
+    import hl_tasks  # noqa: F401
+    from hl_tasks import geometry as G
+    from hl_tasks.wrappers import HighLevelActionWrapper, HighLevelConfig, LowLevelActionWrapper
+
+    env = gym.make(env_id, obs_mode="none", control_mode="pd_joint_pos", reward_mode="sparse", sim_backend="physx_cpu",
+                   sensor_configs={G.SCENE_CAMERA_UID: dict(width=G.DEFAULT_IMAGE_SIZE, height=G.DEFAULT_IMAGE_SIZE)})
+    if policy_kind == "low_level":
+        return LowLevelActionWrapper(env, max_steps=max_steps)
+    return HighLevelActionWrapper(env, HighLevelConfig(clip_actions=True, max_high_level_steps=max_steps))
+
+
+def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
+    """One episode; returns its record, the strip rows and the executed frames."""
+    t0 = time.perf_counter()
+    obs, _ = wenv.reset(seed=seed)
+    policy.reset(wenv.env, seed)
+    rows, frames = [], [obs["rgb"]]
+    steps = iterations = 0
+    plan_s = []
+    picks = []
+    reason, success, info = "max_steps", False, {}
+    while True:
+        obs["camera"] = wenv.camera()
+        try:
+            d = policy.act(obs, wenv.env)
+        except Exception as e:  # a planning failure is recorded with its reason, never hidden
+            reason = f"policy_error: {type(e).__name__}: {e}"
+            break
+        plan_s.append(d.plan_seconds)
+        iterations += d.iterations
+        before = obs["rgb"]
+        obs, _, terminated, truncated, info = wenv.step(d.action)
+        steps += 1
+        res = info.get("execution")
+        if res is not None:
+            if res.rgb is not None:
+                frames += list(res.rgb[1:])
+            if getattr(wenv, "picks", True) and res.status != "planning_failed" and res.status != "unreachable":
+                picks.append(res.status != "grasp_missed")
+        rows.append((before, obs["goal_rgb"], d.predicted, obs["rgb"]))
+        success = bool(info.get("success", False))
+        if success:
+            reason = ""
+            break
+        if bool(info.get("fail", False)):
+            reason = "task_failed (" + ", ".join(k for k in ("touched_obstacle", "object_fell") if info.get(k)) + ")"
+            break
+        if res is not None and not res.completed:
+            reason = f"execution_{res.status}"  # recorded, then the episode goes on from where the robot is
+        if terminated or truncated:
+            reason = reason if reason != "max_steps" and not truncated else "max_steps"
+            break
+    rec = dict(seed=seed, success=success, steps=steps, iterations=iterations, seconds=time.perf_counter() - t0,
+               plan_seconds=float(np.sum(plan_s)), avg_plan_seconds=float(np.mean(plan_s)) if plan_s else 0.0,
+               failure_reason=reason, picks=len(picks), picks_held=int(np.sum(picks)) if picks else 0,
+               last_status=getattr(info.get("execution"), "status", None))
+    return rec, rows, frames
+
+
+def _strip(rows, path):
+    import imageio.v2 as imageio
+
+    blank = None
+    lines = []
+    for cur, goal, pred, real in rows:
+        blank = np.full_like(cur, 255) if blank is None else blank
+        sep = np.full((cur.shape[0], 2, 3), 255, np.uint8)
+        lines.append(np.concatenate([cur, sep, goal, sep, pred if pred is not None else blank, sep, real], 1))
+    if lines:
+        imageio.imwrite(path, np.concatenate(lines, 0))
+
+
+def summarize(records: list[dict], args: Args, policy, options: dict) -> dict:
+    n = len(records)
+    succ = [r for r in records if r["success"]]
+    picks = sum(r["picks"] for r in records)
+    s = dict(
+        policy=args.policy, options=options, env_id=args.env, episodes=n, seeds=sorted(r["seed"] for r in records),
+        success_rate=len(succ) / n if n else 0.0, successes=len(succ),
+        avg_steps=float(np.mean([r["steps"] for r in records])) if n else 0.0,
+        avg_steps_solved=float(np.mean([r["steps"] for r in succ])) if succ else None,
+        avg_cem_iterations=float(np.mean([r["iterations"] for r in records])) if policy.plans and n else None,
+        avg_cem_iterations_solved=float(np.mean([r["iterations"] for r in succ])) if policy.plans and succ else None,
+        avg_plan_seconds=float(np.sum([r["plan_seconds"] for r in records]) / max(1, sum(r["steps"] for r in records))),
+        avg_episode_seconds=float(np.mean([r["seconds"] for r in records])) if n else 0.0,
+        pick_success_rate=(sum(r["picks_held"] for r in records) / picks) if picks else None,
+        failure_reasons={k: sum(1 for r in records if r["failure_reason"] == k) for k in sorted({r["failure_reason"] for r in records if not r["success"]})},
+        max_steps=args.max_steps if policy.kind == "high_level" else args.max_low_level_steps,
+        machine=_machine(),
+    )
+    return s
+
+
+def _machine() -> str:
+    import platform
+
+    return f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.system()} {platform.release()}"
+
+
+def _markdown(s: dict) -> str:
+    it = "n/a" if s["avg_cem_iterations"] is None else f"{s['avg_cem_iterations']:.2f}"
+    pk = "n/a" if s["pick_success_rate"] is None else f"{100 * s['pick_success_rate']:.0f}%"
+    return ("| policy | task | episodes | success | avg CEM iterations | avg steps | plan s / decision | pick success |\n"
+            "|---|---|---|---|---|---|---|---|\n"
+            f"| {s['policy']} | {s['env_id']} | {s['episodes']} | {100 * s['success_rate']:.0f}% | {it} | {s['avg_steps']:.2f} | "
+            f"{s['avg_plan_seconds']:.2f} | {pk} |\n")
+
+
+def evaluate(args: Args) -> dict:
+    import torch
+    from tqdm import tqdm
+
+    from policies.registry import make_policy
+
+    torch.set_num_threads(args.threads)
+    options = parse_options(args.opt)
+    os.makedirs(args.out, exist_ok=True)
+    ep_path = os.path.join(args.out, "episodes.jsonl")
+    if os.path.exists(ep_path) and not args.resume:
+        raise SystemExit(f"error: {ep_path} exists; pass --resume to continue it or choose another --out")
+    done = _finished(ep_path)
+    seeds = [args.seed + i for i in range(args.episodes)]
+    todo = [s for s in seeds if s not in done]
+    policy = make_policy(args.policy, **options)
+    records = [done[s] for s in seeds if s in done]
+    if todo:
+        wenv = make_env(args.env, policy.kind, args.max_steps if policy.kind == "high_level" else args.max_low_level_steps)
+        if args.strips:
+            os.makedirs(os.path.join(args.out, "strips"), exist_ok=True)
+        if args.videos:
+            os.makedirs(os.path.join(args.out, "videos"), exist_ok=True)
+        bar = tqdm(todo, desc=f"{args.policy} on {args.env}", disable=args.quiet, dynamic_ncols=True)
+        for seed in bar:
+            rec, rows, frames = run_episode(policy, wenv, seed)
+            records.append(rec)
+            with open(ep_path, "a") as f:
+                f.write(json.dumps(rec) + "\n")
+            if args.strips:
+                _strip(rows, os.path.join(args.out, "strips", f"seed_{seed:04d}.png"))
+            if args.videos and frames:
+                import imageio.v2 as imageio
+
+                imageio.mimsave(os.path.join(args.out, "videos", f"seed_{seed:04d}.gif"), frames, duration=0.15, loop=0)
+            bar.set_postfix(success=f"{np.mean([r['success'] for r in records]):.0%}")
+        wenv.close()
+    s = summarize(records, args, policy, options)
+    s["args"] = asdict(args)
+    write_json_atomic(os.path.join(args.out, "summary.json"), s)
+    with open(os.path.join(args.out, "summary.md"), "w") as f:
+        f.write(_markdown(s))
+    return s
+
+
+def main(args: Args) -> int:
+    s = evaluate(args)
+    print(_markdown(s))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(tyro.cli(Args, description=__doc__)))

@@ -1,0 +1,104 @@
+"""Samplers of pick-and-place candidates for the CEM planner (all in the robot base frame).
+
+``PickPlaceSampler`` is a Gaussian over (pick x, y, theta, place x, y, theta) inside the workspace. Its
+first draw comes from a proposal built from the images instead of the workspace-wide Gaussian, because
+a pick has to land on an object to do anything: picks are drawn from the pixels that stand above the
+table in the current depth image (weighted towards those that differ from the goal image), places from
+the pixels where the goal image differs from the current one, and a fraction ``uniform_fraction`` of
+both from the whole workspace. From the first refit on it is a plain CEM Gaussian.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hl_tasks import geometry as G
+from policies.planning.cem import GaussianSampler
+
+PICK_THETA = (-np.pi / 2, np.pi / 2)
+PLACE_THETA = (-np.pi, np.pi)
+
+
+def action_bounds() -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = G.WORKSPACE_LOW_BASE, G.WORKSPACE_HIGH_BASE
+    return (np.array([lo[0], lo[1], PICK_THETA[0], lo[0], lo[1], PLACE_THETA[0]]),
+            np.array([hi[0], hi[1], PICK_THETA[1], hi[0], hi[1], PLACE_THETA[1]]))
+
+
+@dataclass(frozen=True)
+class ProposalConfig:
+    uniform_fraction: float = 0.25
+    object_min_height: float = 0.008
+    """pixels this high above the table are objects (m)"""
+    diff_threshold: float = 0.12
+    """mean absolute RGB difference (0..1) that marks a pixel as changed between image and goal"""
+    diff_weight: float = 4.0
+    """extra weight of object pixels that differ from the goal"""
+    jitter: float = 0.005
+    """uniform jitter (m) around a proposed pixel"""
+    place_theta_std: float = 0.3
+    """the first draw's place yaw: pick yaw + N(0, this)"""
+    min_std: tuple[float, float, float] = (0.004, 0.004, 0.05)
+    """floor of the refitted standard deviation (xy m, xy m, yaw rad) for pick and place"""
+
+
+def _pixels_to_base(cam: G.CameraGeometry, ij: np.ndarray) -> np.ndarray:
+    uv = np.stack([ij[:, 1] + 0.5, ij[:, 0] + 0.5], -1).astype(np.float64)
+    return G.world_to_base(cam.pixel_to_table(uv))[:, :2]
+
+
+class PickPlaceSampler(GaussianSampler):
+    def __init__(self, rgb: np.ndarray, depth_m: np.ndarray, goal_rgb: np.ndarray | None, cam: G.CameraGeometry,
+                 cfg: ProposalConfig = ProposalConfig(), use_proposal: bool = True):
+        low, high = action_bounds()
+        super().__init__(mean=(low + high) / 2, std=(high - low) / 4, low=low, high=high,
+                         min_std=np.array(cfg.min_std * 2), periodic=(2, 5))
+        self.cfg = cfg
+        self.first = use_proposal
+        hm = cam.depth_to_heightmap(depth_m)
+        obj = hm > cfg.object_min_height
+        diff = np.zeros_like(obj)
+        if goal_rgb is not None:
+            diff = np.abs(rgb.astype(np.float32) - goal_rgb.astype(np.float32)).mean(-1) / 255.0 > cfg.diff_threshold
+        w = obj.astype(np.float64) * (1.0 + cfg.diff_weight * diff)
+        self.pick_pts, self.pick_w = self._pool(cam, w)
+        self.place_pts, self.place_w = self._pool(cam, diff.astype(np.float64))
+
+    @staticmethod
+    def _pool(cam, w):
+        ij = np.argwhere(w > 0)
+        if len(ij) == 0:
+            return None, None
+        pts = _pixels_to_base(cam, ij)
+        ok = G.in_workspace_base(pts)
+        pts, ww = pts[ok], w[ij[:, 0], ij[:, 1]][ok]
+        if len(pts) == 0:
+            return None, None
+        return pts, ww / ww.sum()
+
+    def _draw_xy(self, pts, w, n, rng):
+        lo, hi = self.low[:2], self.high[:2]
+        out = rng.uniform(lo, hi, (n, 2))
+        if pts is None:
+            return out
+        informed = rng.random(n) >= self.cfg.uniform_fraction
+        k = int(informed.sum())
+        if k:
+            out[informed] = pts[rng.choice(len(pts), size=k, p=w)] + rng.uniform(-self.cfg.jitter, self.cfg.jitter, (k, 2))
+        return np.clip(out, lo, hi)
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        if not self.first:
+            return super().sample(n, rng)
+        x = np.empty((n, 6))
+        x[:, :2] = self._draw_xy(self.pick_pts, self.pick_w, n, rng)
+        x[:, 2] = rng.uniform(*PICK_THETA, n)
+        x[:, 3:5] = self._draw_xy(self.place_pts, self.place_w, n, rng)
+        x[:, 5] = x[:, 2] + rng.normal(0, self.cfg.place_theta_std, n)
+        return self._bound(x)
+
+    def refit(self, elites: np.ndarray) -> None:
+        self.first = False
+        super().refit(elites)
