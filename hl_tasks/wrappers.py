@@ -152,6 +152,11 @@ class LowLevelActionWrapper(HighLevelActionWrapper):
         self.state = self.start.copy()
         return self._observation(), info
 
+    def _observation(self, rgb=None, depth_mm=None) -> dict:
+        obs = super()._observation(rgb, depth_mm)
+        obs["state"] = self.state.copy()  # the commanded gripper state (x, y, z, theta, gripper)
+        return obs
+
     def step(self, action):
         a = np.asarray(action, dtype=np.float64).reshape(5)
         target = self.state.copy()

@@ -3,7 +3,7 @@
     python -m policies.evaluate --policy visual_planner --env HLRelocate-v1 --episodes 20 --seed 0 --out runs/eval/vp_relocate
     python -m policies.evaluate --policy oracle --env HLPlaceRoundBowl-v1 --episodes 100 --out runs/eval/oracle_round
     python -m policies.evaluate ... --resume               # continue an interrupted evaluation
-    python -m policies.evaluate ... --opt samples=100 --opt ckpt=runs/train/pp/last.pt   # policy options
+    python -m policies.evaluate ... --opt samples=100 ckpt=runs/train/pp/last.pt   # policy options
 
 Episode ``i`` uses seed ``--seed + i``. Writes, in ``--out``:
 
@@ -50,7 +50,7 @@ class Args:
     max_low_level_steps: int = 40
     """decisions per episode for low-level policies"""
     opt: list[str] = field(default_factory=list)
-    """policy options as key=value (repeatable)"""
+    """policy options as key=value pairs: --opt samples=100 ckpt=PATH"""
     resume: bool = False
     videos: bool = True
     strips: bool = True

@@ -40,9 +40,31 @@ class VisualPlannerPolicy(Policy):
         self.planner = HighLevelVisualPlanner(LearnedPredictor(self.model, seed=int(options.get("model_seed", 0))), self.cfg)
 
     def act(self, obs, env) -> Decision:
-        out = self.planner.plan(_observation(obs), obs["goal_rgb"], self.rng)
+        out = self.planner.plan(_observation(obs), obs["goal_rgb"], self.rng, goal_depth_m=obs.get("goal_depth"))
         return Decision(out.action, iterations=out.iterations, plan_seconds=out.seconds, predicted=out.predicted,
                         info=dict(cost=out.cost, cem_history=out.cem.history, stop_reason=out.cem.stop_reason))
+
+
+@register("visual_mpc")
+class VisualMPCPolicy(Policy):
+    """Options: ``ckpt`` (default: the shipped ``babbling`` model), ``horizon`` (10), CEM sizes."""
+
+    kind = "low_level"
+    plans = True
+
+    def __init__(self, **options):
+        super().__init__(**options)
+        from policies.planning.low_level import LowLevelVisualMPC, VisualMPCConfig
+        from policies.predictive.checkpoint import load_model
+
+        model, _ = load_model(options.get("ckpt", "babbling"))
+        base = VisualMPCConfig()
+        cfg = replace(base, horizon=int(options.get("horizon", base.horizon)), cem=_cem_config(options, base.cem))
+        self.mpc = LowLevelVisualMPC(model, cfg, seed=int(options.get("model_seed", 0)))
+
+    def act(self, obs, env) -> Decision:
+        out = self.mpc.plan(obs["rgb"], obs["state"], obs["goal_rgb"], self.rng)
+        return Decision(out["action"], iterations=out["iterations"], plan_seconds=out["seconds"], info=dict(cost=out["cost"]))
 
 
 @register("perfect_planner")
@@ -60,7 +82,7 @@ class PerfectPlannerPolicy(Policy):
             self.planner = HighLevelVisualPlanner(PerfectPredictor(env), cfg)
 
     def act(self, obs, env) -> Decision:
-        out = self.planner.plan(_observation(obs), obs["goal_rgb"], self.rng)
+        out = self.planner.plan(_observation(obs), obs["goal_rgb"], self.rng, goal_depth_m=obs.get("goal_depth"))
         return Decision(out.action, iterations=out.iterations, plan_seconds=out.seconds, predicted=out.predicted,
                         info=dict(cost=out.cost, cem_history=out.cem.history))
 

@@ -100,7 +100,7 @@ def cem(cost_fn: Callable[[np.ndarray], np.ndarray], sampler: Sampler, cfg: CEMC
         if cfg.cost_threshold > 0 and best_cost <= cfg.cost_threshold:
             reason = "cost_threshold"
             break
-        if np.isfinite(prev) and (prev - best_cost) < cfg.min_improvement * abs(prev):
+        if np.isfinite(prev) and (prev - best_cost) <= cfg.min_improvement * abs(prev):
             stale += 1
         else:
             stale = 0

@@ -48,10 +48,11 @@ class HighLevelVisualPlanner:
         self.predictor, self.cfg = predictor, cfg
         self.cost_fn = COSTS[cfg.cost]
 
-    def plan(self, obs: Observation, goal_rgb: np.ndarray, rng: np.random.Generator) -> PlanOutcome:
+    def plan(self, obs: Observation, goal_rgb: np.ndarray, rng: np.random.Generator, goal_depth_m: np.ndarray | None = None) -> PlanOutcome:
         t0 = time.perf_counter()
         goal = to_tensor(goal_rgb)
-        sampler = PickPlaceSampler(obs.rgb, obs.depth_m, goal_rgb, obs.camera, self.cfg.proposal, self.cfg.use_proposal)
+        sampler = PickPlaceSampler(obs.rgb, obs.depth_m, goal_rgb, obs.camera, self.cfg.proposal, self.cfg.use_proposal,
+                                   goal_depth_m=goal_depth_m)
         best_pred: dict = {}
         count = [0]
 

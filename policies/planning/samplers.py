@@ -2,10 +2,17 @@
 
 ``PickPlaceSampler`` is a Gaussian over (pick x, y, theta, place x, y, theta) inside the workspace. Its
 first draw comes from a proposal built from the images instead of the workspace-wide Gaussian, because
-a pick has to land on an object to do anything: picks are drawn from the pixels that stand above the
-table in the current depth image (weighted towards those that differ from the goal image), places from
-the pixels where the goal image differs from the current one, and a fraction ``uniform_fraction`` of
-both from the whole workspace. From the first refit on it is a plain CEM Gaussian.
+a pick has to land on an object, across its narrow side, to do anything:
+
+* picks from the pixels that stand above the table in the current depth image, weighted towards those
+  where the goal is lower (something leaves) or whose colour differs from the goal image; the pick yaw
+  is the major axis of the object pixels around the pick (fingers close across the narrow side) for a
+  fraction ``axis_yaw_fraction`` of the draws, uniform otherwise;
+* places from the pixels where the goal stands higher than the current scene (something arrives; with
+  no goal depth, where the goal's colour differs);
+* a fraction ``uniform_fraction`` of picks and places from the whole workspace.
+
+From the first refit on it is a plain CEM Gaussian.
 """
 
 from __future__ import annotations
@@ -38,6 +45,11 @@ class ProposalConfig:
     """extra weight of object pixels that differ from the goal"""
     jitter: float = 0.005
     """uniform jitter (m) around a proposed pixel"""
+    axis_yaw_fraction: float = 0.6
+    axis_radius: float = 0.05
+    """object pixels within this radius (m) of a pick give its major axis"""
+    appear_threshold: float = 0.006
+    """height difference (m) between goal and current scene that marks something arriving or leaving"""
     place_theta_std: float = 0.3
     """the first draw's place yaw: pick yaw + N(0, this)"""
     min_std: tuple[float, float, float] = (0.004, 0.004, 0.05)
@@ -51,7 +63,7 @@ def _pixels_to_base(cam: G.CameraGeometry, ij: np.ndarray) -> np.ndarray:
 
 class PickPlaceSampler(GaussianSampler):
     def __init__(self, rgb: np.ndarray, depth_m: np.ndarray, goal_rgb: np.ndarray | None, cam: G.CameraGeometry,
-                 cfg: ProposalConfig = ProposalConfig(), use_proposal: bool = True):
+                 cfg: ProposalConfig = ProposalConfig(), use_proposal: bool = True, goal_depth_m: np.ndarray | None = None):
         low, high = action_bounds()
         super().__init__(mean=(low + high) / 2, std=(high - low) / 4, low=low, high=high,
                          min_std=np.array(cfg.min_std * 2), periodic=(2, 5))
@@ -62,9 +74,17 @@ class PickPlaceSampler(GaussianSampler):
         diff = np.zeros_like(obj)
         if goal_rgb is not None:
             diff = np.abs(rgb.astype(np.float32) - goal_rgb.astype(np.float32)).mean(-1) / 255.0 > cfg.diff_threshold
-        w = obj.astype(np.float64) * (1.0 + cfg.diff_weight * diff)
+        if goal_depth_m is not None:
+            ghm = cam.depth_to_heightmap(goal_depth_m)
+            leaves = hm > ghm + cfg.appear_threshold
+            arrives = ghm > hm + cfg.appear_threshold
+        else:
+            leaves, arrives = diff, diff
+        w = obj.astype(np.float64) * (1.0 + cfg.diff_weight * (diff | leaves))
         self.pick_pts, self.pick_w = self._pool(cam, w)
-        self.place_pts, self.place_w = self._pool(cam, diff.astype(np.float64))
+        self.place_pts, self.place_w = self._pool(cam, arrives.astype(np.float64))
+        if self.pick_pts is not None:
+            self.pick_pts, self.pick_yaw = self._medial(self.pick_pts, self._pool(cam, obj.astype(np.float64))[0])
 
     @staticmethod
     def _pool(cam, w):
@@ -78,24 +98,43 @@ class PickPlaceSampler(GaussianSampler):
             return None, None
         return pts, ww / ww.sum()
 
+    def _medial(self, pts: np.ndarray, obj_pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each point moved onto the major axis of the object pixels around it (so the fingers, closing
+        across the narrow side, straddle the object), and that axis's yaw in [-pi/2, pi/2)."""
+        out, yaws = pts.copy(), np.zeros(len(pts))
+        for i, p in enumerate(pts):
+            q = obj_pts[np.linalg.norm(obj_pts - p, axis=1) < self.cfg.axis_radius]
+            if len(q) >= 3:
+                m = q.mean(0)
+                v = np.linalg.eigh(np.cov((q - m).T))[1][:, -1]
+                out[i] = m + np.dot(p - m, v) * v
+                yaws[i] = float(G.wrap_half_pi(np.arctan2(v[1], v[0])))
+        return out, yaws
+
     def _draw_xy(self, pts, w, n, rng):
+        """(n, 2) points and the index of the pool point each came from (-1: uniform)."""
         lo, hi = self.low[:2], self.high[:2]
         out = rng.uniform(lo, hi, (n, 2))
+        src = np.full(n, -1)
         if pts is None:
-            return out
+            return out, src
         informed = rng.random(n) >= self.cfg.uniform_fraction
         k = int(informed.sum())
         if k:
-            out[informed] = pts[rng.choice(len(pts), size=k, p=w)] + rng.uniform(-self.cfg.jitter, self.cfg.jitter, (k, 2))
-        return np.clip(out, lo, hi)
+            src[informed] = rng.choice(len(pts), size=k, p=w)
+            out[informed] = pts[src[informed]] + rng.uniform(-self.cfg.jitter, self.cfg.jitter, (k, 2))
+        return np.clip(out, lo, hi), src
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         if not self.first:
             return super().sample(n, rng)
         x = np.empty((n, 6))
-        x[:, :2] = self._draw_xy(self.pick_pts, self.pick_w, n, rng)
+        x[:, :2], src = self._draw_xy(self.pick_pts, self.pick_w, n, rng)
         x[:, 2] = rng.uniform(*PICK_THETA, n)
-        x[:, 3:5] = self._draw_xy(self.place_pts, self.place_w, n, rng)
+        axis = (src >= 0) & (rng.random(n) < self.cfg.axis_yaw_fraction)
+        if axis.any():
+            x[axis, 2] = self.pick_yaw[src[axis]] + rng.normal(0, 0.1, int(axis.sum()))
+        x[:, 3:5], _ = self._draw_xy(self.place_pts, self.place_w, n, rng)
         x[:, 5] = x[:, 2] + rng.normal(0, self.cfg.place_theta_std, n)
         return self._bound(x)
 

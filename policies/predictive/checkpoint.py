@@ -1,7 +1,8 @@
 """Checkpoints: ``state_dict`` + config + training progress, never pickled modules.
 
-``load_model(name_or_path)`` takes a path or a shipped name: ``predictive`` and ``cvae`` resolve to
-``policies/checkpoints/<name>.pt``.
+``load_model(name_or_path)`` takes a path or a shipped name: ``predictive``, ``cvae`` and ``babbling``
+resolve to ``policies/checkpoints/<name>.pt``. ``export_checkpoint`` writes the small shipped form
+(weights and config, no optimizer state).
 """
 
 from __future__ import annotations
@@ -16,7 +17,9 @@ from policies.predictive.model import SVGPredictor
 
 KINDS = {"svg": SVGPredictor, "cvae": CVAE}
 SHIPPED_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "checkpoints")
-SHIPPED = {"predictive": "predictive.pt", "cvae": "cvae.pt"}
+SHIPPED = {"predictive": "predictive.pt", "cvae": "cvae.pt", "babbling": "babbling.pt"}
+"""``predictive``: trained on random pick-and-place data; ``cvae``: the CVAE baseline on the same data;
+``babbling``: the same predictor trained on low-level babbling (the visual MPC model)."""
 
 
 def resolve(name_or_path: str) -> str:
@@ -37,6 +40,16 @@ def save_checkpoint(path: str, model, optimizer=None, step: int = 0, extra: dict
     tmp = path + ".tmp"
     torch.save(data, tmp)
     os.replace(tmp, path)
+
+
+def export_checkpoint(src: str, dst: str) -> dict:
+    """Copy a training checkpoint without its optimizer state (what ships in policies/checkpoints)."""
+    data = load_checkpoint(src)
+    data.pop("optimizer", None)
+    tmp = dst + ".tmp"
+    torch.save(data, tmp)
+    os.replace(tmp, dst)
+    return data
 
 
 def load_checkpoint(name_or_path: str, map_location="cpu") -> dict:
