@@ -190,6 +190,60 @@ class CameraGeometry:
         return float(d / self.K[0, 0])
 
 
+@dataclass(frozen=True)
+class WorkspaceGrid:
+    """An orthographic top-down grid over the workspace (the Transporter's heightmap), ``size`` x ``size``.
+
+    Row ``i`` is base x = x_high - (i + 0.5) * pixel_size (far side at the top, as in the scene camera),
+    column ``j`` is base y = y_high - (j + 0.5) * pixel_size. (row, col) = -(x, y) + const keeps the
+    handedness, so a yaw theta in the base frame is the angle theta + pi of the grid's (row, col)
+    frame; a parallel-jaw yaw is defined modulo pi, so it is the same number.
+    """
+
+    size: int = DEFAULT_IMAGE_SIZE
+
+    @property
+    def pixel_size(self) -> float:
+        return float(2 * WORKSPACE_HALF_EXTENT[0] / self.size)
+
+    def base_to_pixel(self, xy_base) -> np.ndarray:
+        """Base-frame xy (..., 2) -> continuous (row, col) (..., 2); pixel centres at integers + 0.5."""
+        xy = np.asarray(xy_base, dtype=np.float64)
+        return np.stack([(WORKSPACE_HIGH_BASE[0] - xy[..., 0]) / self.pixel_size, (WORKSPACE_HIGH_BASE[1] - xy[..., 1]) / self.pixel_size], -1)
+
+    def pixel_to_base(self, rc) -> np.ndarray:
+        """(row, col) (..., 2) -> base xy: integer indices are taken at pixel centres, floats as continuous."""
+        if np.issubdtype(np.asarray(rc).dtype, np.integer):
+            rc = np.asarray(rc) + 0.5
+        rc = np.asarray(rc, dtype=np.float64)
+        return np.stack([WORKSPACE_HIGH_BASE[0] - rc[..., 0] * self.pixel_size, WORKSPACE_HIGH_BASE[1] - rc[..., 1] * self.pixel_size], -1)
+
+    def heightmap(self, rgb: np.ndarray, depth_m: np.ndarray, cam: "CameraGeometry", supersample: int = 2) -> tuple[np.ndarray, np.ndarray]:
+        """Reproject a camera's RGB-D into the grid: (size, size) heights above the table (m, the highest
+        point per cell) and (size, size, 3) uint8 colours of those points. Each camera pixel is sampled
+        ``supersample``^2 times so that the grid has no holes."""
+        h, w = depth_m.shape
+        k = supersample
+        sub = (np.arange(k) + 0.5) / k
+        jj, ii = np.meshgrid(np.arange(h), np.arange(w), indexing="ij")
+        vv = (jj[:, :, None, None] + sub[None, None, :, None]) * np.ones((1, 1, 1, k))
+        uu = (ii[:, :, None, None] + sub[None, None, None, :]) * np.ones((1, 1, k, 1))
+        d = np.broadcast_to(depth_m[:, :, None, None], vv.shape)
+        pts = cam.pixel_to_world(np.stack([uu, vv], -1), d)
+        col = np.broadcast_to(rgb[:, :, None, None, :], vv.shape + (3,)).reshape(-1, 3)
+        valid = d.reshape(-1) > 0
+        pts, col = pts.reshape(-1, 3)[valid], col[valid]
+        rc = np.floor(self.base_to_pixel(world_to_base(pts)[:, :2])).astype(int)
+        inside = (rc[:, 0] >= 0) & (rc[:, 0] < self.size) & (rc[:, 1] >= 0) & (rc[:, 1] < self.size)
+        rc, z, col = rc[inside], np.clip(pts[inside, 2] - TABLE_Z, 0.0, None), col[inside]
+        hm = np.zeros((self.size, self.size))
+        cm = np.zeros((self.size, self.size, 3), np.uint8)
+        order = np.argsort(z)  # the highest point of a cell is written last
+        hm[rc[order, 0], rc[order, 1]] = z[order]
+        cm[rc[order, 0], rc[order, 1]] = col[order]
+        return hm, cm
+
+
 def depth_to_meters(depth) -> np.ndarray:
     """ManiSkill camera depth (int16/uint16 millimetres, or float metres) to float metres."""
     d = np.asarray(depth)

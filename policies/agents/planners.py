@@ -1,6 +1,6 @@
 """``visual_planner`` (CEM over pick-and-places with the predictive model), ``visual_mpc`` (CEM over
-low-level displacements, replanned after every one) and ``perfect_planner`` (the visual planner with
-the simulator as its model)."""
+low-level displacements, replanned after every one), ``perfect_planner`` (the visual planner with the
+simulator as its model) and ``proposal_random`` (the planner's proposal without a model)."""
 
 from __future__ import annotations
 
@@ -65,6 +65,19 @@ class VisualMPCPolicy(Policy):
     def act(self, obs, env) -> Decision:
         out = self.mpc.plan(obs["rgb"], obs["state"], obs["goal_rgb"], self.rng)
         return Decision(out["action"], iterations=out["iterations"], plan_seconds=out["seconds"], info=dict(cost=out["cost"]))
+
+
+@register("proposal_random")
+class ProposalRandomPolicy(Policy):
+    """The visual planner's first CEM draw with no model: one pick-and-place from the image-informed
+    proposal, uniformly at random. It measures how much of the planner's success the proposal alone
+    explains (the model's contribution is the difference)."""
+
+    def act(self, obs, env) -> Decision:
+        from policies.planning.samplers import PickPlaceSampler
+
+        s = PickPlaceSampler(obs["rgb"], obs["depth"], obs["goal_rgb"], obs["camera"], goal_depth_m=obs.get("goal_depth"))
+        return Decision(s.sample(1, self.rng)[0])
 
 
 @register("perfect_planner")

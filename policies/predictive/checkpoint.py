@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import os
 
-import torch
-
+from policies.checkpoint_io import load_state, save_state
 from policies.predictive.config import PredictiveConfig
 from policies.predictive.cvae import CVAE
 from policies.predictive.model import SVGPredictor
@@ -37,31 +36,19 @@ def save_checkpoint(path: str, model, optimizer=None, step: int = 0, extra: dict
     data = dict(kind=model.kind, config=model.cfg.to_dict(), state_dict=model.state_dict(), step=step, extra=extra or {})
     if optimizer is not None:
         data["optimizer"] = optimizer.state_dict()
-    tmp = path + ".tmp"
-    torch.save(data, tmp)
-    os.replace(tmp, path)
+    save_state(path, data)
 
 
 def export_checkpoint(src: str, dst: str) -> dict:
     """Copy a training checkpoint without its optimizer state (what ships in policies/checkpoints)."""
     data = load_checkpoint(src)
     data.pop("optimizer", None)
-    tmp = dst + ".tmp"
-    torch.save(data, tmp)
-    os.replace(tmp, dst)
+    save_state(dst, data)
     return data
 
 
 def load_checkpoint(name_or_path: str, map_location="cpu") -> dict:
-    path = resolve(name_or_path)
-    try:
-        data = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as e:
-        raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from e
-    for key in ("kind", "config", "state_dict"):
-        if key not in data:
-            raise ValueError(f"{path}: missing {key!r}; not an hl-tasks predictive checkpoint")
-    return data
+    return load_state(resolve(name_or_path), what="hl-tasks predictive", map_location=map_location)
 
 
 def load_model(name_or_path: str, map_location="cpu"):

@@ -26,8 +26,10 @@ class PredictiveConfig:
     xy_scale: float = float(G.WORKSPACE_HALF_EXTENT[0])
     delta_scale: float = 0.05
     """low-level displacements are fed divided by this (metres, radians)"""
-    beta: float = 1e-4
-    """weight of KL(posterior || prior)"""
+    beta: float = 1.0
+    """weight of KL(posterior || prior) against the squared error summed over pixels and frames (SVG-LP's
+    1e-4 is against the error averaged over pixels: 1e-4 x 64 x 64 x 3 is about 1; far smaller, the KL is
+    free, the posterior carries the future and rollouts from the learned prior fail)"""
     lr: float = 5e-4
     batch_size: int = 16
 

@@ -1,0 +1,28 @@
+"""Atomic checkpoint files: a dict of tensors and plain data (``state_dict`` + config + progress),
+never pickled modules; read back with ``weights_only=True``."""
+
+from __future__ import annotations
+
+import os
+
+import torch
+
+
+def save_state(path: str, data: dict) -> None:
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = path + ".tmp"
+    torch.save(data, tmp)
+    os.replace(tmp, path)
+
+
+def load_state(path: str, required=("kind", "config", "state_dict"), what: str = "hl-tasks", map_location="cpu") -> dict:
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"checkpoint {path!r}: no such file")
+    try:
+        data = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as e:
+        raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from e
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise ValueError(f"{path}: missing {missing}; not an {what} checkpoint")
+    return data
