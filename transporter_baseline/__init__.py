@@ -1,5 +1,6 @@
-"""Transporter-network baselines (Zeng et al. 2020; goal-conditioned, Seita et al. 2021).
+"""Transporter-network baselines (Zeng et al. 2020; goal-conditioned "goal-split", Seita et al. 2021).
 
-Empty for now: the package exists so that the distribution installs it; the models come with
-issue 7.
+``networks`` (stride-1 FCNs, rotated attention, FFT transport), ``model`` (losses, argmax actions,
+yaw conventions), ``data`` (heightmaps of demos, SE(2) augmentation), ``train`` (the CLI) and
+``checkpoint`` (shipped names ``transporter`` and ``transporter_goal``). See docs/transporter.md.
 """

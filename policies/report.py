@@ -1,0 +1,56 @@
+"""Markdown tables from result files, so that docs/RESULTS.md is pasted from outputs, not typed.
+
+    python -m policies.report prediction runs/eval/pred/*.json     # Tables 1-3 (eval_prediction JSONs)
+    python -m policies.report evaluation runs/eval/*/*/summary.json  # success / CEM iterations / time
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def _ms(d, scale=1.0, digits=2):
+    if not d or d.get("mean") is None:
+        return "n/a"
+    return f"{d['mean'] * scale:.{digits}f} ± {d['se'] * scale:.{digits}f}"
+
+
+def prediction(paths: list[str]) -> str:
+    rows = [(p, json.load(open(p))) for p in paths]
+    out = ["| model (file) | examples | last PSNR | last SSIM | seq PSNR | seq SSIM |", "|---|---|---|---|---|---|"]
+    for p, d in rows:
+        out.append(f"| {d['kind']} `{p}` | {d['examples']} | {_ms(d['psnr_last'])} | {_ms(d['ssim_last'], digits=3)} | "
+                   f"{_ms(d['psnr_seq'])} | {_ms(d['ssim_seq'], digits=3)} |")
+    out += ["", "| model (file) | approach PSNR / SSIM | grasp | move | release |", "|---|---|---|---|---|"]
+    for p, d in rows:
+        if not d.get("per_stage"):
+            continue
+        cells = [f"{_ms(v['psnr'])} / {_ms(v['ssim'], digits=3)}" for v in d["per_stage"].values()]
+        out.append(f"| {d['kind']} `{p}` | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def evaluation(paths: list[str]) -> str:
+    out = ["| policy | task | episodes (seeds) | success | avg CEM iterations (solved) | avg decisions | plan s / decision | pick success |",
+           "|---|---|---|---|---|---|---|---|"]
+    for p in paths:
+        s = json.load(open(p))
+        seeds = s["seeds"]
+        it = "n/a" if s["avg_cem_iterations"] is None else f"{s['avg_cem_iterations']:.2f} ({s['avg_cem_iterations_solved']:.2f})" if s["avg_cem_iterations_solved"] is not None else f"{s['avg_cem_iterations']:.2f} (-)"
+        pk = "n/a" if s["pick_success_rate"] is None else f"{100 * s['pick_success_rate']:.0f}%"
+        out.append(f"| {s['policy']} | {s['env_id']} | {s['episodes']} ({seeds[0]}-{seeds[-1]}) | {100 * s['success_rate']:.0f}% | {it} | "
+                   f"{s['avg_steps']:.2f} | {s['avg_plan_seconds']:.2f} | {pk} |")
+    return "\n".join(out)
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) < 2 or argv[0] not in ("prediction", "evaluation"):
+        print(__doc__, file=sys.stderr)
+        return 2
+    print(prediction(argv[1:]) if argv[0] == "prediction" else evaluation(argv[1:]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
