@@ -141,3 +141,28 @@ def test_checkpoint_round_trip_resume_and_eval(tiny_dataset, tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     c = json.loads((tmp_path / "copy.json").read_text())
     assert c["kind"] == "copy" and c["psnr_seq"]["n"] == 3
+
+
+@pytest.mark.parametrize("name", ["predictive", "cvae", "babbling"])
+def test_shipped_checkpoints_load_by_name_and_stay_small(name):
+    from policies.predictive.checkpoint import SHIPPED, SHIPPED_DIR
+
+    m, data = load_model(name)
+    assert "optimizer" not in data and os.path.getsize(os.path.join(SHIPPED_DIR, SHIPPED[name])) < 5e6
+    assert m.kind == ("cvae" if name == "cvae" else "svg") and data["step"] > 0
+    with torch.no_grad():
+        x = torch.rand(2, 3, 64, 64)
+        out = m.predict_last(x, torch.zeros(2, 6)) if m.kind == "cvae" else m.rollout(x, torch.rand(2, 5), torch.zeros(2, 4, 5))
+    assert torch.isfinite(out).all()
+
+
+def test_export_strips_the_optimizer(tmp_path):
+    from policies.export_checkpoint import export
+
+    m = SVGPredictor(CFG)
+    src, dst = tmp_path / "a.pt", tmp_path / "b.pt"
+    save_checkpoint(str(src), m, torch.optim.Adam(m.parameters()), step=3)
+    export(str(src), str(dst))
+    assert os.path.getsize(dst) < os.path.getsize(src)
+    m2, data = load_model(str(dst))
+    assert "optimizer" not in data and data["step"] == 3

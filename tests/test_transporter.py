@@ -131,3 +131,12 @@ def test_train_cli_and_harness_integration(demos, tmp_path):
         assert r.returncode == 0, r.stderr[-2000:]
         s = json.loads((ev / "summary.json").read_text())
         assert s["episodes"] == 2 and s["policy"] == pol and s["pick_success_rate"] is not None
+
+
+@pytest.mark.parametrize("name", ["transporter", "transporter_goal"])
+def test_shipped_checkpoints_load_by_name(name):
+    from transporter_baseline.checkpoint import SHIPPED_DIR, load
+
+    m, data = load(name)
+    assert "optimizer" not in data and os.path.getsize(os.path.join(SHIPPED_DIR, name + ".pt")) < 5e6
+    assert m.cfg.goal_conditioned == (name == "transporter_goal") and data["step"] > 0

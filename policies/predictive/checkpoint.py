@@ -1,8 +1,8 @@
 """Checkpoints: ``state_dict`` + config + training progress, never pickled modules.
 
 ``load_model(name_or_path)`` takes a path or a shipped name: ``predictive``, ``cvae`` and ``babbling``
-resolve to ``policies/checkpoints/<name>.pt``. ``export_checkpoint`` writes the small shipped form
-(weights and config, no optimizer state).
+resolve to ``policies/checkpoints/<name>.pt``. ``python -m policies.export_checkpoint`` writes the
+small shipped form (weights and config, no optimizer state).
 """
 
 from __future__ import annotations
@@ -37,14 +37,6 @@ def save_checkpoint(path: str, model, optimizer=None, step: int = 0, extra: dict
     if optimizer is not None:
         data["optimizer"] = optimizer.state_dict()
     save_state(path, data)
-
-
-def export_checkpoint(src: str, dst: str) -> dict:
-    """Copy a training checkpoint without its optimizer state (what ships in policies/checkpoints)."""
-    data = load_checkpoint(src)
-    data.pop("optimizer", None)
-    save_state(dst, data)
-    return data
 
 
 def load_checkpoint(name_or_path: str, map_location="cpu") -> dict:
