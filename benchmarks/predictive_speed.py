@@ -5,11 +5,14 @@
 Measures training sequences per second (21 frames, batch 16, forward + backward + Adam step) and the
 time of one batched prior rollout of 200 candidates x 20 frames, for
 1. ``policies.predictive.SVGPredictor`` (convolutional-LSTM predictor, prior and posterior on the
-   8x8 feature maps, actions and gripper states broadcast over the maps), and
-2. an SVG-LP reference (Denton & Fergus 2018, as published: the same kind of DCGAN encoder/decoder
-   with skips, but the encoder ends in a vector, the predictor, prior and posterior are linear LSTMs,
-   and the actions are concatenated to the predictor's input), sized to about the same parameter count;
-and prints the ratios. Targets (issue 5): rollout under 5 s on 2 cores; training at least as fast per
+   8x8 feature maps, actions and gripper states broadcast over the maps, the compositing decoder whose
+   convolutions all run at half resolution or less), and
+2. an SVG-LP reference (Denton & Fergus 2018, as published: the same encoder widths and image size,
+   the DCGAN decoder of 4x4 transposed convolutions with skips, the encoder ending in a 128-vector,
+   linear LSTMs for the predictor (2 x 192), prior and posterior, the actions concatenated to the
+   predictor's input);
+and prints the ratios. The parameter counts differ (the reference's linear layers to and from the
+8x8x64 map hold most of its 2.5 M); both are printed. Targets (issue 5): rollout under 5 s on 2 cores; training at least as fast per
 sequence as the reference.
 """
 

@@ -39,7 +39,9 @@ def evaluation(paths: list[str]) -> str:
         seeds = s["seeds"]
         it = "n/a" if s["avg_cem_iterations"] is None else f"{s['avg_cem_iterations']:.2f} ({s['avg_cem_iterations_solved']:.2f})" if s["avg_cem_iterations_solved"] is not None else f"{s['avg_cem_iterations']:.2f} (-)"
         pk = "n/a" if s["pick_success_rate"] is None else f"{100 * s['pick_success_rate']:.0f}%"
-        out.append(f"| {s['policy']} | {s['env_id']} | {s['episodes']} ({seeds[0]}-{seeds[-1]}) | {100 * s['success_rate']:.0f}% | {it} | "
+        opts = ", ".join(f"{k}={v}" for k, v in sorted(s.get("options", {}).items()))
+        name = f"{s['policy']} ({opts})" if opts else s["policy"]
+        out.append(f"| {name} | {s['env_id']} | {s['episodes']} ({seeds[0]}-{seeds[-1]}) | {100 * s['success_rate']:.0f}% | {it} | "
                    f"{s['avg_steps']:.2f} | {s['avg_plan_seconds']:.2f} | {pk} |")
     return "\n".join(out)
 
