@@ -22,7 +22,8 @@ ENV = dict(os.environ, OMP_NUM_THREADS="1")
 
 def _scene(n=48, r=20, c=24):
     x = torch.zeros(1, 4, n, n)
-    x[0, :, r - 2:r + 3, c - 1:c + 2] = 1.0  # a 5x3 box on an empty (zero) table
+    x[0, :, r - 2:r + 3, c - 1:c + 2] = 1.0  # a 5x3 box on an empty (zero) table ...
+    x[0, :, r + 2, c + 2:c + 4] = 0.5  # ... with a foot: no rotational symmetry, so yaw bins cannot tie
     return x
 
 
@@ -36,8 +37,12 @@ def test_pick_and_place_maps_are_translation_equivariant():
         torch.testing.assert_close(b[k + 3:n - k, k:n - k - 4], a[k:n - k - 3, k + 4:n - k], atol=1e-4, rtol=1e-4)
         q = m.place_logits(x, torch.tensor([[20, 24]]))[0]
         qs = m.place_logits(xs, torch.tensor([[23, 20]]))[0]
-    i, j = np.unravel_index(int(q.argmax()), q.shape), np.unravel_index(int(qs.argmax()), qs.shape)
-    assert i[0] == j[0] and (j[1] - i[1], j[2] - i[2]) == (3, -4)
+    # the key's receptive field plus the query crop reach further than the pick network's
+    k2 = k + CFG.crop // 2
+    qi, qsi = q[:, k2:n - k2 - 3, k2 + 4:n - k2], qs[:, k2 + 3:n - k2, k2:n - k2 - 4]
+    torch.testing.assert_close(qsi, qi, atol=1e-3, rtol=1e-3)
+    i, j = np.unravel_index(int(qi.argmax()), qi.shape), np.unravel_index(int(qsi.argmax()), qsi.shape)
+    assert i == j  # the argmax over the interior moves with the scene (same yaw bin, shifted pixel)
 
 
 def test_pick_map_rotates_with_the_scene():
