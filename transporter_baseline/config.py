@@ -9,10 +9,10 @@ from dataclasses import asdict, dataclass
 class TransporterConfig:
     grid: int = 64
     """heightmap side (pixels) over the 0.4 m workspace: 6.25 mm per pixel at 64"""
-    pick_rotations: int = 6
+    pick_rotations: int = 8
     """gripper yaws scored by the attention module, over pi (parallel jaws are symmetric)"""
-    place_rotations: int = 12
-    """relative yaws (place - pick) scored by the transport module, over 2 pi"""
+    place_rotations: int = 36
+    """relative yaws (place - pick) scored by the transport module, over 2 pi (36 as published)"""
     crop: int = 25
     """side (pixels, odd) of the query crop around the pick"""
     width: int = 16
@@ -36,7 +36,7 @@ class TransporterConfig:
 
 PRESETS = {
     "tiny": TransporterConfig(width=8, blocks=2, features=4, pick_rotations=4, place_rotations=8, crop=15, batch_size=2),
-    "cpu": TransporterConfig(),
+    "cpu": TransporterConfig(pick_rotations=6, place_rotations=12),
     "paper": TransporterConfig(grid=160, width=64, blocks=6, features=3 * 16, pick_rotations=16, place_rotations=36, crop=65, batch_size=1),
 }
 """``cpu`` (the default): 64x64 heightmap (6.25 mm pixels), 6 pick yaws (30 degrees over pi), 12 relative
