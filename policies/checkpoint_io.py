@@ -15,6 +15,18 @@ def save_state(path: str, data: dict) -> None:
     os.replace(tmp, path)
 
 
+def resolve_shipped(name_or_path: str, shipped: dict[str, str], shipped_dir: str) -> str:
+    """A shipped name (``shipped``: name -> file in ``shipped_dir``) or an existing path -> a path."""
+    if name_or_path in shipped:
+        path = os.path.join(shipped_dir, shipped[name_or_path])
+        if not os.path.exists(path):
+            raise FileNotFoundError(f"shipped checkpoint {name_or_path!r} not found at {path}")
+        return path
+    if not os.path.exists(name_or_path):
+        raise FileNotFoundError(f"checkpoint {name_or_path!r}: no such file (shipped names: {sorted(shipped)})")
+    return name_or_path
+
+
 def load_state(path: str, required=("kind", "config", "state_dict"), what: str = "hl-tasks", map_location="cpu") -> dict:
     if not os.path.exists(path):
         raise FileNotFoundError(f"checkpoint {path!r}: no such file")

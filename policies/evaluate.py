@@ -137,8 +137,9 @@ def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
             break
         if res is not None and not res.completed:
             reason = f"execution_{res.status}"  # recorded, then the episode goes on from where the robot is
+        if truncated:
+            reason = "max_steps"
         if terminated or truncated:
-            reason = reason if reason != "max_steps" and not truncated else "max_steps"
             break
     rec = dict(seed=seed, success=success, steps=steps, iterations=iterations, seconds=time.perf_counter() - t0,
                plan_seconds=float(np.sum(plan_s)), avg_plan_seconds=float(np.mean(plan_s)) if plan_s else 0.0,

@@ -37,7 +37,10 @@ def evaluation(paths: list[str]) -> str:
     for p in paths:
         s = json.load(open(p))
         seeds = s["seeds"]
-        it = "n/a" if s["avg_cem_iterations"] is None else f"{s['avg_cem_iterations']:.2f} ({s['avg_cem_iterations_solved']:.2f})" if s["avg_cem_iterations_solved"] is not None else f"{s['avg_cem_iterations']:.2f} (-)"
+        it = "n/a"
+        if s["avg_cem_iterations"] is not None:
+            solved = s["avg_cem_iterations_solved"]
+            it = f"{s['avg_cem_iterations']:.2f} ({'-' if solved is None else f'{solved:.2f}'})"
         pk = "n/a" if s["pick_success_rate"] is None else f"{100 * s['pick_success_rate']:.0f}%"
         opts = ", ".join(f"{k}={v}" for k, v in sorted(s.get("options", {}).items()))
         name = f"{s['policy']} ({opts})" if opts else s["policy"]

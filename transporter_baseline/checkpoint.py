@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 
-from policies.checkpoint_io import load_state, save_state
+from policies.checkpoint_io import load_state, resolve_shipped
 from transporter_baseline.config import TransporterConfig
 from transporter_baseline.model import Transporter
 
@@ -14,21 +14,14 @@ SHIPPED = ("transporter", "transporter_goal")
 
 
 def resolve(name_or_path: str) -> str:
-    if name_or_path in SHIPPED:
-        path = os.path.join(SHIPPED_DIR, name_or_path + ".pt")
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"shipped checkpoint {name_or_path!r} not found at {path}")
-        return path
-    if not os.path.exists(name_or_path):
-        raise FileNotFoundError(f"checkpoint {name_or_path!r}: no such file (shipped names: {list(SHIPPED)})")
-    return name_or_path
+    return resolve_shipped(name_or_path, {n: n + ".pt" for n in SHIPPED}, SHIPPED_DIR)
 
 
 def save(path: str, model: Transporter, optimizer=None, step: int = 0, extra: dict | None = None) -> None:
-    data = dict(kind=model.kind, config=model.cfg.to_dict(), state_dict=model.state_dict(), step=step, extra=extra or {})
-    if optimizer is not None:
-        data["optimizer"] = optimizer.state_dict()
-    save_state(path, data)
+    """state_dict + config (+ optimizer, step, extra), the same file layout as the predictive models."""
+    from policies.predictive.checkpoint import save_checkpoint
+
+    save_checkpoint(path, model, optimizer, step, extra)
 
 
 def load(name_or_path: str) -> tuple[Transporter, dict]:

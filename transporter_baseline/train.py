@@ -23,6 +23,7 @@ import numpy as np
 import torch
 import tyro
 
+from policies.checkpoint_io import load_state
 from transporter_baseline import checkpoint
 from transporter_baseline.config import PRESETS, TransporterConfig
 from transporter_baseline.data import TransporterDataset
@@ -70,7 +71,7 @@ def train(args: Args) -> dict:
     last = os.path.join(args.out, "last.pt")
     state = None
     if args.auto_resume and os.path.exists(last):
-        state = torch.load(last, weights_only=True)
+        state = load_state(last, what="hl-tasks Transporter")
         cfg = TransporterConfig.from_dict(state["config"])
     ds = TransporterDataset(args.data, cfg)
     val = [i for i, e in enumerate(ds.indices) if e % 10 == 0]

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 
-from policies.checkpoint_io import load_state, save_state
+from policies.checkpoint_io import load_state, resolve_shipped, save_state
 from policies.predictive.config import PredictiveConfig
 from policies.predictive.cvae import CVAE
 from policies.predictive.model import SVGPredictor
@@ -22,14 +22,7 @@ SHIPPED = {"predictive": "predictive.pt", "cvae": "cvae.pt", "babbling": "babbli
 
 
 def resolve(name_or_path: str) -> str:
-    if name_or_path in SHIPPED:
-        path = os.path.join(SHIPPED_DIR, SHIPPED[name_or_path])
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"shipped checkpoint {name_or_path!r} not found at {path}")
-        return path
-    if not os.path.exists(name_or_path):
-        raise FileNotFoundError(f"checkpoint {name_or_path!r}: no such file (shipped names: {sorted(SHIPPED)})")
-    return name_or_path
+    return resolve_shipped(name_or_path, SHIPPED, SHIPPED_DIR)
 
 
 def save_checkpoint(path: str, model, optimizer=None, step: int = 0, extra: dict | None = None) -> None:
