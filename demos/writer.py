@@ -44,7 +44,7 @@ class EpisodeRecord:
     meta: dict[str, Any] = field(default_factory=dict)
 
 
-def _write_states(group: h5py.Group, states: list[dict]) -> None:
+def write_states(group: h5py.Group, states: list[dict]) -> None:
     for kind in ("actors", "articulations"):
         sub = group.create_group(kind)
         names = states[0][kind].keys()
@@ -52,35 +52,14 @@ def _write_states(group: h5py.Group, states: list[dict]) -> None:
             sub.create_dataset(name, data=np.stack([s[kind][name] for s in states]).astype(np.float32))
 
 
-def write_episode(out_dir: str, rec: EpisodeRecord) -> str:
-    """Write ``rec`` as ``out_dir/episodes/ep_XXXXXX.h5``; returns the path."""
-    if rec.source not in SOURCES:
-        raise ValueError(f"unknown source {rec.source!r}; expected one of {SOURCES}")
-    ep_dir = os.path.join(out_dir, EPISODES_DIR)
-    os.makedirs(ep_dir, exist_ok=True)
-    final = os.path.join(ep_dir, episode_filename(rec.episode_index))
-    tmp = os.path.join(ep_dir, f".{episode_filename(rec.episode_index)}.{os.getpid()}.tmp")
+def write_h5_atomic(final: str, fill) -> str:
+    """Write an HDF5 file at ``final`` atomically: ``fill(h5py.File)`` writes a temporary file, which is
+    fsynced and renamed; a crash or an exception never leaves a half file under the final name."""
+    os.makedirs(os.path.dirname(os.path.abspath(final)), exist_ok=True)
+    tmp = os.path.join(os.path.dirname(final), f".{os.path.basename(final)}.{os.getpid()}.tmp")
     try:
         with h5py.File(tmp, "w") as f:
-            traj = f.create_group("traj")
-            tr = rec.trajectory
-            acts = np.asarray(tr.actions, dtype=np.float32).reshape(len(tr), -1)
-            traj.create_dataset("actions", data=acts)
-            for key in ("terminated", "truncated", "success", "fail"):
-                traj.create_dataset(key, data=np.asarray(getattr(tr, key), dtype=bool))
-            _write_states(traj.create_group("env_states"), tr.env_states)
-            hl = f.create_group("hl")
-            for key, value in rec.hl.items():
-                arr = np.asarray(value)
-                big = arr.ndim >= 2 and arr.size > 4096
-                hl.create_dataset(key, data=arr, compression="gzip" if big else None, compression_opts=4 if big else None)
-            attrs = dict(
-                format=FORMAT_NAME, format_version=FORMAT_VERSION, env_id=rec.env_id, episode_index=rec.episode_index,
-                seed=rec.seed, source=rec.source, success=bool(rec.success), status=rec.status, completed=bool(rec.completed),
-                T=rec.T, image_size=rec.image_size, meta_json=json.dumps(rec.meta, sort_keys=True, default=_json_default),
-            )
-            for k, v in attrs.items():
-                f.attrs[k] = v
+            fill(f)
             f.flush()
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
@@ -89,6 +68,35 @@ def write_episode(out_dir: str, rec: EpisodeRecord) -> str:
         if os.path.exists(tmp):
             os.remove(tmp)
     return final
+
+
+def write_episode(out_dir: str, rec: EpisodeRecord) -> str:
+    """Write ``rec`` as ``out_dir/episodes/ep_XXXXXX.h5``; returns the path."""
+    if rec.source not in SOURCES:
+        raise ValueError(f"unknown source {rec.source!r}; expected one of {SOURCES}")
+
+    def fill(f: h5py.File) -> None:
+        traj = f.create_group("traj")
+        tr = rec.trajectory
+        acts = np.asarray(tr.actions, dtype=np.float32).reshape(len(tr), -1)
+        traj.create_dataset("actions", data=acts)
+        for key in ("terminated", "truncated", "success", "fail"):
+            traj.create_dataset(key, data=np.asarray(getattr(tr, key), dtype=bool))
+        write_states(traj.create_group("env_states"), tr.env_states)
+        hl = f.create_group("hl")
+        for key, value in rec.hl.items():
+            arr = np.asarray(value)
+            big = arr.ndim >= 2 and arr.size > 4096
+            hl.create_dataset(key, data=arr, compression="gzip" if big else None, compression_opts=4 if big else None)
+        attrs = dict(
+            format=FORMAT_NAME, format_version=FORMAT_VERSION, env_id=rec.env_id, episode_index=rec.episode_index,
+            seed=rec.seed, source=rec.source, success=bool(rec.success), status=rec.status, completed=bool(rec.completed),
+            T=rec.T, image_size=rec.image_size, meta_json=json.dumps(rec.meta, sort_keys=True, default=_json_default),
+        )
+        for k, v in attrs.items():
+            f.attrs[k] = v
+
+    return write_h5_atomic(os.path.join(out_dir, EPISODES_DIR, episode_filename(rec.episode_index)), fill)
 
 
 def write_json_atomic(path: str, data: Any) -> None:

@@ -59,6 +59,9 @@ class ExecutionResult:
     plan_seconds: float
     seconds: float
     events: list[str] = field(default_factory=list)
+    held_kind: str | None = None
+    """the object that rose with the gripper at the lift and was still held at the place (None if none;
+    only with ``primitives``)"""
 
     @property
     def ok(self) -> bool:
@@ -111,6 +114,19 @@ class KeyframeExecutor:
             cols.append(q)
         return np.concatenate(cols)
 
+    def _object_heights(self) -> dict[str, float]:
+        objs = getattr(self.base_env, "objects", {})
+        return {k: float(a.pose.p[0, 2]) for k, a in objs.items()}
+
+    def _risen_object(self, before: dict[str, float], min_rise: float = 0.02) -> str | None:
+        """The object that rose most since ``before`` (at least ``min_rise`` m), i.e. the one in the gripper."""
+        now = self._object_heights()
+        rise = {k: now[k] - before[k] for k in before}
+        if not rise:
+            return None
+        k = max(rise, key=rise.get)
+        return k if rise[k] >= min_rise else None
+
     def execute(
         self, keyframes: np.ndarray, primitives: np.ndarray | None = None, check_grasp: bool = True,
         first_frame: tuple[np.ndarray, np.ndarray] | None = None,
@@ -145,6 +161,8 @@ class KeyframeExecutor:
             m.set_obstacle_points(None)
         reached = 1
         holding = False
+        heights0 = self._object_heights()
+        held_kind = None
         completed = True
         # one planned move per run of keyframes of the same primitive; the intermediate keyframes
         # are rendered when the TCP has covered their share of the run
@@ -178,6 +196,7 @@ class KeyframeExecutor:
             reached += len(run)
             if check_grasp and prim == "lift":
                 holding = m.finger_gap() > EMPTY_GAP
+                held_kind = self._risen_object(heights0) if holding else None
                 if not holding and status == "ok":
                     status, message = "grasp_missed", f"finger gap {m.finger_gap() * 1000:.1f} mm after the lift"
                     events.append(f"keyframe {run[-1]}: {message}")
@@ -186,6 +205,7 @@ class KeyframeExecutor:
                     status, message = "object_dropped", "the gripper closed on nothing before the release"
                     events.append(f"keyframe {run[-1]}: {message}")
                 holding = False
+                held_kind = None
             if cfg.render and (len(run) == 1 or np.all(np.abs(k[:4] - prev[:4]) <= 1e-9)):
                 for _ in run:
                     self._capture(frames)
@@ -202,7 +222,7 @@ class KeyframeExecutor:
             rgb=np.stack(frames.rgb) if frames.rgb and cfg.render else None,
             depth=np.stack(frames.depth) if frames.depth and cfg.render else None,
             keyframes_reached=reached, frame_env_steps=np.asarray(frames.steps, dtype=np.int32), env_steps=m.steps, plan_seconds=m.plan_seconds,
-            seconds=time.perf_counter() - t_start, events=events,
+            seconds=time.perf_counter() - t_start, events=events, held_kind=held_kind,
         )
 
     def execute_decomposition(self, dec: Decomposition, first_frame=None) -> ExecutionResult:

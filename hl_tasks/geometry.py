@@ -57,6 +57,13 @@ SCENE_CAMERA_FOV = 2.0 * float(np.arctan(SCENE_CAMERA_VIEW_HALF_WIDTH / SCENE_CA
 DEFAULT_IMAGE_SIZE = 64
 CAMERA_NEAR, CAMERA_FAR = 0.01, 10.0
 
+GRASP_IMAGE_SIZE = 128
+"""Side of the scene camera's depth image for grasp planning (the view camera at this size): 3.9 mm a pixel."""
+GRASP_CROP_SIZE = 32
+"""Side of the GQ-CNN's aligned depth crop (pixels of the grasp image): 12.5 cm of table."""
+GRIPPER_MAX_WIDTH = 0.08
+"""Opening of the Panda's fingers (m)."""
+
 HUMAN_CAMERA_EYE = np.array([0.45, -0.7, 0.7])
 HUMAN_CAMERA_TARGET = np.array([-0.2, 0.0, 0.12])
 HUMAN_CAMERA_SIZE = 512

@@ -38,12 +38,18 @@ class PlannedPickPlace:
 
 
 def plan_pick_place(action: HighLevelAction, depth_mm: np.ndarray | None, cam: G.CameraGeometry, cfg: HighLevelConfig, s0=None,
-                    heightmap: np.ndarray | None = None) -> PlannedPickPlace:
-    """Resolve the heights of an action from a depth image (or its ``heightmap``) and decompose it."""
+                    heightmap: np.ndarray | None = None, pick_z: float | None = None) -> PlannedPickPlace:
+    """Resolve the heights of an action from a depth image (or its ``heightmap``) and decompose it.
+
+    ``pick_z`` (base-frame TCP height of the grasp, e.g. a grasp planner's gripper depth) replaces the
+    pick height read from the image; the place height follows from it as in ``resolve_heights``.
+    """
     from hl_tasks.decomposer import DEFAULT_S0
 
     depth_m = None if heightmap is not None else G.depth_to_meters(depth_mm)
     pz, qz = resolve_heights(action, depth_m, cam, cfg.heights, heightmap=heightmap)
+    if pick_z is not None:
+        qz, pz = qz + (float(pick_z) - pz), float(pick_z)
     dec = decompose((action.pick_x, action.pick_y, pz, action.pick_theta), (action.place_x, action.place_y, qz, action.place_theta),
                     s0=DEFAULT_S0 if s0 is None else s0, cfg=cfg.decomposer)
     return PlannedPickPlace(action, pz, qz, dec)
@@ -95,14 +101,15 @@ class HighLevelActionWrapper(gym.Wrapper):
         self._hl_steps = 0
         return self._observation(), info
 
-    def step(self, action):
+    def step(self, action, pick_z: float | None = None):
+        """One pick-and-place; ``pick_z`` (base frame) overrides the grasp height read from the depth image."""
         a = action if isinstance(action, HighLevelAction) else HighLevelAction.from_array(action)
         clipped = False
         if self.cfg.clip_actions:
             a, clipped = a.clipped()
         else:
             a.validate()
-        plan = plan_pick_place(a, self._last[1], self.camera(), self.cfg)
+        plan = plan_pick_place(a, self._last[1], self.camera(), self.cfg, pick_z=pick_z)
         res: ExecutionResult = self.executor.execute_decomposition(plan.decomposition, first_frame=self._last)
         self._hl_steps += 1
         info = {k: _scalar(v) for k, v in self.env.unwrapped.evaluate().items()}

@@ -15,6 +15,14 @@ def save_state(path: str, data: dict) -> None:
     os.replace(tmp, path)
 
 
+def save_model(path: str, model, optimizer=None, step: int = 0, extra: dict | None = None) -> None:
+    """A model with ``kind`` and a ``cfg.to_dict()`` as a checkpoint: weights, config, step, optional optimizer."""
+    data = dict(kind=model.kind, config=model.cfg.to_dict(), state_dict=model.state_dict(), step=step, extra=extra or {})
+    if optimizer is not None:
+        data["optimizer"] = optimizer.state_dict()
+    save_state(path, data)
+
+
 def resolve_shipped(name_or_path: str, shipped: dict[str, str], shipped_dir: str) -> str:
     """A shipped name (``shipped``: name -> file in ``shipped_dir``) or an existing path -> a path."""
     if name_or_path in shipped:

@@ -49,6 +49,8 @@ class Args:
     """decisions per episode for high-level policies (pick-and-places)"""
     max_low_level_steps: int = 40
     """decisions per episode for low-level policies"""
+    max_control_steps: int | None = None
+    """control steps of an episode for closed-loop control policies (BC; default policies.bc.env.EPISODE_STEPS)"""
     opt: list[str] = field(default_factory=list)
     """policy options as key=value pairs: --opt samples=100 ckpt=PATH"""
     resume: bool = False
@@ -85,7 +87,7 @@ def _finished(path: str) -> dict[int, dict]:
     return done
 
 
-def make_env(env_id: str, policy_kind: str, max_steps: int):
+def make_env(env_id: str, policy_kind: str, max_steps: int, env_kwargs: dict | None = None):
     import gymnasium as gym
 
     import hl_tasks  # noqa: F401
@@ -93,10 +95,40 @@ def make_env(env_id: str, policy_kind: str, max_steps: int):
     from hl_tasks.wrappers import HighLevelActionWrapper, HighLevelConfig, LowLevelActionWrapper
 
     env = gym.make(env_id, obs_mode="none", control_mode="pd_joint_pos", reward_mode="sparse", sim_backend="physx_cpu",
-                   sensor_configs={G.SCENE_CAMERA_UID: dict(width=G.DEFAULT_IMAGE_SIZE, height=G.DEFAULT_IMAGE_SIZE)})
+                   sensor_configs={G.SCENE_CAMERA_UID: dict(width=G.DEFAULT_IMAGE_SIZE, height=G.DEFAULT_IMAGE_SIZE)},
+                   **(env_kwargs or {}))
     if policy_kind == "low_level":
         return LowLevelActionWrapper(env, max_steps=max_steps)
     return HighLevelActionWrapper(env, HighLevelConfig(clip_actions=True, max_high_level_steps=max_steps))
+
+
+def run_control_episode(policy, wenv, seed: int, video_every: int = 5) -> tuple[dict, list, list]:
+    """One closed-loop control episode (``policy.kind == 'control'``): ``wenv.max_steps`` steps, never
+    stopped early; ``score`` = steps with the object at the goal, ``success`` = succeeded at some step."""
+    t0 = time.perf_counter()
+    obs = wenv.reset(seed=seed)
+    policy.reset(wenv.env, seed)
+    frames, score, success, success_end, plan_s, reason = [], 0, False, False, [], "never_succeeded"
+    while True:
+        try:
+            d = policy.act(obs, wenv.env)
+        except Exception as e:  # recorded with its reason, never hidden
+            reason = f"policy_error: {type(e).__name__}: {e}"
+            break
+        plan_s.append(d.plan_seconds)
+        obs, info, done = wenv.step(d.action)
+        score += int(info["at_goal"])
+        success |= info["success"]
+        success_end = info["success"]
+        if video_every and wenv.t % video_every == 0:
+            frames.append(obs["rgb"] if "rgb" in obs else wenv.frame())
+        if done:
+            break
+    rec = dict(seed=seed, success=bool(success), success_at_end=bool(success_end), score=score, steps=wenv.t, iterations=0,
+               seconds=time.perf_counter() - t0, plan_seconds=float(np.sum(plan_s)),
+               avg_plan_seconds=float(np.mean(plan_s)) if plan_s else 0.0, failure_reason="" if success else reason, picks=0,
+               picks_held=0, picks_target=0, pick_outcomes=[], last_status=None)
+    return rec, [], frames
 
 
 def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
@@ -119,14 +151,14 @@ def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
         plan_s.append(d.plan_seconds)
         iterations += d.iterations
         before = obs["rgb"]
-        obs, _, terminated, truncated, info = wenv.step(d.action)
+        obs, _, terminated, truncated, info = wenv.step(d.action) if d.pick_z is None else wenv.step(d.action, pick_z=d.pick_z)
         steps += 1
         res = info.get("execution")
         if res is not None:
             if res.rgb is not None:
                 frames += list(res.rgb[1:])
             if getattr(wenv, "picks", True) and res.status != "planning_failed" and res.status != "unreachable":
-                picks.append(res.status != "grasp_missed")
+                picks.append(pick_outcome(res, wenv.env.unwrapped))
         rows.append((before, obs["goal_rgb"], d.predicted, obs["rgb"]))
         success = bool(info.get("success", False))
         if success:
@@ -143,9 +175,25 @@ def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
             break
     rec = dict(seed=seed, success=success, steps=steps, iterations=iterations, seconds=time.perf_counter() - t0,
                plan_seconds=float(np.sum(plan_s)), avg_plan_seconds=float(np.mean(plan_s)) if plan_s else 0.0,
-               failure_reason=reason, picks=len(picks), picks_held=int(np.sum(picks)) if picks else 0,
+               failure_reason=reason, picks=len(picks), picks_held=sum(p != "missed" for p in picks),
+               picks_target=sum(p == "target" for p in picks), pick_outcomes=picks,
                last_status=getattr(info.get("execution"), "status", None))
     return rec, rows, frames
+
+
+def pick_outcome(res, env) -> str:
+    """What a pick-and-place's grasp did: ``target`` (the task's object, held to the place), ``missed``
+    (closed on nothing), ``dropped`` (lost before the place), or the kind of wrong object held to the
+    place: ``bowl`` or ``distractor``."""
+    from hl_tasks.objects import BOWL_KINDS
+
+    if res.status == "grasp_missed":
+        return "missed"
+    if res.status == "object_dropped" or res.held_kind is None:
+        return "dropped"
+    if res.held_kind == env.target_kind(0):
+        return "target"
+    return "bowl" if res.held_kind in BOWL_KINDS else "distractor"
 
 
 def _strip(rows, path):
@@ -174,12 +222,33 @@ def summarize(records: list[dict], args: Args, policy, options: dict) -> dict:
         avg_cem_iterations_solved=float(np.mean([r["iterations"] for r in succ])) if policy.plans and succ else None,
         avg_plan_seconds=float(np.sum([r["plan_seconds"] for r in records]) / max(1, sum(r["steps"] for r in records))),
         avg_episode_seconds=float(np.mean([r["seconds"] for r in records])) if n else 0.0,
-        pick_success_rate=(sum(r["picks_held"] for r in records) / picks) if picks else None,
+        pick_success_rate=(sum(r.get("picks_target", 0) for r in records) / picks) if picks else None,
+        first_pick_success_rate=_first_pick_rate(records),
+        pick_outcomes={k: sum(o == k for r in records for o in r.get("pick_outcomes", [])) for k in PICK_OUTCOMES},
         failure_reasons={k: sum(1 for r in records if r["failure_reason"] == k) for k in sorted({r["failure_reason"] for r in records if not r["success"]})},
-        max_steps=args.max_steps if policy.kind == "high_level" else args.max_low_level_steps,
+        max_steps=_max_steps(args, policy),
         machine=_machine(),
     )
+    if policy.kind == "control":
+        s.update(avg_score=float(np.mean([r["score"] for r in records])) if n else 0.0,
+                 success_at_end_rate=float(np.mean([r["success_at_end"] for r in records])) if n else 0.0)
     return s
+
+
+def _max_steps(args: Args, policy) -> int:
+    if policy.kind == "control":
+        from policies.bc.env import EPISODE_STEPS
+
+        return args.max_control_steps or EPISODE_STEPS
+    return args.max_steps if policy.kind == "high_level" else args.max_low_level_steps
+
+
+PICK_OUTCOMES = ("target", "missed", "dropped", "bowl", "distractor")
+
+
+def _first_pick_rate(records: list[dict]) -> float | None:
+    firsts = [r["pick_outcomes"][0] for r in records if r.get("pick_outcomes")]
+    return sum(o == "target" for o in firsts) / len(firsts) if firsts else None
 
 
 def _machine() -> str:
@@ -189,6 +258,11 @@ def _machine() -> str:
 
 
 def _markdown(s: dict) -> str:
+    if "avg_score" in s:
+        return ("| policy | task | episodes | score (steps at the goal) | success | success at end | s / decision |\n"
+                "|---|---|---|---|---|---|---|\n"
+                f"| {s['policy']} | {s['env_id']} | {s['episodes']} | {s['avg_score']:.1f} / {s['max_steps']} | "
+                f"{100 * s['success_rate']:.0f}% | {100 * s['success_at_end_rate']:.0f}% | {s['avg_plan_seconds']:.4f} |\n")
     it = "n/a" if s["avg_cem_iterations"] is None else f"{s['avg_cem_iterations']:.2f}"
     pk = "n/a" if s["pick_success_rate"] is None else f"{100 * s['pick_success_rate']:.0f}%"
     return ("| policy | task | episodes | success | avg CEM iterations | avg steps | plan s / decision | pick success |\n"
@@ -215,18 +289,25 @@ def evaluate(args: Args) -> dict:
     policy = make_policy(args.policy, **options)
     records = [done[s] for s in seeds if s in done]
     if todo:
-        wenv = make_env(args.env, policy.kind, args.max_steps if policy.kind == "high_level" else args.max_low_level_steps)
+        if policy.kind == "control":
+            from policies.bc.env import ControlWrapper
+
+            wenv = ControlWrapper(args.env, _max_steps(args, policy), images=getattr(policy, "needs_images", True))
+            episode = lambda p, w, sd: run_control_episode(p, w, sd, video_every=5 if args.videos else 0)  # noqa: E731
+        else:
+            wenv = make_env(args.env, policy.kind, _max_steps(args, policy), policy.env_kwargs)
+            episode = run_episode
         if args.strips:
             os.makedirs(os.path.join(args.out, "strips"), exist_ok=True)
         if args.videos:
             os.makedirs(os.path.join(args.out, "videos"), exist_ok=True)
         bar = tqdm(todo, desc=f"{args.policy} on {args.env}", disable=args.quiet, dynamic_ncols=True)
         for seed in bar:
-            rec, rows, frames = run_episode(policy, wenv, seed)
+            rec, rows, frames = episode(policy, wenv, seed)
             records.append(rec)
             with open(ep_path, "a") as f:
                 f.write(json.dumps(rec) + "\n")
-            if args.strips:
+            if args.strips and rows:
                 _strip(rows, os.path.join(args.out, "strips", f"seed_{seed:04d}.png"))
             if args.videos and frames:
                 import imageio.v2 as imageio

@@ -39,6 +39,8 @@ class Decision:
     plan_seconds: float = 0.0
     predicted: np.ndarray | None = None
     """(H, W, 3) uint8 predicted outcome of the action, where the policy has one"""
+    pick_z: float | None = None
+    """base-frame TCP height of the grasp, for policies that choose it (else read from the depth image)"""
     info: dict = field(default_factory=dict)
 
 
@@ -47,6 +49,8 @@ class Policy:
     kind = "high_level"
     plans = False
     """whether ``iterations`` means CEM iterations (reported as avg_cem_iterations)"""
+    env_kwargs: dict = {}
+    """extra ``gym.make`` kwargs the policy needs (e.g. a higher-resolution camera)"""
 
     def __init__(self, **options):
         self.options = options

@@ -1,3 +1,3 @@
 """The registered policies (``policies.registry``): scripted, random and planning agents."""
 
-from policies.agents import planners, scripted, transporter  # noqa: F401
+from policies.agents import bc, gqcnn, planners, scripted, transporter  # noqa: F401

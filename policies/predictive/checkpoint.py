@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 
-from policies.checkpoint_io import load_state, resolve_shipped, save_state
+from policies.checkpoint_io import load_state, resolve_shipped, save_model
 from policies.predictive.config import PredictiveConfig
 from policies.predictive.cvae import CVAE
 from policies.predictive.model import SVGPredictor
@@ -25,11 +25,7 @@ def resolve(name_or_path: str) -> str:
     return resolve_shipped(name_or_path, SHIPPED, SHIPPED_DIR)
 
 
-def save_checkpoint(path: str, model, optimizer=None, step: int = 0, extra: dict | None = None) -> None:
-    data = dict(kind=model.kind, config=model.cfg.to_dict(), state_dict=model.state_dict(), step=step, extra=extra or {})
-    if optimizer is not None:
-        data["optimizer"] = optimizer.state_dict()
-    save_state(path, data)
+save_checkpoint = save_model
 
 
 def load_checkpoint(name_or_path: str, map_location="cpu") -> dict:

@@ -1,0 +1,63 @@
+"""The behaviour-cloning models as closed-loop control policies (``kind = 'control'``, ``policies.bc.env``)."""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+
+import torch
+
+from policies.bc.models import IMAGE_MODELS, MODELS
+from policies.registry import Decision, Policy, register
+
+
+class BCPolicy(Policy):
+    """Option ``ckpt``: a checkpoint of ``python -m policies.train_bc`` (or the shipped ``bc_state`` /
+    ``bc_image``). The mean of the Gaussian head is the action; sequence models see the last
+    ``window`` observations, zeros before the episode start."""
+
+    kind = "control"
+    default_ckpt = ""
+
+    def __init__(self, **options):
+        super().__init__(**options)
+        from policies.train_bc import load_bc
+
+        ckpt = options.get("ckpt", self.default_ckpt)
+        if not ckpt:
+            raise SystemExit(f"error: policy {self.name!r} needs --opt ckpt=PATH (a policies.train_bc checkpoint)")
+        self.model, _ = load_bc(ckpt)
+        if self.model.cfg.model != self.name:
+            raise SystemExit(f"error: {ckpt} holds a {self.model.cfg.model} model, not {self.name}")
+        self.needs_images = self.model.cfg.images
+        self.window: deque = deque(maxlen=self.model.cfg.input_window)
+
+    def reset(self, env, seed: int) -> None:
+        super().reset(env, seed)
+        self.window.clear()
+
+    def _input(self, obs) -> torch.Tensor:
+        if self.model.cfg.images:
+            from policies.bc.data import image_tensor
+
+            return image_tensor(obs["rgb"], obs["depth"])
+        return torch.as_tensor(obs["state"], dtype=torch.float32)
+
+    def act(self, obs, env) -> Decision:
+        t0 = time.perf_counter()
+        self.window.append(self._input(obs))
+        if self.model.cfg.sequence:
+            w = self.model.cfg.input_window
+            items = list(self.window)
+            pad = [torch.zeros_like(items[0])] * (w - len(items))
+            x = torch.stack(pad + items)[None]
+        else:
+            x = self.window[-1][None]
+        a = self.model.act(x)[0].numpy()
+        return Decision(a, plan_seconds=time.perf_counter() - t0)
+
+
+for _name in MODELS:
+    register(_name)(type(f"BCPolicy_{_name}", (BCPolicy,), {"default_ckpt": {"bc_state": "", "bc_cnn": ""}.get(_name, ""),
+                                                             "__doc__": BCPolicy.__doc__}))
+del _name, IMAGE_MODELS

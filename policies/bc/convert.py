@@ -1,0 +1,311 @@
+"""Convert motion-planned oracle demos (``pd_joint_pos``, 20 Hz) to the BC control setting (``policies.bc.env``).
+
+    python -m policies.bc.convert --src runs/demos/relocate600 --out runs/bc/relocate --num-procs 2
+    python -m policies.bc.convert --src runs/demos/relocate600 --out runs/bc/relocate --resume
+
+The project's own closed-loop converter (ManiSkill's replay tool converts the control mode too, but
+cannot record the state vector and the goal-marked camera image in one pass): each demo is reset with
+its seed in the BC env, the recorded joint trajectory is turned into TCP waypoints (forward kinematics
+of the recorded robot states, every second one for 10 Hz) and followed with ``pd_ee_delta_pose``
+actions; before every gripper change and at the end the arm first catches up with the waypoint, so the
+fingers close and open where the expert's did. At every step the state vector, the scene-camera RGB-D
+image and the task's ``is_obj_at_goal`` / ``success`` are recorded. An episode's ``success`` is ManiSkill's
+``success_once`` (the task succeeded at some step; ``success_at_end`` is kept too).
+
+Writes ``OUT/episodes/ep_XXXXXX.h5`` (one per demo, atomically; same index as the demo) and
+``OUT/manifest.json``. A demo whose converted run fails is kept with ``success = False`` and counted.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass
+
+import h5py
+import numpy as np
+import sapien
+import torch
+import tyro
+
+from policies.bc import env as E
+
+BC_FORMAT = "hl-tasks-bc-episode"
+BC_FORMAT_VERSION = 1
+
+
+@dataclass
+class Args:
+    src: str
+    """oracle demo dataset (python -m hl_tasks.collect_demos --policy oracle)"""
+    out: str
+    num_episodes: int | None = None
+    """convert only the first N demos (default: all)"""
+    num_procs: int = 1
+    resume: bool = False
+    images: bool = True
+    """render and store the scene camera at every step (image models need it)"""
+    pos_tol: float = 0.005
+    rot_tol: float = 0.05
+    max_catch_up: int = 10
+    quiet: bool = False
+
+
+class ConvertError(RuntimeError):
+    pass
+
+
+# ----------------------------------------------------------------------------- kinematics
+def _pose_matrix(p, q) -> np.ndarray:
+    return sapien.Pose(np.asarray(p, np.float64), np.asarray(q, np.float64)).to_transformation_matrix()
+
+
+class TCPKinematics:
+    """Root-frame TCP poses of Panda joint positions (the env's own pinocchio model)."""
+
+    def __init__(self, env):
+        art = env.unwrapped.agent.robot._objs[0]
+        self.pm = art.create_pinocchio_model()
+        names = [link.get_name() for link in art.get_links()]  # scene-prefixed, e.g. scene-0-panda_panda_hand_tcp
+        tcp = env.unwrapped.agent.tcp.name
+        self.tcp = next(i for i, n in enumerate(names) if n == tcp or n.endswith("_" + tcp))
+
+    def __call__(self, qpos: np.ndarray) -> np.ndarray:
+        self.pm.compute_forward_kinematics(np.asarray(qpos, np.float64))
+        p = self.pm.get_link_pose(self.tcp)
+        return _pose_matrix(p.p, p.q)
+
+
+def current_tcp(env) -> np.ndarray:
+    """TCP pose (4x4) in the robot's root frame now."""
+    u = env.unwrapped
+    root = u.agent.robot.pose
+    T_root = _pose_matrix(root.p[0].cpu().numpy(), root.q[0].cpu().numpy())
+    tcp = u.agent.tcp.pose
+    return np.linalg.inv(T_root) @ _pose_matrix(tcp.p[0].cpu().numpy(), tcp.q[0].cpu().numpy())
+
+
+def delta_action(cur: np.ndarray, target: np.ndarray, gripper: float) -> np.ndarray:
+    """The normalised ``pd_ee_delta_pose`` action (7,) that moves the TCP from ``cur`` towards ``target``."""
+    from mani_skill.utils.geometry.rotation_conversions import matrix_to_euler_angles
+
+    dp = np.clip((target[:3, 3] - cur[:3, 3]) / E.POS_SCALE, -1.0, 1.0)
+    dR = target[:3, :3] @ cur[:3, :3].T  # root-aligned rotation delta, applied as q = dq * q_prev
+    rot = matrix_to_euler_angles(torch.as_tensor(dR[None]), "XYZ")[0].numpy() / E.ROT_SCALE
+    n = np.linalg.norm(rot)
+    if n > 1.0:
+        rot = rot / n
+    return np.concatenate([dp, rot, [gripper]]).astype(np.float32)
+
+
+def pose_error(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    dR = a[:3, :3] @ b[:3, :3].T
+    ang = float(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1.0, 1.0)))
+    return float(np.linalg.norm(a[:3, 3] - b[:3, 3])), ang
+
+
+# ----------------------------------------------------------------------------- one episode
+@dataclass
+class Converted:
+    index: int
+    seed: int
+    env_id: str
+    success: bool
+    """the task's success at some step (ManiSkill's success_once)"""
+    success_at_end: bool
+    actions: np.ndarray
+    obs: np.ndarray
+    rgb: np.ndarray | None
+    depth: np.ndarray | None
+    at_goal: np.ndarray
+    step_success: np.ndarray
+    env_states: list
+    seconds: float
+    source: str
+
+
+class Converter:
+    def __init__(self, env_id: str, args: Args):
+        self.env_id, self.args = env_id, args
+        self.env = E.make_bc_env(env_id)
+        self.kin = TCPKinematics(self.env)
+
+    def close(self):
+        self.env.close()
+
+    def convert(self, demo_path: str) -> Converted:
+        from demos.reader import read_episode
+        from hl_tasks.collection import _state_numpy
+
+        a = self.args
+        t0 = time.perf_counter()
+        ep = read_episode(demo_path, load_images=False)
+        if ep.env_id != self.env_id:
+            raise ConvertError(f"{demo_path}: a {ep.env_id} demo, the converter runs {self.env_id}")
+        with h5py.File(demo_path, "r") as f:
+            qpos = f["traj/env_states/articulations/panda"][:, 13:22]
+            rec_actions = f["traj/actions"][()]
+        env = self.env
+        obs, _ = env.reset(seed=ep.seed)
+        stride = 20 // E.CONTROL_FREQ
+        idx = list(range(stride, len(qpos), stride))
+        if idx[-1] != len(qpos) - 1:
+            idx.append(len(qpos) - 1)
+        waypoints = [self.kin(qpos[i]) for i in idx]
+        grips = [float(rec_actions[i - 1, -1]) for i in idx]
+        out = dict(actions=[], obs=[E.state_vector(obs)], rgb=[], depth=[], at_goal=[], success=[], states=[_state_numpy(env)])
+        if a.images:
+            r, d = E.render_frame(env)
+            out["rgb"].append(r)
+            out["depth"].append(d)
+
+        def step(target, g):
+            act = delta_action(current_tcp(env), target, g)
+            o, _, _, _, info = env.step(act)
+            out["actions"].append(act)
+            out["obs"].append(E.state_vector(o))
+            out["at_goal"].append(bool(info["is_obj_at_goal"][0]))
+            out["success"].append(bool(info["success"][0]))
+            out["states"].append(_state_numpy(env))
+            if a.images:
+                r, d = E.render_frame(env)
+                out["rgb"].append(r)
+                out["depth"].append(d)
+
+        def catch_up(target, g):
+            for _ in range(a.max_catch_up):
+                dp, dr = pose_error(current_tcp(env), target)
+                if dp <= a.pos_tol and dr <= a.rot_tol:
+                    return
+                step(target, g)
+
+        g_prev = 1.0
+        for k, (w, g) in enumerate(zip(waypoints, grips)):
+            if g != g_prev and k > 0:
+                catch_up(waypoints[k - 1], g_prev)
+            step(w, g)
+            g_prev = g
+        catch_up(waypoints[-1], g_prev)
+        info = env.unwrapped.evaluate()
+        n = len(out["actions"])
+        return Converted(
+            index=ep.episode_index, seed=ep.seed, env_id=ep.env_id, success=bool(any(out["success"]) or info["success"][0]),
+            success_at_end=bool(info["success"][0]),
+            actions=np.stack(out["actions"]), obs=np.stack(out["obs"]),
+            rgb=np.stack(out["rgb"]) if a.images else None, depth=np.stack(out["depth"]) if a.images else None,
+            at_goal=np.asarray(out["at_goal"], bool).reshape(n), step_success=np.asarray(out["success"], bool).reshape(n),
+            env_states=out["states"], seconds=time.perf_counter() - t0, source=os.path.abspath(demo_path),
+        )
+
+
+def write_converted(out_dir: str, c: Converted) -> str:
+    from demos.format import EPISODES_DIR, episode_filename
+    from demos.writer import write_h5_atomic, write_states
+
+    def fill(f):
+        t = f.create_group("traj")
+        t.create_dataset("actions", data=c.actions.astype(np.float32))
+        t.create_dataset("obs", data=c.obs.astype(np.float32))
+        n = len(c.actions)
+        for key, val in (("success", c.step_success), ("is_obj_at_goal", c.at_goal), ("terminated", c.step_success),
+                         ("truncated", np.zeros(n, bool)), ("fail", np.zeros(n, bool))):
+            t.create_dataset(key, data=np.asarray(val, bool))
+        write_states(t.create_group("env_states"), c.env_states)
+        if c.rgb is not None:
+            t.create_dataset("rgb", data=c.rgb, compression="gzip", compression_opts=4)
+            t.create_dataset("depth", data=c.depth, compression="gzip", compression_opts=4)
+        attrs = dict(format=BC_FORMAT, format_version=BC_FORMAT_VERSION, env_id=c.env_id, episode_index=c.index, seed=c.seed,
+                     success=c.success, success_at_end=c.success_at_end, num_steps=n, control_mode=E.CONTROL_MODE, control_freq=E.CONTROL_FREQ,
+                     source=c.source, env_kwargs_json=json.dumps(E.bc_env_kwargs()), seconds=c.seconds)
+        for k, v in attrs.items():
+            f.attrs[k] = v
+
+    return write_h5_atomic(os.path.join(out_dir, EPISODES_DIR, episode_filename(c.index)), fill)
+
+
+# ----------------------------------------------------------------------------- the job
+_CONV: Converter | None = None
+
+
+def _init(env_id: str, args_dict: dict) -> None:
+    global _CONV
+    torch.set_num_threads(1)
+    _CONV = Converter(env_id, Args(**args_dict))
+
+
+def _work(path: str) -> tuple[int, bool, int, float]:
+    c = _CONV.convert(path)
+    write_converted(_CONV.args.out, c)
+    return c.index, c.success, len(c.actions), c.seconds
+
+
+def run(args: Args, log=print) -> dict:
+    from tqdm import tqdm
+
+    from demos.reader import DatasetError, episode_index_of, episode_paths, read_episode
+    from policies.bc.data import read_bc_episode, BCDataError
+
+    srcs = episode_paths(args.src)
+    if args.num_episodes is not None:
+        srcs = srcs[: args.num_episodes]
+    if not srcs:
+        raise SystemExit(f"error: {args.src} holds no episodes")
+    env_id = read_episode(srcs[0], load_images=False).env_id
+    man_path = os.path.join(args.out, "manifest.json")
+    if os.path.exists(man_path) and not args.resume:
+        raise SystemExit(f"error: {args.out} exists; pass --resume to continue it or choose another --out")
+    done = {}
+    ep_dir = os.path.join(args.out, "episodes")
+    if args.resume and os.path.isdir(ep_dir):
+        for n in os.listdir(ep_dir):
+            p = os.path.join(ep_dir, n)
+            if n.endswith(".tmp"):
+                os.remove(p)
+                continue
+            try:
+                e = read_bc_episode(p, load_images=False)
+                done[e["episode_index"]] = (e["success"], e["num_steps"])
+            except (BCDataError, DatasetError) as err:
+                log(f"corrupt converted episode, converting it again: {err}")
+                os.makedirs(os.path.join(args.out, "corrupt"), exist_ok=True)
+                os.replace(p, os.path.join(args.out, "corrupt", n))
+    todo = [p for p in srcs if episode_index_of(p) not in done]
+    t0 = time.perf_counter()
+    results = dict(done)
+    ctx = mp.get_context("spawn")
+    pool = ctx.Pool(args.num_procs, initializer=_init, initargs=(env_id, asdict(args))) if args.num_procs > 1 else None
+    if pool is None and todo:
+        _init(env_id, asdict(args))
+    try:
+        it = pool.imap_unordered(_work, todo) if pool is not None else map(_work, todo)
+        bar = tqdm(it, total=len(todo), desc="convert", disable=args.quiet, dynamic_ncols=True)
+        for i, ok, n, _ in bar:
+            results[i] = (ok, n)
+            bar.set_postfix(success=f"{np.mean([v[0] for v in results.values()]):.0%}")
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+    from demos.writer import write_json_atomic
+
+    dt = time.perf_counter() - t0
+    man = dict(args=asdict(args), env_id=env_id, episodes=len(results), successes=int(sum(v[0] for v in results.values())),
+               success_rate=float(np.mean([v[0] for v in results.values()])), mean_steps=float(np.mean([v[1] for v in results.values()])),
+               control_mode=E.CONTROL_MODE, control_freq=E.CONTROL_FREQ, env_kwargs=E.bc_env_kwargs(),
+               seconds_this_run=dt, episodes_per_second_this_run=len(todo) / dt if dt > 0 else None)
+    os.makedirs(args.out, exist_ok=True)
+    write_json_atomic(man_path, man)
+    log(json.dumps({k: man[k] for k in ("episodes", "success_rate", "mean_steps")}))
+    return man
+
+
+def main(args: Args) -> int:
+    run(args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(tyro.cli(Args, description=__doc__)))

@@ -1,0 +1,119 @@
+"""Converted BC episodes: reading them, and the torch dataset of (input window, action) pairs.
+
+A sample at step ``t`` of an episode is the observation at ``t`` (``window = 1``) or the observations
+``t - window + 1 .. t``, zero-padded before the episode start (the sequence models), and the action
+taken at ``t``. Observations are the state vector, or the scene camera's RGB-D image (RGB / 255 and
+depth in metres, 4 channels).
+"""
+
+from __future__ import annotations
+
+import os
+
+import h5py
+import numpy as np
+import torch
+
+from policies.bc.convert import BC_FORMAT
+
+
+class BCDataError(RuntimeError):
+    """A converted episode that is missing, unreadable or not in the BC format (named in the message)."""
+
+
+def read_bc_episode(path: str, load_images: bool = True) -> dict:
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != BC_FORMAT:
+                raise BCDataError(f"{path}: not a converted BC episode (format {f.attrs.get('format')!r})")
+            t = f["traj"]
+            d = dict(attrs=dict(f.attrs), actions=t["actions"][()], obs=t["obs"][()], is_obj_at_goal=t["is_obj_at_goal"][()],
+                     success_steps=t["success"][()])
+            if load_images:
+                if "rgb" not in t:
+                    raise BCDataError(f"{path}: converted without images (--images)")
+                d.update(rgb=t["rgb"][()], depth=t["depth"][()])
+    except BCDataError:
+        raise
+    except (OSError, KeyError, ValueError) as e:
+        raise BCDataError(f"{path}: cannot read converted episode ({type(e).__name__}: {e})") from e
+    n = len(d["actions"])
+    if d["obs"].shape[0] != n + 1:
+        raise BCDataError(f"{path}: {n} actions but {d['obs'].shape[0]} observations (expected {n + 1})")
+    d.update(episode_index=int(d["attrs"]["episode_index"]), success=bool(d["attrs"]["success"]), num_steps=n,
+             seed=int(d["attrs"]["seed"]))
+    return d
+
+
+def bc_episode_paths(folder: str) -> list[str]:
+    from demos.reader import DatasetError, episode_paths
+
+    try:
+        return episode_paths(folder)
+    except DatasetError as e:
+        raise BCDataError(str(e)) from e
+
+
+def image_tensor(rgb: np.ndarray, depth_mm: np.ndarray) -> torch.Tensor:
+    """(..., H, W, 3) uint8 and (..., H, W) int16 mm -> (..., 4, H, W) float32 (RGB in [0, 1], depth in m)."""
+    x = torch.as_tensor(rgb).float().div_(255.0).movedim(-1, -3)
+    d = torch.as_tensor(depth_mm.astype(np.float32) / 1000.0).unsqueeze(-3)
+    return torch.cat([x, d], dim=-3)
+
+
+class BCDataset(torch.utils.data.Dataset):
+    """Every step of the given successful episodes: ``(x, action)``; ``x`` is (window, D) states or
+    (window, 4, H, W) images (``window`` 1 for single-step models, without the window axis)."""
+
+    def __init__(self, folder: str, indices: list[int] | None = None, images: bool = False, window: int = 1,
+                 max_episodes: int | None = None):
+        paths = bc_episode_paths(folder)
+        eps = []
+        for p in paths:
+            e = read_bc_episode(p, load_images=images)
+            if not e["success"]:
+                continue  # a demo the converter could not reproduce is no demonstration
+            if indices is not None and e["episode_index"] not in indices:
+                continue
+            eps.append(e)
+            if max_episodes is not None and len(eps) >= max_episodes:
+                break
+        if not eps:
+            raise BCDataError(f"{folder}: no successful converted episodes in the selection")
+        self.images, self.window = images, window
+        self.episode_index = [e["episode_index"] for e in eps]
+        self.actions = torch.as_tensor(np.concatenate([e["actions"] for e in eps]), dtype=torch.float32)
+        # observation before each action (the last observation of an episode has no action)
+        self.states = torch.as_tensor(np.concatenate([e["obs"][:-1] for e in eps]), dtype=torch.float32)
+        if images:
+            self.rgb = torch.as_tensor(np.concatenate([e["rgb"][:-1] for e in eps]))
+            self.depth = torch.as_tensor(np.concatenate([e["depth"][:-1] for e in eps]))
+        starts = np.cumsum([0] + [len(e["actions"]) for e in eps])
+        self.step_in_episode = torch.as_tensor(np.concatenate([np.arange(len(e["actions"])) for e in eps]))
+        self.num_episodes = len(eps)
+        self._starts = starts
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+    def _obs(self, rows: torch.Tensor) -> torch.Tensor:
+        if self.images:
+            return image_tensor(self.rgb[rows].numpy(), self.depth[rows].numpy())
+        return self.states[rows]
+
+    def batch(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Inputs and actions of dataset rows (a batch at once: faster than per-item indexing)."""
+        rows = torch.as_tensor(rows)
+        if self.window == 1:
+            return self._obs(rows), self.actions[rows]
+        offs = torch.arange(-self.window + 1, 1)
+        src = rows[:, None] + offs[None]
+        valid = offs[None] >= -self.step_in_episode[rows][:, None]
+        x = self._obs(src.clamp_min(0).reshape(-1))
+        x = x.reshape(len(rows), self.window, *x.shape[1:])
+        x = x * valid.reshape(len(rows), self.window, *([1] * (x.dim() - 2))).to(x.dtype)  # zeros before the start
+        return x, self.actions[rows]
+
+    def __getitem__(self, i):
+        x, a = self.batch(torch.as_tensor([i]))
+        return x[0], a[0]

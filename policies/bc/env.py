@@ -1,0 +1,91 @@
+"""The closed-loop control setting of the behaviour-cloning study: one place that defines it.
+
+``pd_ee_delta_pose`` (ManiSkill's end-effector delta control: xyz in the robot base frame, rotation as
+XYZ Euler deltas, both normalised to [-1, 1] = 10 cm / 0.1 rad, plus the gripper) at 10 Hz, the state
+observation (``obs_mode='state'``), and the scene camera with the task's green goal disc visible, so
+that image models can see the goal that the state vector holds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hl_tasks import geometry as G
+
+CONTROL_MODE = "pd_ee_delta_pose"
+CONTROL_FREQ = 10
+"""Hz; half the motion planner's 20 Hz, so one BC step spans two recorded control steps"""
+POS_SCALE = 0.1
+"""m of a normalised translation action of 1 (ManiSkill's Panda ``pd_ee_delta_pose`` limits)"""
+ROT_SCALE = -0.1
+"""rad of a normalised rotation action of 1: ManiSkill 3.0.1's ``PDEEPoseController`` multiplies the
+normalised rotation by ``rot_lower`` (-0.1), so a positive action turns the hand the negative way"""
+ACTION_DIM = 7
+EPISODE_STEPS = 150
+"""control steps of a test episode (converted demos take about 120-140)"""
+
+
+def bc_env_kwargs() -> dict:
+    return dict(
+        obs_mode="state", control_mode=CONTROL_MODE, reward_mode="sparse", sim_backend="physx_cpu",
+        sim_config=dict(control_freq=CONTROL_FREQ), goal_marker_visible=True, render_goal_at_reset=False,
+        sensor_configs={G.SCENE_CAMERA_UID: dict(width=G.DEFAULT_IMAGE_SIZE, height=G.DEFAULT_IMAGE_SIZE)},
+    )
+
+
+def make_bc_env(env_id: str = "HLRelocate-v1"):
+    import gymnasium as gym
+
+    import hl_tasks  # noqa: F401
+
+    return gym.make(env_id, **bc_env_kwargs())
+
+
+def state_vector(obs) -> np.ndarray:
+    """The flat state observation (D,) of a single-env ManiSkill obs (qpos, qvel, TCP pose, goal, object pose, TCP-to-object)."""
+    x = obs.cpu().numpy() if hasattr(obs, "cpu") else np.asarray(obs)
+    return x.reshape(-1).astype(np.float32)
+
+
+def render_frame(env) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W, 3) uint8 RGB and (H, W) int16 depth (mm) of the scene camera now."""
+    out = env.unwrapped.render_scene_camera()
+    return out["rgb"][0].cpu().numpy(), out["depth"][0, ..., 0].cpu().numpy().astype(np.int16)
+
+
+class ControlWrapper:
+    """A BC-setting env for the evaluation harness: ``reset(seed)`` / ``step(action)`` return
+    ``obs = dict(state=(D,) float32, rgb=(H, W, 3) uint8, depth=(H, W) int16 mm)`` (images only when
+    ``images``), and ``step`` also the task's ``success`` and ``is_obj_at_goal`` for this step. An
+    episode runs ``max_steps`` steps whatever happens (the score counts the steps at the goal)."""
+
+    picks = False
+
+    def __init__(self, env_id: str, max_steps: int = EPISODE_STEPS, images: bool = True):
+        self.env = make_bc_env(env_id)
+        self.max_steps, self.images = max_steps, images
+        self.t = 0
+
+    def _obs(self, o) -> dict:
+        out = dict(state=state_vector(o))
+        if self.images:
+            out["rgb"], out["depth"] = render_frame(self.env)
+        return out
+
+    def reset(self, seed: int) -> dict:
+        o, _ = self.env.reset(seed=seed)
+        self.t = 0
+        return self._obs(o)
+
+    def step(self, action) -> tuple[dict, dict, bool]:
+        a = np.clip(np.asarray(action, np.float32).reshape(ACTION_DIM), -1.0, 1.0)
+        o, _, _, _, info = self.env.step(a)
+        self.t += 1
+        info = dict(success=bool(info["success"][0]), at_goal=bool(info["is_obj_at_goal"][0]))
+        return self._obs(o), info, self.t >= self.max_steps
+
+    def frame(self) -> np.ndarray:
+        return render_frame(self.env)[0]
+
+    def close(self) -> None:
+        self.env.close()

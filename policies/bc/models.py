@@ -1,0 +1,205 @@
+"""Behaviour-cloning models: an encoder of the input, then one Gaussian action head for all.
+
+| name | input | encoder |
+|---|---|---|
+| ``bc_state`` | state vector | none (normalised state) |
+| ``bc_lstm`` | last 5 states | 2-layer LSTM (hidden 32), last output projected back to the state size |
+| ``bc_transformer`` | last 5 states | causal encoder-decoder transformer (d 32, 1 + 1 layers, 2 heads), last token projected back |
+| ``bc_cnn`` | RGB-D image | CNN to a 128-d feature |
+| ``bc_cnn_lstm`` | last 5 images | the CNN on each, then the LSTM |
+| ``bc_cnn_transformer`` | last 5 images | the CNN on each, then the transformer |
+
+The head is an MLP to a latent and a diagonal Gaussian over the action (mean and log standard
+deviation). Loss: ``-log N(a | mu, sigma) - alpha * H(N) + lambda * ||w||^2``. Steps before the
+episode start are zero inputs (all-zero rows) and are encoded as zeros. The input normalisation is in
+buffers, so ``state_dict`` + config is the whole model (no batch size or window baked in).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from hl_tasks import geometry as G
+from policies.bc import env as E
+
+MODELS = ("bc_state", "bc_lstm", "bc_transformer", "bc_cnn", "bc_cnn_lstm", "bc_cnn_transformer")
+IMAGE_MODELS = ("bc_cnn", "bc_cnn_lstm", "bc_cnn_transformer")
+SEQUENCE_MODELS = ("bc_lstm", "bc_transformer", "bc_cnn_lstm", "bc_cnn_transformer")
+
+
+@dataclass(frozen=True)
+class BCConfig:
+    model: str = "bc_state"
+    state_dim: int = 38
+    action_dim: int = E.ACTION_DIM
+    window: int = 5
+    """steps seen by the sequence models (1 for the others)"""
+    head_hidden: int = 64
+    latent: int = 32
+    lstm_hidden: int = 32
+    lstm_layers: int = 2
+    d_model: int = 32
+    heads: int = 2
+    feature: int = 128
+    """CNN feature size"""
+    image_size: int = G.DEFAULT_IMAGE_SIZE
+    image_channels: int = 4
+    log_std_range: tuple[float, float] = (-6.0, 1.0)
+    alpha: float = 1e-3
+    """entropy weight"""
+    l2: float = 1e-6
+    """weight of the squared L2 norm of the weights"""
+
+    def __post_init__(self):
+        if self.model not in MODELS:
+            raise ValueError(f"unknown BC model {self.model!r}; choose from {MODELS}")
+
+    @property
+    def images(self) -> bool:
+        return self.model in IMAGE_MODELS
+
+    @property
+    def sequence(self) -> bool:
+        return self.model in SEQUENCE_MODELS
+
+    @property
+    def input_window(self) -> int:
+        return self.window if self.sequence else 1
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "BCConfig":
+        d = dict(d)
+        d["log_std_range"] = tuple(d.get("log_std_range", (-6.0, 1.0)))
+        return cls(**d)
+
+
+class ImageCNN(nn.Module):
+    """Four strided convolutions (16, 32, 64, 64 channels; MAGICAL-style, narrower first layers for CPU
+    training) and a linear layer to ``feature``."""
+
+    def __init__(self, channels: int, size: int, feature: int):
+        super().__init__()
+        self.convs = nn.Sequential(
+            nn.Conv2d(channels, 16, 5, stride=2, padding=2), nn.ReLU(),
+            nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(32, 64, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(64, 64, 3, stride=2, padding=1), nn.ReLU(),
+        )
+        self.fc = nn.Linear(64 * (size // 16) ** 2, feature)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.relu(self.fc(self.convs(x).flatten(1)))
+
+
+class CausalTransformer(nn.Module):
+    """Encoder-decoder over a window (decoder input = the same window), causal masks on both sides."""
+
+    def __init__(self, in_dim: int, d_model: int, heads: int, out_dim: int, window: int):
+        super().__init__()
+        self.inp = nn.Linear(in_dim, d_model)
+        pos = torch.arange(window)[:, None] / (10000 ** (torch.arange(0, d_model, 2)[None] / d_model))
+        pe = torch.zeros(window, d_model)
+        pe[:, 0::2], pe[:, 1::2] = torch.sin(pos), torch.cos(pos)
+        self.register_buffer("pe", pe, persistent=False)
+        self.tf = nn.Transformer(d_model, heads, num_encoder_layers=1, num_decoder_layers=1, dim_feedforward=2 * d_model,
+                                 dropout=0.0, batch_first=True)
+        self.out = nn.Linear(d_model, out_dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        w = x.shape[1]
+        h = self.inp(x) + self.pe[-w:]
+        mask = nn.Transformer.generate_square_subsequent_mask(w)
+        y = self.tf(h, h, src_mask=mask, tgt_mask=mask, memory_mask=mask)
+        return self.out(y[:, -1])
+
+
+class LSTMEncoder(nn.Module):
+    def __init__(self, in_dim: int, hidden: int, layers: int, out_dim: int):
+        super().__init__()
+        self.lstm = nn.LSTM(in_dim, hidden, num_layers=layers, batch_first=True)
+        self.out = nn.Linear(hidden, out_dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y, _ = self.lstm(x)  # the state starts at zero for every window: no batch size stored
+        return self.out(y[:, -1])
+
+
+class BCModel(nn.Module):
+    kind = "bc"
+
+    def __init__(self, cfg: BCConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.register_buffer("state_mean", torch.zeros(cfg.state_dim))
+        self.register_buffer("state_std", torch.ones(cfg.state_dim))
+        self.register_buffer("image_mean", torch.zeros(cfg.image_channels))
+        self.register_buffer("image_std", torch.ones(cfg.image_channels))
+        feat = cfg.feature if cfg.images else cfg.state_dim
+        if cfg.images:
+            self.cnn = ImageCNN(cfg.image_channels, cfg.image_size, cfg.feature)
+        if cfg.model in ("bc_lstm", "bc_cnn_lstm"):
+            self.seq = LSTMEncoder(feat, cfg.lstm_hidden, cfg.lstm_layers, feat)
+        elif cfg.model in ("bc_transformer", "bc_cnn_transformer"):
+            self.seq = CausalTransformer(feat, cfg.d_model, cfg.heads, feat, cfg.window)
+        self.head = nn.Sequential(nn.Linear(feat, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, cfg.latent), nn.ReLU())
+        self.mu = nn.Linear(cfg.latent, cfg.action_dim)
+        self.log_std = nn.Linear(cfg.latent, cfg.action_dim)
+
+    def set_normalization(self, state_mean, state_std, image_mean=None, image_std=None) -> None:
+        self.state_mean.copy_(torch.as_tensor(state_mean, dtype=torch.float32))
+        self.state_std.copy_(torch.as_tensor(state_std, dtype=torch.float32).clamp_min(1e-3))
+        if image_mean is not None:
+            self.image_mean.copy_(torch.as_tensor(image_mean, dtype=torch.float32))
+            self.image_std.copy_(torch.as_tensor(image_std, dtype=torch.float32).clamp_min(1e-3))
+
+    def _features(self, x: torch.Tensor) -> torch.Tensor:
+        """(n, D) states or (n, C, H, W) images -> (n, F); all-zero inputs (padding) -> zeros."""
+        pad = x.flatten(1).abs().sum(1) == 0
+        if self.cfg.images:
+            z = (x - self.image_mean[:, None, None]) / self.image_std[:, None, None]
+            f = self.cnn(z)
+        else:
+            f = (x - self.state_mean) / self.state_std
+        return f * (~pad).to(f.dtype)[:, None]
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and log standard deviation (n, A) of the action; ``x`` is (n, window, ...) for sequence
+        models and (n, ...) for the others."""
+        if self.cfg.sequence:
+            n, w = x.shape[:2]
+            f = self._features(x.reshape(n * w, *x.shape[2:])).reshape(n, w, -1)
+            f = self.seq(f)
+        else:
+            f = self._features(x)
+        h = self.head(f)
+        lo, hi = self.cfg.log_std_range
+        return self.mu(h), self.log_std(h).clamp(lo, hi)
+
+    def loss(self, x: torch.Tensor, a: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        mu, log_std = self(x)
+        dist = torch.distributions.Normal(mu, log_std.exp())
+        nll = -dist.log_prob(a).sum(-1).mean()
+        ent = dist.entropy().sum(-1).mean()
+        l2 = sum((p ** 2).sum() for n, p in self.named_parameters() if p.dim() > 1)
+        loss = nll - self.cfg.alpha * ent + self.cfg.l2 * l2
+        return loss, dict(nll=float(nll), entropy=float(ent), mse=float(F.mse_loss(mu, a)))
+
+    @torch.no_grad()
+    def act(self, x: torch.Tensor) -> torch.Tensor:
+        """The mean action, clipped to the normalised action box."""
+        mu, _ = self(x)
+        return mu.clamp(-1.0, 1.0)
+
+
+def num_params(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)
+
+
+__all__ = ["BCConfig", "BCModel", "MODELS", "IMAGE_MODELS", "SEQUENCE_MODELS", "num_params"]

@@ -1,0 +1,310 @@
+"""Generate a labelled grasp dataset in the simulator (Dex-Net 2.0 style, labels from execution).
+
+    python -m policies.gqcnn.generate --num-grasps 20000 --out runs/grasps/main --num-procs 2
+    python -m policies.gqcnn.generate --num-grasps 20000 --out runs/grasps/main --resume   # after an interruption
+
+Scene ``s`` is an episode of ``--envs[s % len(envs)]`` reset with seed ``--seed + s`` (by default the
+random pick-and-place scene twice in three, and the relocate, obstacle and round-bowl task scenes;
+never the rectangle bowl). Its depth image (the scene camera at ``GRASP_IMAGE_SIZE``) gives
+antipodal candidates (``grasps.sample_antipodal``); each is executed from the same scene state
+(``trial.GraspTrialRunner``: approach, close, lift, shake) and labelled 1 if an object is still held.
+Candidates without an IK solution are not labels and are only counted.
+
+Every scene is written atomically to ``OUT/scenes/scene_XXXXXX.npz`` (crops, gripper depths, labels,
+grasps, the held object, the depth image, the scene seed); ``--resume`` generates only the missing
+scenes, and a corrupt scene file is reported and generated again. ``OUT/manifest.json`` holds the
+arguments, the count, the positive rate and the throughput (labelled grasps per second of one
+process, from the time each scene took).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import tyro
+
+from hl_tasks import geometry as G
+
+SCENES_DIR = "scenes"
+DEFAULT_ENVS = ("HLPickPlaceRandom-v1", "HLPickPlaceRandom-v1", "HLRelocate-v1", "HLPickPlaceRandom-v1",
+                "HLRelocateObstacles-v1", "HLPlaceRoundBowl-v1")
+HELD_NONE = ""
+
+
+@dataclass
+class Args:
+    num_grasps: int = 2000
+    """labelled grasps the dataset should hold (scenes are added until it does)"""
+    out: str = "runs/grasps/default"
+    grasps_per_scene: int = 16
+    """labelled grasps generated in each scene"""
+    envs: tuple[str, ...] = DEFAULT_ENVS
+    """scene s is an episode of envs[s % len(envs)]"""
+    seed: int = 0
+    """seed of scene 0; scene s uses seed + s"""
+    num_procs: int = 1
+    resume: bool = False
+    quiet: bool = False
+
+
+@dataclass
+class SceneGrasps:
+    scene: int
+    seed: int
+    env_id: str
+    depth: np.ndarray  # (H, W) float32 m
+    grasps: np.ndarray  # (n, 4) u, v, phi, depth
+    crops: np.ndarray  # (n, 32, 32) float32
+    labels: np.ndarray  # (n,) uint8
+    held: list[str] = field(default_factory=list)
+    unreachable: int = 0
+    seconds: float = 0.0
+
+
+def scene_path(out: str, scene: int) -> str:
+    return os.path.join(out, SCENES_DIR, f"scene_{scene:06d}.npz")
+
+
+def make_grasp_env(env_id: str):
+    import gymnasium as gym
+
+    import hl_tasks  # noqa: F401
+
+    return gym.make(env_id, obs_mode="none", control_mode="pd_joint_pos", reward_mode="none", sim_backend="physx_cpu",
+                    render_goal_at_reset=False, view_camera_size=G.GRASP_IMAGE_SIZE,
+                    sensor_configs={G.SCENE_CAMERA_UID: dict(width=G.DEFAULT_IMAGE_SIZE, height=G.DEFAULT_IMAGE_SIZE)})
+
+
+def grasp_depth_image(env) -> tuple[np.ndarray, G.CameraGeometry]:
+    """The grasp camera's depth image (m) and geometry."""
+    u = env.unwrapped
+    out = u.render_scene_camera(rgb=False, depth=True, camera_uid=G.VIEW_CAMERA_UID)
+    return G.depth_to_meters(out["depth"][0].cpu().numpy()).astype(np.float32), u.scene_camera_geometry(G.VIEW_CAMERA_UID)
+
+
+class SceneGenerator:
+    """Holds one env per task id and a trial runner for each; ``scene(s)`` labels one scene's grasps."""
+
+    def __init__(self, args: Args):
+        self.args = args
+        self.envs, self.runners = {}, {}
+
+    def _env(self, env_id: str):
+        from policies.gqcnn.trial import GraspTrialRunner
+
+        if env_id not in self.envs:
+            self.envs[env_id] = make_grasp_env(env_id)
+            self.runners[env_id] = GraspTrialRunner(self.envs[env_id])
+        return self.envs[env_id], self.runners[env_id]
+
+    def close(self) -> None:
+        for e in self.envs.values():
+            e.close()
+
+    def scene(self, s: int) -> SceneGrasps:
+        from policies.gqcnn.grasps import Grasp2D, aligned_crops, grasp_to_base, training_candidates
+
+        a = self.args
+        t0 = time.perf_counter()
+        env_id = a.envs[s % len(a.envs)]
+        seed = a.seed + s
+        env, runner = self._env(env_id)
+        env.reset(seed=seed)
+        u = env.unwrapped
+        state = u.get_state_dict()
+        depth, cam = grasp_depth_image(env)
+        rng = np.random.default_rng(seed + 15485863)
+        cands = training_candidates(depth, cam, 2 * a.grasps_per_scene, rng)
+        rows, labels, held, unreachable = [], [], [], 0
+        for g in cands:
+            if len(rows) >= a.grasps_per_scene:
+                break
+            tcp, yaw = grasp_to_base(Grasp2D.from_array(g), cam)
+            res = runner.run(tcp, yaw)
+            u.set_state_dict(state)
+            if res.status != "ok":
+                unreachable += 1
+                continue
+            rows.append(g)
+            labels.append(res.label)
+            held.append(res.held_kind or HELD_NONE)
+        grasps = np.asarray(rows, np.float64).reshape(-1, 4)
+        return SceneGrasps(s, seed, env_id, depth, grasps, aligned_crops(depth, grasps), np.asarray(labels, np.uint8), held,
+                           unreachable, time.perf_counter() - t0)
+
+
+def write_scene(out: str, sg: SceneGrasps) -> str:
+    path = scene_path(out, sg.scene)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = path + f".{os.getpid()}.tmp.npz"
+    np.savez_compressed(
+        tmp, scene=sg.scene, seed=sg.seed, env_id=sg.env_id, depth=(sg.depth * 1000).round().astype(np.int16),
+        grasps=sg.grasps.astype(np.float32), crops=sg.crops.astype(np.float32), gripper_depth=sg.grasps[:, 3].astype(np.float32),
+        labels=sg.labels, held=np.asarray(sg.held, dtype="U16"), unreachable=sg.unreachable, seconds=sg.seconds,
+    )
+    os.replace(tmp, path)
+    return path
+
+
+# ----------------------------------------------------------------------------- reading
+class GraspDataError(RuntimeError):
+    pass
+
+
+SCENE_KEYS = ("scene", "seed", "env_id", "crops", "gripper_depth", "labels", "grasps", "held")
+
+
+def read_scene(path: str) -> dict:
+    """One scene file as a dict of arrays; raises ``GraspDataError`` naming the file if it is unreadable."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in SCENE_KEYS if k not in z.files]
+            if missing:
+                raise GraspDataError(f"{path}: missing arrays {missing}")
+            d = {k: z[k] for k in z.files}
+    except GraspDataError:
+        raise
+    except Exception as e:  # zip errors, truncation, bad headers
+        raise GraspDataError(f"{path}: cannot read scene file ({type(e).__name__}: {e})") from e
+    n = len(d["labels"])
+    if d["crops"].shape[0] != n or d["gripper_depth"].shape[0] != n or d["grasps"].shape[0] != n:
+        raise GraspDataError(f"{path}: {n} labels but {d['crops'].shape[0]} crops / {d['grasps'].shape[0]} grasps")
+    return d
+
+
+def scene_files(out: str) -> list[str]:
+    folder = os.path.join(out, SCENES_DIR)
+    if not os.path.isdir(folder):
+        raise GraspDataError(f"{out}: no '{SCENES_DIR}/' folder: not a grasp dataset (python -m policies.gqcnn.generate)")
+    return sorted(os.path.join(folder, n) for n in os.listdir(folder) if n.startswith("scene_") and n.endswith(".npz"))
+
+
+def load_dataset(out: str) -> dict:
+    """All scenes of a dataset concatenated: crops, gripper_depth, labels, held, scene (per grasp)."""
+    parts = [read_scene(p) for p in scene_files(out)]
+    if not parts:
+        raise GraspDataError(f"{out}: the dataset has no scenes")
+    cat = lambda k: np.concatenate([p[k] for p in parts])  # noqa: E731
+    scene = np.concatenate([np.full(len(p["labels"]), int(p["scene"])) for p in parts])
+    env_id = np.concatenate([np.full(len(p["labels"]), str(p["env_id"])) for p in parts])
+    return dict(crops=cat("crops"), gripper_depth=cat("gripper_depth"), labels=cat("labels"), held=cat("held"),
+                grasps=cat("grasps"), scene=scene, env_id=env_id)
+
+
+# ----------------------------------------------------------------------------- generation
+_GEN: SceneGenerator | None = None
+
+
+def _init_worker(args_dict: dict) -> None:
+    global _GEN
+    import torch
+
+    torch.set_num_threads(1)
+    _GEN = SceneGenerator(Args(**args_dict))
+
+
+def _work(s: int) -> tuple[int, int, int, int, float]:
+    sg = _GEN.scene(s)
+    write_scene(_GEN.args.out, sg)
+    return s, len(sg.labels), int(sg.labels.sum()), sg.unreachable, sg.seconds
+
+
+def existing_scenes(out: str, log=print) -> dict[int, tuple[int, int]]:
+    """Scenes already written: index -> (grasps, positives, seconds, unreachable candidates); corrupt files
+    are reported and moved aside."""
+    done = {}
+    folder = os.path.join(out, SCENES_DIR)
+    if not os.path.isdir(folder):
+        return done
+    for n in os.listdir(folder):
+        p = os.path.join(folder, n)
+        if ".tmp" in n:
+            os.remove(p)
+            continue
+        if not (n.startswith("scene_") and n.endswith(".npz")):
+            continue
+        try:
+            d = read_scene(p)
+        except GraspDataError as e:
+            log(f"corrupt scene file, generating it again: {e}")
+            os.makedirs(os.path.join(out, "corrupt"), exist_ok=True)
+            os.replace(p, os.path.join(out, "corrupt", n))
+            continue
+        done[int(d["scene"])] = (len(d["labels"]), int(d["labels"].sum()), float(d.get("seconds", 0.0)), int(d.get("unreachable", 0)))
+    return done
+
+
+def generate(args: Args, log=print) -> dict:
+    from tqdm import tqdm
+
+    if args.num_grasps < 1 or args.grasps_per_scene < 1:
+        raise SystemExit("error: --num-grasps and --grasps-per-scene must be at least 1")
+    import hl_tasks
+
+    bad = [e for e in args.envs if e not in hl_tasks.TASK_IDS]
+    if bad:
+        raise SystemExit(f"error: unknown env id(s) {bad}; choose from {', '.join(hl_tasks.TASK_IDS)}")
+    if "HLPlaceRectBowl-v1" in args.envs:
+        log("warning: HLPlaceRectBowl-v1 is the held-out task; its scenes should stay out of training data")
+    man_path = os.path.join(args.out, "manifest.json")
+    if os.path.exists(man_path) and not args.resume:
+        raise SystemExit(f"error: {args.out} already holds a grasp dataset; pass --resume to extend it or choose another --out")
+    os.makedirs(os.path.join(args.out, SCENES_DIR), exist_ok=True)
+    done = existing_scenes(args.out, log) if args.resume else {}
+    count = sum(v[0] for v in done.values())
+    pos = sum(v[1] for v in done.values())
+    t0 = time.perf_counter()
+    bar = tqdm(total=args.num_grasps, initial=min(count, args.num_grasps), desc="labelled grasps", disable=args.quiet, dynamic_ncols=True)
+    next_scene = 0
+    ctx = mp.get_context("spawn")
+    pool = ctx.Pool(args.num_procs, initializer=_init_worker, initargs=(asdict(args),)) if args.num_procs > 1 else None
+    if pool is None:
+        _init_worker(asdict(args))
+    try:
+        while count < args.num_grasps:
+            need = args.num_grasps - count
+            batch = []
+            while len(batch) < max(args.num_procs, int(np.ceil(need / args.grasps_per_scene))):
+                if next_scene not in done:
+                    batch.append(next_scene)
+                next_scene += 1
+            results = pool.imap_unordered(_work, batch) if pool is not None else map(_work, batch)
+            for s, n, p, unr, sec in results:
+                done[s] = (n, p, sec, unr)
+                count += n
+                pos += p
+                bar.update(min(n, max(0, args.num_grasps - bar.n)))
+                bar.set_postfix(positive=f"{pos / max(1, count):.0%}", scenes=len(done))
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+        elif _GEN is not None:
+            _GEN.close()
+        bar.close()
+    from demos.writer import write_json_atomic
+
+    sim_seconds = sum(v[2] for v in done.values())
+    man = dict(args=asdict(args), grasps=count, positives=pos, positive_rate=pos / max(1, count), scenes=len(done),
+               unreachable_candidates=sum(v[3] for v in done.values()), scene_seconds=sim_seconds,
+               grasps_per_process_second=count / sim_seconds if sim_seconds > 0 else None,
+               wall_seconds_this_run=time.perf_counter() - t0, grasp_image_size=G.GRASP_IMAGE_SIZE,
+               crop_size=G.GRASP_CROP_SIZE, machine=f"{os.cpu_count()} CPUs")
+    write_json_atomic(man_path, man)
+    log(json.dumps({k: man[k] for k in ("grasps", "positive_rate", "scenes", "grasps_per_process_second")}))
+    return man
+
+
+def main(args: Args) -> int:
+    generate(args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(tyro.cli(Args, description=__doc__)))

@@ -1,0 +1,164 @@
+"""Train a behaviour-cloning model on converted demos (``python -m policies.bc.convert``).
+
+    python -m policies.train_bc --model bc_state --data runs/bc/relocate --out runs/bc_train/state --steps 20000
+    python -m policies.train_bc --model bc_cnn_lstm --data runs/bc/relocate --out runs/bc_train/cnn_lstm --steps 8000
+    python -m policies.train_bc --model bc_state --data runs/bc/relocate --out runs/bc_train/state25 --max-episodes 25
+
+Models: bc_state, bc_lstm, bc_transformer, bc_cnn, bc_cnn_lstm, bc_cnn_transformer (``policies.bc.models``).
+The study's settings are the defaults: Adam, learning rate 1e-4, batch 32, entropy weight 1e-3, L2
+weight 1e-6. Held out: episodes with index % 10 == 0 (their loss is reported every ``--eval-every``
+steps). Writes ``OUT/last.pt`` (with the optimizer; ``--auto-resume`` continues it), ``OUT/best.pt``
+(lowest held-out loss), ``OUT/metrics.jsonl`` and ``OUT/result.json`` (parameters, training batches
+per second, losses).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+import tyro
+
+from policies.bc.models import MODELS, BCConfig, BCModel, num_params
+from policies.checkpoint_io import load_state, resolve_shipped, save_model
+
+SHIPPED_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "checkpoints")
+SHIPPED = {"bc_state": "bc_state.pt", "bc_image": "bc_image.pt"}
+
+
+def load_bc(name_or_path: str) -> tuple[BCModel, dict]:
+    data = load_state(resolve_shipped(name_or_path, SHIPPED, SHIPPED_DIR), what="hl-tasks BC")
+    if data["kind"] != BCModel.kind:
+        raise ValueError(f"{name_or_path}: a {data['kind']!r} checkpoint, not a BC model")
+    model = BCModel(BCConfig.from_dict(data["config"]))
+    model.load_state_dict({k: v.float() for k, v in data["state_dict"].items()})
+    model.eval()
+    return model, data
+
+
+@dataclass
+class Args:
+    model: str
+    """one of bc_state, bc_lstm, bc_transformer, bc_cnn, bc_cnn_lstm, bc_cnn_transformer"""
+    data: str
+    out: str
+    steps: int = 20000
+    batch_size: int = 32
+    lr: float = 1e-4
+    max_episodes: int | None = None
+    """train on the first N training episodes only (the dataset-size study)"""
+    eval_every: int = 1000
+    eval_batches: int = 20
+    seed: int = 0
+    threads: int = 1
+    auto_resume: bool = False
+    quiet: bool = False
+
+
+def held_out(index: int) -> bool:
+    return index % 10 == 0
+
+
+@torch.no_grad()
+def evaluate_loss(model: BCModel, ds, batches: int, batch_size: int, gen: torch.Generator) -> dict:
+    model.eval()
+    out = []
+    for _ in range(batches):
+        rows = torch.randint(len(ds), (batch_size,), generator=gen)
+        x, a = ds.batch(rows)
+        loss, parts = model.loss(x, a)
+        out.append(dict(loss=float(loss), **parts))
+    model.train()
+    return {k: float(np.mean([o[k] for o in out])) for k in out[0]}
+
+
+def train(args: Args) -> dict:
+    from tqdm import tqdm
+
+    from policies.bc.data import BCDataset, bc_episode_paths, read_bc_episode
+
+    if args.model not in MODELS:
+        raise SystemExit(f"error: unknown model {args.model!r}; choose from {', '.join(MODELS)}")
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    probe = BCConfig(model=args.model)
+    idx = [read_bc_episode(p, load_images=False)["episode_index"] for p in bc_episode_paths(args.data)]
+    train_idx = [i for i in idx if not held_out(i)]
+    val_idx = [i for i in idx if held_out(i)]
+    if args.max_episodes is not None:
+        train_idx = train_idx[: args.max_episodes]
+    ds = BCDataset(args.data, train_idx, images=probe.images, window=probe.input_window)
+    val = BCDataset(args.data, val_idx, images=probe.images, window=probe.input_window) if val_idx else None
+    cfg = BCConfig(model=args.model, state_dim=ds.states.shape[1])
+    model = BCModel(cfg)
+    st = ds.states
+    if cfg.images:
+        from policies.bc.data import image_tensor
+
+        sample = image_tensor(ds.rgb[:: max(1, len(ds) // 2000)].numpy(), ds.depth[:: max(1, len(ds) // 2000)].numpy())
+        model.set_normalization(st.mean(0), st.std(0), sample.mean((0, 2, 3)), sample.std((0, 2, 3)))
+    else:
+        model.set_normalization(st.mean(0), st.std(0))
+    opt = torch.optim.Adam(model.parameters(), lr=args.lr)
+    os.makedirs(args.out, exist_ok=True)
+    last = os.path.join(args.out, "last.pt")
+    step, best = 0, float("inf")
+    if args.auto_resume and os.path.exists(last):
+        m, d = load_bc(last)
+        if m.cfg != cfg:
+            raise SystemExit(f"error: {last} holds a {m.cfg.model} model with another config; remove it or use another --out")
+        model.load_state_dict(m.state_dict())
+        opt.load_state_dict(d["optimizer"])
+        step, best = int(d["step"]), float(d["extra"].get("best_val_loss", float("inf")))
+    gen = torch.Generator().manual_seed(args.seed + step)
+    vgen = torch.Generator().manual_seed(12345)
+    bar = tqdm(total=args.steps, initial=step, desc=args.model, disable=args.quiet, dynamic_ncols=True)
+    t0, s0, ema = time.perf_counter(), step, None
+    train_seconds = 0.0
+    model.train()
+    while step < args.steps:
+        t1 = time.perf_counter()
+        x, a = ds.batch(torch.randint(len(ds), (args.batch_size,), generator=gen))
+        loss, parts = model.loss(x, a)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        train_seconds += time.perf_counter() - t1
+        step += 1
+        ema = float(loss) if ema is None else 0.99 * ema + 0.01 * float(loss)
+        bar.update(1)
+        if step % 50 == 0:
+            bar.set_postfix(loss=f"{ema:.3f}")
+        if step % args.eval_every == 0 or step == args.steps:
+            v = evaluate_loss(model, val, args.eval_batches, args.batch_size, vgen) if val is not None else {}
+            with open(os.path.join(args.out, "metrics.jsonl"), "a") as f:
+                f.write(json.dumps(dict(step=step, train_loss=ema, val=v, seconds=time.perf_counter() - t0)) + "\n")
+            vl = v.get("loss", ema)
+            if vl < best:
+                best = vl
+                save_model(os.path.join(args.out, "best.pt"), model, step=step, extra=dict(val=v))
+            save_model(last, model, opt, step, extra=dict(best_val_loss=best, args=asdict(args)))
+    bar.close()
+    from demos.writer import write_json_atomic
+
+    res = dict(args=asdict(args), model=args.model, steps=step, params=num_params(model), train_episodes=ds.num_episodes,
+               train_samples=len(ds), val_episodes=val.num_episodes if val is not None else 0, best_val_loss=best,
+               final_train_loss=ema, batches_per_second_this_run=(step - s0) / train_seconds if train_seconds > 0 else None,
+               threads=args.threads)
+    write_json_atomic(os.path.join(args.out, "result.json"), res)
+    return res
+
+
+def main(args: Args) -> int:
+    res = train(args)
+    print(json.dumps({k: res[k] for k in ("model", "steps", "params", "train_episodes", "best_val_loss", "batches_per_second_this_run")}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(tyro.cli(Args, description=__doc__)))
