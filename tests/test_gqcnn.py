@@ -125,7 +125,8 @@ def test_gqcnn_training_lowers_the_loss_and_checkpoints_keep_normalisation(tmp_p
     model = GQCNN(PRESETS["tiny"])
     model.set_normalization(float(crops.mean()), float(crops.std()), float(depth.mean()), float(depth.std()))
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
-    loss0 = float(torch.nn.functional.cross_entropy(model(crops, depth), labels))
+    with torch.no_grad():
+        loss0 = float(torch.nn.functional.cross_entropy(model(crops, depth), labels))
     for _ in range(60):
         loss = torch.nn.functional.cross_entropy(model(crops, depth), labels)
         opt.zero_grad()

@@ -189,7 +189,7 @@ class BCModel(nn.Module):
         ent = dist.entropy().sum(-1).mean()
         l2 = sum((p ** 2).sum() for n, p in self.named_parameters() if p.dim() > 1)
         loss = nll - self.cfg.alpha * ent + self.cfg.l2 * l2
-        return loss, dict(nll=float(nll), entropy=float(ent), mse=float(F.mse_loss(mu, a)))
+        return loss, dict(nll=float(nll.detach()), entropy=float(ent.detach()), mse=float(F.mse_loss(mu.detach(), a)))
 
     @torch.no_grad()
     def act(self, x: torch.Tensor) -> torch.Tensor:
