@@ -138,6 +138,14 @@ def test_gqcnn_training_lowers_the_loss_and_checkpoints_keep_normalisation(tmp_p
     back, data = load_model(path)
     assert float(back.im_mean) == pytest.approx(float(crops.mean())) and float(back.depth_std) == pytest.approx(float(depth.std()))
     assert torch.allclose(back.quality(crops, depth), model.eval().quality(crops, depth), atol=1e-6)
+    from policies.export_checkpoint import export
+
+    half = str(tmp_path / "g16.pt")
+    export(path, half, half=True)
+    assert os.path.getsize(half) < 0.7 * os.path.getsize(path)
+    small, _ = load_model(half)
+    assert float(small.im_std) == pytest.approx(float(crops.std()), rel=1e-3)
+    assert torch.allclose(small.quality(crops, depth), model.quality(crops, depth), atol=2e-2)
 
 
 @pytest.mark.slow

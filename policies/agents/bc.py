@@ -14,7 +14,8 @@ from policies.registry import Decision, Policy, register
 class BCPolicy(Policy):
     """Option ``ckpt``: a checkpoint of ``python -m policies.train_bc`` (or the shipped ``bc_state`` /
     ``bc_image``). The mean of the Gaussian head is the action; sequence models see the last
-    ``window`` observations, zeros before the episode start."""
+    ``window`` observations, zeros before the episode start. Option ``binary_gripper`` (default 1): the
+    gripper command is snapped to open / closed, as the expert's always is (0: the raw mean)."""
 
     kind = "control"
     default_ckpt = ""
@@ -30,6 +31,7 @@ class BCPolicy(Policy):
         if self.model.cfg.model != self.name:
             raise SystemExit(f"error: {ckpt} holds a {self.model.cfg.model} model, not {self.name}")
         self.needs_images = self.model.cfg.images
+        self.binary_gripper = bool(int(options.get("binary_gripper", 1)))
         self.window: deque = deque(maxlen=self.model.cfg.input_window)
 
     def reset(self, env, seed: int) -> None:
@@ -54,6 +56,8 @@ class BCPolicy(Policy):
         else:
             x = self.window[-1][None]
         a = self.model.act(x)[0].numpy()
+        if self.binary_gripper:  # the expert's gripper command is open (1) or closed (-1), never between
+            a[-1] = 1.0 if a[-1] >= 0 else -1.0
         return Decision(a, plan_seconds=time.perf_counter() - t0)
 
 

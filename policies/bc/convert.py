@@ -7,7 +7,8 @@ The project's own closed-loop converter (ManiSkill's replay tool converts the co
 cannot record the state vector and the goal-marked camera image in one pass): each demo is reset with
 its seed in the BC env, the recorded joint trajectory is turned into TCP waypoints (forward kinematics
 of the recorded robot states, every second one for 10 Hz) and followed with ``pd_ee_delta_pose``
-actions; before every gripper change and at the end the arm first catches up with the waypoint, so the
+actions (executed with DART-style noise, ``--noise``, while the noise-free expert action is the label);
+before every gripper change and at the end the arm first catches up with the waypoint, so the
 fingers close and open where the expert's did. At every step the state vector, the scene-camera RGB-D
 image and the task's ``is_obj_at_goal`` / ``success`` are recorded. An episode's ``success`` is ManiSkill's
 ``success_once`` (the task succeeded at some step; ``success_at_end`` is kept too).
@@ -51,6 +52,12 @@ class Args:
     pos_tol: float = 0.005
     rot_tol: float = 0.05
     max_catch_up: int = 10
+    noise: float = 0.15
+    """DART-style noise: the executed action is the expert's plus Gaussian noise of this standard deviation
+    (translation and rotation dims, normalised units) and the expert's own action is recorded as the
+    label, so the demos show how the expert recovers from the deviations a learned policy makes (0: off)"""
+    noise_free_radius: float = 0.02
+    """no noise within this distance (m) of the waypoint: grasps and releases happen where the expert's did"""
     quiet: bool = False
 
 
@@ -117,6 +124,9 @@ class Converted:
     """the task's success at some step (ManiSkill's success_once)"""
     success_at_end: bool
     actions: np.ndarray
+    """the executed actions (with the noise): replaying them reproduces the episode"""
+    expert_actions: np.ndarray
+    """the expert's action at every step (the BC label)"""
     obs: np.ndarray
     rgb: np.ndarray | None
     depth: np.ndarray | None
@@ -125,6 +135,7 @@ class Converted:
     env_states: list
     seconds: float
     source: str
+    noise: float = 0.0
 
 
 class Converter:
@@ -156,16 +167,23 @@ class Converter:
             idx.append(len(qpos) - 1)
         waypoints = [self.kin(qpos[i]) for i in idx]
         grips = [float(rec_actions[i - 1, -1]) for i in idx]
-        out = dict(actions=[], obs=[E.state_vector(obs)], rgb=[], depth=[], at_goal=[], success=[], states=[_state_numpy(env)])
+        out = dict(actions=[], expert=[], obs=[E.state_vector(obs)], rgb=[], depth=[], at_goal=[], success=[], states=[_state_numpy(env)])
         if a.images:
             r, d = E.render_frame(env)
             out["rgb"].append(r)
             out["depth"].append(d)
 
+        rng = np.random.default_rng(ep.seed + 31337)
+
         def step(target, g):
-            act = delta_action(current_tcp(env), target, g)
-            o, _, _, _, info = env.step(act)
-            out["actions"].append(act)
+            cur = current_tcp(env)
+            act = delta_action(cur, target, g)
+            run = act.copy()
+            if a.noise > 0 and np.linalg.norm(target[:3, 3] - cur[:3, 3]) > a.noise_free_radius:
+                run[:6] = np.clip(run[:6] + rng.normal(0.0, a.noise, 6).astype(np.float32), -1.0, 1.0)
+            o, _, _, _, info = env.step(run)
+            out["actions"].append(run)
+            out["expert"].append(act)
             out["obs"].append(E.state_vector(o))
             out["at_goal"].append(bool(info["is_obj_at_goal"][0]))
             out["success"].append(bool(info["success"][0]))
@@ -194,10 +212,10 @@ class Converter:
         return Converted(
             index=ep.episode_index, seed=ep.seed, env_id=ep.env_id, success=bool(any(out["success"]) or info["success"][0]),
             success_at_end=bool(info["success"][0]),
-            actions=np.stack(out["actions"]), obs=np.stack(out["obs"]),
+            actions=np.stack(out["actions"]), expert_actions=np.stack(out["expert"]), obs=np.stack(out["obs"]),
             rgb=np.stack(out["rgb"]) if a.images else None, depth=np.stack(out["depth"]) if a.images else None,
             at_goal=np.asarray(out["at_goal"], bool).reshape(n), step_success=np.asarray(out["success"], bool).reshape(n),
-            env_states=out["states"], seconds=time.perf_counter() - t0, source=os.path.abspath(demo_path),
+            env_states=out["states"], seconds=time.perf_counter() - t0, source=os.path.abspath(demo_path), noise=a.noise,
         )
 
 
@@ -208,6 +226,7 @@ def write_converted(out_dir: str, c: Converted) -> str:
     def fill(f):
         t = f.create_group("traj")
         t.create_dataset("actions", data=c.actions.astype(np.float32))
+        t.create_dataset("expert_actions", data=c.expert_actions.astype(np.float32))
         t.create_dataset("obs", data=c.obs.astype(np.float32))
         n = len(c.actions)
         for key, val in (("success", c.step_success), ("is_obj_at_goal", c.at_goal), ("terminated", c.step_success),
@@ -218,7 +237,7 @@ def write_converted(out_dir: str, c: Converted) -> str:
             t.create_dataset("rgb", data=c.rgb, compression="gzip", compression_opts=4)
             t.create_dataset("depth", data=c.depth, compression="gzip", compression_opts=4)
         attrs = dict(format=BC_FORMAT, format_version=BC_FORMAT_VERSION, env_id=c.env_id, episode_index=c.index, seed=c.seed,
-                     success=c.success, success_at_end=c.success_at_end, num_steps=n, control_mode=E.CONTROL_MODE, control_freq=E.CONTROL_FREQ,
+                     success=c.success, success_at_end=c.success_at_end, num_steps=n, noise=c.noise, control_mode=E.CONTROL_MODE, control_freq=E.CONTROL_FREQ,
                      source=c.source, env_kwargs_json=json.dumps(E.bc_env_kwargs()), seconds=c.seconds)
         for k, v in attrs.items():
             f.attrs[k] = v

@@ -2,7 +2,7 @@
 
 A sample at step ``t`` of an episode is the observation at ``t`` (``window = 1``) or the observations
 ``t - window + 1 .. t``, zero-padded before the episode start (the sequence models), and the action
-taken at ``t``. Observations are the state vector, or the scene camera's RGB-D image (RGB / 255 and
+of the expert at ``t``. Observations are the state vector, or the scene camera's RGB-D image (RGB / 255 and
 depth in metres, 4 channels).
 """
 
@@ -27,7 +27,7 @@ def read_bc_episode(path: str, load_images: bool = True) -> dict:
             if f.attrs.get("format") != BC_FORMAT:
                 raise BCDataError(f"{path}: not a converted BC episode (format {f.attrs.get('format')!r})")
             t = f["traj"]
-            d = dict(attrs=dict(f.attrs), actions=t["actions"][()], obs=t["obs"][()], is_obj_at_goal=t["is_obj_at_goal"][()],
+            d = dict(attrs=dict(f.attrs), actions=t["actions"][()], expert_actions=t["expert_actions"][()], obs=t["obs"][()], is_obj_at_goal=t["is_obj_at_goal"][()],
                      success_steps=t["success"][()])
             if load_images:
                 if "rgb" not in t:
@@ -82,7 +82,8 @@ class BCDataset(torch.utils.data.Dataset):
             raise BCDataError(f"{folder}: no successful converted episodes in the selection")
         self.images, self.window = images, window
         self.episode_index = [e["episode_index"] for e in eps]
-        self.actions = torch.as_tensor(np.concatenate([e["actions"] for e in eps]), dtype=torch.float32)
+        # the label is the expert's action (the executed one carries the DART noise)
+        self.actions = torch.as_tensor(np.concatenate([e["expert_actions"] for e in eps]), dtype=torch.float32)
         # observation before each action (the last observation of an episode has no action)
         self.states = torch.as_tensor(np.concatenate([e["obs"][:-1] for e in eps]), dtype=torch.float32)
         if images:
