@@ -46,3 +46,15 @@ def load_state(path: str, required=("kind", "config", "state_dict"), what: str =
     if missing:
         raise ValueError(f"{path}: missing {missing}; not an {what} checkpoint")
     return data
+
+
+def load_typed(name_or_path: str, model_cls, config_cls, shipped: dict[str, str], shipped_dir: str, what: str):
+    """A model of ``model_cls`` (with ``kind``) built from ``config_cls.from_dict`` and its weights (float16
+    weights are cast back to float32), in eval mode, and the checkpoint's dict."""
+    data = load_state(resolve_shipped(name_or_path, shipped, shipped_dir), what=what)
+    if data["kind"] != model_cls.kind:
+        raise ValueError(f"{name_or_path}: a {data['kind']!r} checkpoint, not a {what} one")
+    model = model_cls(config_cls.from_dict(data["config"]))
+    model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in data["state_dict"].items()})
+    model.eval()
+    return model, data

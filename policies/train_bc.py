@@ -25,20 +25,14 @@ import torch
 import tyro
 
 from policies.bc.models import MODELS, BCConfig, BCModel, num_params
-from policies.checkpoint_io import load_state, resolve_shipped, save_model
+from policies.checkpoint_io import load_typed, save_model
 
 SHIPPED_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "checkpoints")
 SHIPPED = {"bc_state": "bc_state.pt", "bc_image": "bc_image.pt"}
 
 
 def load_bc(name_or_path: str) -> tuple[BCModel, dict]:
-    data = load_state(resolve_shipped(name_or_path, SHIPPED, SHIPPED_DIR), what="hl-tasks BC")
-    if data["kind"] != BCModel.kind:
-        raise ValueError(f"{name_or_path}: a {data['kind']!r} checkpoint, not a BC model")
-    model = BCModel(BCConfig.from_dict(data["config"]))
-    model.load_state_dict({k: v.float() for k, v in data["state_dict"].items()})
-    model.eval()
-    return model, data
+    return load_typed(name_or_path, BCModel, BCConfig, SHIPPED, SHIPPED_DIR, "hl-tasks BC")
 
 
 @dataclass
@@ -130,7 +124,8 @@ def train(args: Args) -> dict:
         opt.step()
         train_seconds += time.perf_counter() - t1
         step += 1
-        ema = float(loss) if ema is None else 0.99 * ema + 0.01 * float(loss)
+        lv = float(loss.detach())
+        ema = lv if ema is None else 0.99 * ema + 0.01 * lv
         bar.update(1)
         if step % 50 == 0:
             bar.set_postfix(loss=f"{ema:.3f}")

@@ -7,26 +7,25 @@ from collections import deque
 
 import torch
 
-from policies.bc.models import IMAGE_MODELS, MODELS
+from policies.bc.models import MODELS
 from policies.registry import Decision, Policy, register
 
 
 class BCPolicy(Policy):
-    """Option ``ckpt``: a checkpoint of ``python -m policies.train_bc`` (or the shipped ``bc_state`` /
-    ``bc_image``). The mean of the Gaussian head is the action; sequence models see the last
+    """Option ``ckpt``: a checkpoint of ``python -m policies.train_bc`` (default: the shipped ``bc_state`` or
+    ``bc_image`` if it holds this model). The mean of the Gaussian head is the action; sequence models see the last
     ``window`` observations, zeros before the episode start. Option ``binary_gripper`` (default 1): the
     gripper command is snapped to open / closed, as the expert's always is (0: the raw mean)."""
 
     kind = "control"
-    default_ckpt = ""
 
     def __init__(self, **options):
         super().__init__(**options)
         from policies.train_bc import load_bc
 
-        ckpt = options.get("ckpt", self.default_ckpt)
+        ckpt = options.get("ckpt") or shipped_for(self.name)
         if not ckpt:
-            raise SystemExit(f"error: policy {self.name!r} needs --opt ckpt=PATH (a policies.train_bc checkpoint)")
+            raise SystemExit(f"error: policy {self.name!r} has no shipped checkpoint; pass --opt ckpt=PATH (a policies.train_bc checkpoint)")
         self.model, _ = load_bc(ckpt)
         if self.model.cfg.model != self.name:
             raise SystemExit(f"error: {ckpt} holds a {self.model.cfg.model} model, not {self.name}")
@@ -61,7 +60,20 @@ class BCPolicy(Policy):
         return Decision(a, plan_seconds=time.perf_counter() - t0)
 
 
+def shipped_for(model_name: str) -> str | None:
+    """The shipped checkpoint (``bc_state``, ``bc_image``) that holds a model of this name, if any."""
+    import os
+
+    from policies.checkpoint_io import load_state
+    from policies.train_bc import SHIPPED, SHIPPED_DIR
+
+    for name, f in SHIPPED.items():
+        path = os.path.join(SHIPPED_DIR, f)
+        if os.path.exists(path) and load_state(path)["config"]["model"] == model_name:
+            return name
+    return None
+
+
 for _name in MODELS:
-    register(_name)(type(f"BCPolicy_{_name}", (BCPolicy,), {"default_ckpt": {"bc_state": "", "bc_cnn": ""}.get(_name, ""),
-                                                             "__doc__": BCPolicy.__doc__}))
-del _name, IMAGE_MODELS
+    register(_name)(type(f"BCPolicy_{_name}", (BCPolicy,), {"__doc__": BCPolicy.__doc__}))
+del _name

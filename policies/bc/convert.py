@@ -5,16 +5,21 @@
 
 The project's own closed-loop converter (ManiSkill's replay tool converts the control mode too, but
 cannot record the state vector and the goal-marked camera image in one pass): each demo is reset with
-its seed in the BC env, the recorded joint trajectory is turned into TCP waypoints (forward kinematics
-of the recorded robot states, every second one for 10 Hz) and followed with ``pd_ee_delta_pose``
-actions (executed with DART-style noise, ``--noise``, while the noise-free expert action is the label);
-before every gripper change and at the end the arm first catches up with the waypoint, so the
-fingers close and open where the expert's did. At every step the state vector, the scene-camera RGB-D
+its seed in the BC env and its motion-planned keyframes (``hl/keyframes``: above the pick, the grasp,
+the lift, above the place, the release, the retreat; the motion planner joins them by straight screw
+moves) are followed by a proportional ``pd_ee_delta_pose`` controller, 5 cm a step at most, stopping
+within 5 mm where the motion stops and holding the pose while the gripper closes or opens, so the
+fingers close and open where the motion-planned expert's did. The expert's action is then a function
+of the state (where the object, the goal and the gripper are), not of the time along a planned path,
+which a cloned policy could not observe. During travel the executed action carries DART-style noise
+(``--noise``) while the noise-free expert action is recorded as the label. At every step the state vector, the scene-camera RGB-D
 image and the task's ``is_obj_at_goal`` / ``success`` are recorded. An episode's ``success`` is ManiSkill's
 ``success_once`` (the task succeeded at some step; ``success_at_end`` is kept too).
 
 Writes ``OUT/episodes/ep_XXXXXX.h5`` (one per demo, atomically; same index as the demo) and
-``OUT/manifest.json``. A demo whose converted run fails is kept with ``success = False`` and counted.
+``OUT/manifest.json`` (success rate, and the mean score: steps with the object at the goal out of a
+150-step test episode, the expert's row of the study's table when the demos are of the test seeds and
+``--noise 0``). A demo whose converted run fails is kept with ``success = False`` and counted.
 """
 
 from __future__ import annotations
@@ -26,12 +31,12 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 
-import h5py
 import numpy as np
 import sapien
 import torch
 import tyro
 
+from hl_tasks import geometry as G
 from policies.bc import env as E
 
 BC_FORMAT = "hl-tasks-bc-episode"
@@ -50,14 +55,21 @@ class Args:
     images: bool = True
     """render and store the scene camera at every step (image models need it)"""
     pos_tol: float = 0.005
+    """a keyframe where the motion stops (before a gripper change, a turn, the end) is reached within this (m) ..."""
+    pass_tol: float = 0.015
+    """... one passed through on a straight move within this"""
     rot_tol: float = 0.05
-    max_catch_up: int = 10
+    max_speed: float = 0.5
+    """translation actions are capped at this norm (normalised: 5 cm a step)"""
+    gripper_steps: int = 4
+    """steps holding the pose while the gripper closes or opens"""
+    max_steps_per_keyframe: int = 25
     noise: float = 0.15
     """DART-style noise: the executed action is the expert's plus Gaussian noise of this standard deviation
     (translation and rotation dims, normalised units) and the expert's own action is recorded as the
     label, so the demos show how the expert recovers from the deviations a learned policy makes (0: off)"""
     noise_free_radius: float = 0.02
-    """no noise within this distance (m) of the waypoint: grasps and releases happen where the expert's did"""
+    """no noise within this distance (m) of the keyframe: grasps and releases happen where the expert's did"""
     quiet: bool = False
 
 
@@ -65,25 +77,9 @@ class ConvertError(RuntimeError):
     pass
 
 
-# ----------------------------------------------------------------------------- kinematics
+# ----------------------------------------------------------------------------- poses and actions
 def _pose_matrix(p, q) -> np.ndarray:
     return sapien.Pose(np.asarray(p, np.float64), np.asarray(q, np.float64)).to_transformation_matrix()
-
-
-class TCPKinematics:
-    """Root-frame TCP poses of Panda joint positions (the env's own pinocchio model)."""
-
-    def __init__(self, env):
-        art = env.unwrapped.agent.robot._objs[0]
-        self.pm = art.create_pinocchio_model()
-        names = [link.get_name() for link in art.get_links()]  # scene-prefixed, e.g. scene-0-panda_panda_hand_tcp
-        tcp = env.unwrapped.agent.tcp.name
-        self.tcp = next(i for i, n in enumerate(names) if n == tcp or n.endswith("_" + tcp))
-
-    def __call__(self, qpos: np.ndarray) -> np.ndarray:
-        self.pm.compute_forward_kinematics(np.asarray(qpos, np.float64))
-        p = self.pm.get_link_pose(self.tcp)
-        return _pose_matrix(p.p, p.q)
 
 
 def current_tcp(env) -> np.ndarray:
@@ -95,17 +91,28 @@ def current_tcp(env) -> np.ndarray:
     return np.linalg.inv(T_root) @ _pose_matrix(tcp.p[0].cpu().numpy(), tcp.q[0].cpu().numpy())
 
 
-def delta_action(cur: np.ndarray, target: np.ndarray, gripper: float) -> np.ndarray:
-    """The normalised ``pd_ee_delta_pose`` action (7,) that moves the TCP from ``cur`` towards ``target``."""
+def delta_action(cur: np.ndarray, target: np.ndarray, gripper: float, max_speed: float = 1.0) -> np.ndarray:
+    """The normalised ``pd_ee_delta_pose`` action (7,) that moves the TCP from ``cur`` towards ``target``
+    (translation capped at ``max_speed`` in norm, rotation at 1)."""
     from mani_skill.utils.geometry.rotation_conversions import matrix_to_euler_angles
 
-    dp = np.clip((target[:3, 3] - cur[:3, 3]) / E.POS_SCALE, -1.0, 1.0)
+    dp = (target[:3, 3] - cur[:3, 3]) / E.POS_SCALE
+    n = np.linalg.norm(dp)
+    if n > max_speed:
+        dp = dp * (max_speed / n)
     dR = target[:3, :3] @ cur[:3, :3].T  # root-aligned rotation delta, applied as q = dq * q_prev
     rot = matrix_to_euler_angles(torch.as_tensor(dR[None]), "XYZ")[0].numpy() / E.ROT_SCALE
     n = np.linalg.norm(rot)
     if n > 1.0:
         rot = rot / n
     return np.concatenate([dp, rot, [gripper]]).astype(np.float32)
+
+
+def _same_direction(k0, k1, k2) -> bool:
+    """Keyframes k0 -> k1 -> k2 lie on one straight move (k1 is passed through, not stopped at)."""
+    d1, d2 = k1[:4] - k0[:4], k2[:4] - k1[:4]
+    n1, n2 = np.linalg.norm(d1), np.linalg.norm(d2)
+    return bool(n1 > 1e-9 and n2 > 1e-9 and d1 @ d2 / (n1 * n2) > 0.999)
 
 
 def pose_error(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
@@ -142,7 +149,6 @@ class Converter:
     def __init__(self, env_id: str, args: Args):
         self.env_id, self.args = env_id, args
         self.env = E.make_bc_env(env_id)
-        self.kin = TCPKinematics(self.env)
 
     def close(self):
         self.env.close()
@@ -156,28 +162,19 @@ class Converter:
         ep = read_episode(demo_path, load_images=False)
         if ep.env_id != self.env_id:
             raise ConvertError(f"{demo_path}: a {ep.env_id} demo, the converter runs {self.env_id}")
-        with h5py.File(demo_path, "r") as f:
-            qpos = f["traj/env_states/articulations/panda"][:, 13:22]
-            rec_actions = f["traj/actions"][()]
+        keys = np.asarray(ep.hl["keyframes"], np.float64)  # (T + 1, 5) base-frame x, y, z, yaw, gripper (1 closed)
         env = self.env
         obs, _ = env.reset(seed=ep.seed)
-        stride = 20 // E.CONTROL_FREQ
-        idx = list(range(stride, len(qpos), stride))
-        if idx[-1] != len(qpos) - 1:
-            idx.append(len(qpos) - 1)
-        waypoints = [self.kin(qpos[i]) for i in idx]
-        grips = [float(rec_actions[i - 1, -1]) for i in idx]
         out = dict(actions=[], expert=[], obs=[E.state_vector(obs)], rgb=[], depth=[], at_goal=[], success=[], states=[_state_numpy(env)])
         if a.images:
             r, d = E.render_frame(env)
             out["rgb"].append(r)
             out["depth"].append(d)
-
         rng = np.random.default_rng(ep.seed + 31337)
 
         def step(target, g):
             cur = current_tcp(env)
-            act = delta_action(cur, target, g)
+            act = delta_action(cur, target, g, a.max_speed)
             run = act.copy()
             if a.noise > 0 and np.linalg.norm(target[:3, 3] - cur[:3, 3]) > a.noise_free_radius:
                 run[:6] = np.clip(run[:6] + rng.normal(0.0, a.noise, 6).astype(np.float32), -1.0, 1.0)
@@ -193,20 +190,22 @@ class Converter:
                 out["rgb"].append(r)
                 out["depth"].append(d)
 
-        def catch_up(target, g):
-            for _ in range(a.max_catch_up):
+        def reach(target, g, tol):
+            for _ in range(a.max_steps_per_keyframe):
                 dp, dr = pose_error(current_tcp(env), target)
-                if dp <= a.pos_tol and dr <= a.rot_tol:
+                if dp <= tol and dr <= a.rot_tol:
                     return
                 step(target, g)
 
-        g_prev = 1.0
-        for k, (w, g) in enumerate(zip(waypoints, grips)):
-            if g != g_prev and k > 0:
-                catch_up(waypoints[k - 1], g_prev)
-            step(w, g)
-            g_prev = g
-        catch_up(waypoints[-1], g_prev)
+        for k in range(1, len(keys)):
+            target = G.tcp_down_matrix(keys[k, :3], keys[k, 3])  # the robot's root frame is the base frame
+            g = -1.0 if keys[k, 4] >= 0.5 else 1.0
+            if keys[k, 4] != keys[k - 1, 4]:  # close or open where the expert did, holding the pose
+                for _ in range(a.gripper_steps):
+                    step(target, g)
+                continue
+            last_of_run = k == len(keys) - 1 or keys[k + 1, 4] != keys[k, 4] or not _same_direction(keys[k - 1], keys[k], keys[k + 1])
+            reach(target, g, a.pos_tol if last_of_run else a.pass_tol)
         info = env.unwrapped.evaluate()
         n = len(out["actions"])
         return Converted(
@@ -255,10 +254,16 @@ def _init(env_id: str, args_dict: dict) -> None:
     _CONV = Converter(env_id, Args(**args_dict))
 
 
-def _work(path: str) -> tuple[int, bool, int, float]:
+def episode_score(at_goal: np.ndarray, steps: int = E.EPISODE_STEPS) -> int:
+    """Steps with the object at the goal in a test-length episode; after a shorter demo the scene stays as it ended."""
+    a = np.asarray(at_goal, bool)[:steps]
+    return int(a.sum() + (steps - len(a)) * bool(a[-1])) if len(a) else 0
+
+
+def _work(path: str) -> tuple[int, bool, int, int]:
     c = _CONV.convert(path)
     write_converted(_CONV.args.out, c)
-    return c.index, c.success, len(c.actions), c.seconds
+    return c.index, c.success, len(c.actions), episode_score(c.at_goal)
 
 
 def run(args: Args, log=print) -> dict:
@@ -286,7 +291,7 @@ def run(args: Args, log=print) -> dict:
                 continue
             try:
                 e = read_bc_episode(p, load_images=False)
-                done[e["episode_index"]] = (e["success"], e["num_steps"])
+                done[e["episode_index"]] = (e["success"], e["num_steps"], episode_score(e["is_obj_at_goal"]))
             except (BCDataError, DatasetError) as err:
                 log(f"corrupt converted episode, converting it again: {err}")
                 os.makedirs(os.path.join(args.out, "corrupt"), exist_ok=True)
@@ -301,8 +306,8 @@ def run(args: Args, log=print) -> dict:
     try:
         it = pool.imap_unordered(_work, todo) if pool is not None else map(_work, todo)
         bar = tqdm(it, total=len(todo), desc="convert", disable=args.quiet, dynamic_ncols=True)
-        for i, ok, n, _ in bar:
-            results[i] = (ok, n)
+        for i, ok, n, score in bar:
+            results[i] = (ok, n, score)
             bar.set_postfix(success=f"{np.mean([v[0] for v in results.values()]):.0%}")
     finally:
         if pool is not None:
@@ -313,11 +318,12 @@ def run(args: Args, log=print) -> dict:
     dt = time.perf_counter() - t0
     man = dict(args=asdict(args), env_id=env_id, episodes=len(results), successes=int(sum(v[0] for v in results.values())),
                success_rate=float(np.mean([v[0] for v in results.values()])), mean_steps=float(np.mean([v[1] for v in results.values()])),
+               mean_score=float(np.mean([v[2] for v in results.values()])), score_steps=E.EPISODE_STEPS,
                control_mode=E.CONTROL_MODE, control_freq=E.CONTROL_FREQ, env_kwargs=E.bc_env_kwargs(),
                seconds_this_run=dt, episodes_per_second_this_run=len(todo) / dt if dt > 0 else None)
     os.makedirs(args.out, exist_ok=True)
     write_json_atomic(man_path, man)
-    log(json.dumps({k: man[k] for k in ("episodes", "success_rate", "mean_steps")}))
+    log(json.dumps({k: man[k] for k in ("episodes", "success_rate", "mean_steps", "mean_score")}))
     return man
 
 

@@ -14,7 +14,7 @@ from hl_tasks import geometry as G
 
 CONTROL_MODE = "pd_ee_delta_pose"
 CONTROL_FREQ = 10
-"""Hz; half the motion planner's 20 Hz, so one BC step spans two recorded control steps"""
+"""Hz; half the motion planner's 20 Hz"""
 POS_SCALE = 0.1
 """m of a normalised translation action of 1 (ManiSkill's Panda ``pd_ee_delta_pose`` limits)"""
 ROT_SCALE = -0.1
@@ -22,7 +22,7 @@ ROT_SCALE = -0.1
 normalised rotation by ``rot_lower`` (-0.1), so a positive action turns the hand the negative way"""
 ACTION_DIM = 7
 EPISODE_STEPS = 150
-"""control steps of a test episode (converted demos take about 120-140)"""
+"""control steps of a test episode (converted demos take about 80-90)"""
 
 
 def bc_env_kwargs() -> dict:

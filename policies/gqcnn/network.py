@@ -18,7 +18,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from hl_tasks import geometry as G
-from policies.checkpoint_io import load_state, resolve_shipped, save_model
+from policies.checkpoint_io import load_typed, save_model
 
 SHIPPED_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "checkpoints")
 SHIPPED = {"gqcnn": "gqcnn.pt"}
@@ -98,12 +98,6 @@ class GQCNN(nn.Module):
 save_checkpoint = save_model
 
 
-def load_model(name_or_path: str = "gqcnn", map_location="cpu") -> tuple[GQCNN, dict]:
+def load_model(name_or_path: str = "gqcnn") -> tuple[GQCNN, dict]:
     """A GQ-CNN from a checkpoint path or the shipped name ``gqcnn`` (weights may be stored as float16)."""
-    data = load_state(resolve_shipped(name_or_path, SHIPPED, SHIPPED_DIR), what="hl-tasks GQ-CNN", map_location=map_location)
-    if data["kind"] != GQCNN.kind:
-        raise ValueError(f"{name_or_path}: a {data['kind']!r} checkpoint, not a GQ-CNN")
-    model = GQCNN(GQCNNConfig.from_dict(data["config"]))
-    model.load_state_dict({k: v.float() for k, v in data["state_dict"].items()})
-    model.eval()
-    return model, data
+    return load_typed(name_or_path, GQCNN, GQCNNConfig, SHIPPED, SHIPPED_DIR, "hl-tasks GQ-CNN")
