@@ -8,7 +8,8 @@ Models: bc_state, bc_lstm, bc_transformer, bc_cnn, bc_cnn_lstm, bc_cnn_transform
 The study's settings are the defaults: Adam, learning rate 1e-4, batch 32, entropy weight 1e-3, L2
 weight 1e-6. Held out: episodes with index % 10 == 0 (their loss is reported every ``--eval-every``
 steps). Writes ``OUT/last.pt`` (with the optimizer; ``--auto-resume`` continues it), ``OUT/best.pt``
-(lowest held-out loss), ``OUT/metrics.jsonl`` and ``OUT/result.json`` (parameters, training batches
+(lowest held-out error of the mean action, which is what the policy executes; the NLL of
+over-confident variances jumps from one evaluation to the next), ``OUT/metrics.jsonl`` and ``OUT/result.json`` (parameters, training batches
 per second, losses).
 """
 
@@ -29,6 +30,8 @@ from policies.checkpoint_io import load_typed, save_model
 
 SHIPPED_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "checkpoints")
 SHIPPED = {"bc_state": "bc_state.pt", "bc_image": "bc_image.pt"}
+VELOCITY_DIMS = slice(9, 18)
+"""the Panda's 9 joint velocities in ManiSkill's flat state (after the 9 joint positions)"""
 
 
 def load_bc(name_or_path: str) -> tuple[BCModel, dict]:
@@ -44,6 +47,11 @@ class Args:
     steps: int = 20000
     batch_size: int = 32
     lr: float = 1e-4
+    ignore_velocities: bool = False
+    """drop the joint velocities from the state input (their normalisation makes them zero): cloned policies
+    that see them copy the expert's speed instead of its decisions"""
+    head_hidden: int = 64
+    """width of the head's hidden layer (the latent is half of it)"""
     max_episodes: int | None = None
     """train on the first N training episodes only (the dataset-size study)"""
     eval_every: int = 1000
@@ -88,7 +96,7 @@ def train(args: Args) -> dict:
         train_idx = train_idx[: args.max_episodes]
     ds = BCDataset(args.data, train_idx, images=probe.images, window=probe.input_window)
     val = BCDataset(args.data, val_idx, images=probe.images, window=probe.input_window) if val_idx else None
-    cfg = BCConfig(model=args.model, state_dim=ds.states.shape[1])
+    cfg = BCConfig(model=args.model, state_dim=ds.states.shape[1], head_hidden=args.head_hidden, latent=args.head_hidden // 2)
     model = BCModel(cfg)
     st = ds.states
     if cfg.images:
@@ -98,6 +106,10 @@ def train(args: Args) -> dict:
         model.set_normalization(st.mean(0), st.std(0), sample.mean((0, 2, 3)), sample.std((0, 2, 3)))
     else:
         model.set_normalization(st.mean(0), st.std(0))
+    if args.ignore_velocities:
+        with torch.no_grad():
+            model.state_std[VELOCITY_DIMS] = 1e6
+            model.state_mean[VELOCITY_DIMS] = 0.0
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     os.makedirs(args.out, exist_ok=True)
     last = os.path.join(args.out, "last.pt")
@@ -108,7 +120,7 @@ def train(args: Args) -> dict:
             raise SystemExit(f"error: {last} holds a {m.cfg.model} model with another config; remove it or use another --out")
         model.load_state_dict(m.state_dict())
         opt.load_state_dict(d["optimizer"])
-        step, best = int(d["step"]), float(d["extra"].get("best_val_loss", float("inf")))
+        step, best = int(d["step"]), float(d["extra"].get("best_val_mse", float("inf")))
     gen = torch.Generator().manual_seed(args.seed + step)
     vgen = torch.Generator().manual_seed(12345)
     bar = tqdm(total=args.steps, initial=step, desc=args.model, disable=args.quiet, dynamic_ncols=True)
@@ -133,16 +145,16 @@ def train(args: Args) -> dict:
             v = evaluate_loss(model, val, args.eval_batches, args.batch_size, vgen) if val is not None else {}
             with open(os.path.join(args.out, "metrics.jsonl"), "a") as f:
                 f.write(json.dumps(dict(step=step, train_loss=ema, val=v, seconds=time.perf_counter() - t0)) + "\n")
-            vl = v.get("loss", ema)
+            vl = v.get("mse", ema)  # the executed action is the mean: select on its error, not on the noisier NLL
             if vl < best:
                 best = vl
                 save_model(os.path.join(args.out, "best.pt"), model, step=step, extra=dict(val=v))
-            save_model(last, model, opt, step, extra=dict(best_val_loss=best, args=asdict(args)))
+            save_model(last, model, opt, step, extra=dict(best_val_mse=best, args=asdict(args)))
     bar.close()
     from demos.writer import write_json_atomic
 
     res = dict(args=asdict(args), model=args.model, steps=step, params=num_params(model), train_episodes=ds.num_episodes,
-               train_samples=len(ds), val_episodes=val.num_episodes if val is not None else 0, best_val_loss=best,
+               train_samples=len(ds), val_episodes=val.num_episodes if val is not None else 0, best_val_mse=best,
                final_train_loss=ema, batches_per_second_this_run=(step - s0) / train_seconds if train_seconds > 0 else None,
                threads=args.threads)
     write_json_atomic(os.path.join(args.out, "result.json"), res)
@@ -151,7 +163,7 @@ def train(args: Args) -> dict:
 
 def main(args: Args) -> int:
     res = train(args)
-    print(json.dumps({k: res[k] for k in ("model", "steps", "params", "train_episodes", "best_val_loss", "batches_per_second_this_run")}))
+    print(json.dumps({k: res[k] for k in ("model", "steps", "params", "train_episodes", "best_val_mse", "batches_per_second_this_run")}))
     return 0
 
 

@@ -40,6 +40,7 @@ from hl_tasks import geometry as G
 from policies.bc import env as E
 
 BC_FORMAT = "hl-tasks-bc-episode"
+ROUND_KINDS = ("football",)
 BC_FORMAT_VERSION = 1
 
 
@@ -55,20 +56,30 @@ class Args:
     images: bool = True
     """render and store the scene camera at every step (image models need it)"""
     pos_tol: float = 0.005
-    """a keyframe where the motion stops (before a gripper change, a turn, the end) is reached within this (m) ..."""
-    pass_tol: float = 0.015
-    """... one passed through on a straight move within this"""
-    rot_tol: float = 0.05
+    """a keyframe before a gripper change (and the last) is reached within this (m) ...; keyframes passed
+    through on a straight move are not targets"""
+    rot_tol: float = 0.15
+    """... and within this (rad) of its yaw"""
+    pass_tol: float = 0.02
+    pass_rot_tol: float = 0.3
+    """a corner of the path (a keyframe followed by another move) counts as reached this close (m, rad): the
+    expert never stops there, so no state of the demos has both a stop and a go label"""
+    gain: float = 1.5
+    """proportional gain on the pose error: the delta controller covers about 2/3 of a commanded step in
+    one control step, so 1.5 nearly closes the error in one step (and keeps the labels near a target large
+    enough for a cloned policy to still move)"""
     max_speed: float = 0.5
     """translation actions are capped at this norm (normalised: 5 cm a step)"""
-    gripper_steps: int = 4
-    """steps holding the pose while the gripper closes or opens"""
+    gripper_steps: int = 3
+    """steps holding the pose after the gripper command changed, while the fingers finish closing or opening"""
+    toggle_distance: float = 0.012
+    """the gripper command changes this far (m) before the grasp or the release pose"""
     max_steps_per_keyframe: int = 25
     noise: float = 0.15
     """DART-style noise: the executed action is the expert's plus Gaussian noise of this standard deviation
     (translation and rotation dims, normalised units) and the expert's own action is recorded as the
     label, so the demos show how the expert recovers from the deviations a learned policy makes (0: off)"""
-    noise_free_radius: float = 0.02
+    noise_free_radius: float = 0.01
     """no noise within this distance (m) of the keyframe: grasps and releases happen where the expert's did"""
     quiet: bool = False
 
@@ -91,17 +102,17 @@ def current_tcp(env) -> np.ndarray:
     return np.linalg.inv(T_root) @ _pose_matrix(tcp.p[0].cpu().numpy(), tcp.q[0].cpu().numpy())
 
 
-def delta_action(cur: np.ndarray, target: np.ndarray, gripper: float, max_speed: float = 1.0) -> np.ndarray:
-    """The normalised ``pd_ee_delta_pose`` action (7,) that moves the TCP from ``cur`` towards ``target``
-    (translation capped at ``max_speed`` in norm, rotation at 1)."""
+def delta_action(cur: np.ndarray, target: np.ndarray, gripper: float, max_speed: float = 1.0, gain: float = 1.0) -> np.ndarray:
+    """The normalised ``pd_ee_delta_pose`` action (7,) that moves the TCP from ``cur`` towards ``target``:
+    ``gain`` times the pose error, translation capped at ``max_speed`` in norm, rotation at 1."""
     from mani_skill.utils.geometry.rotation_conversions import matrix_to_euler_angles
 
-    dp = (target[:3, 3] - cur[:3, 3]) / E.POS_SCALE
+    dp = gain * (target[:3, 3] - cur[:3, 3]) / E.POS_SCALE
     n = np.linalg.norm(dp)
     if n > max_speed:
         dp = dp * (max_speed / n)
     dR = target[:3, :3] @ cur[:3, :3].T  # root-aligned rotation delta, applied as q = dq * q_prev
-    rot = matrix_to_euler_angles(torch.as_tensor(dR[None]), "XYZ")[0].numpy() / E.ROT_SCALE
+    rot = gain * matrix_to_euler_angles(torch.as_tensor(dR[None]), "XYZ")[0].numpy() / E.ROT_SCALE
     n = np.linalg.norm(rot)
     if n > 1.0:
         rot = rot / n
@@ -162,7 +173,10 @@ class Converter:
         ep = read_episode(demo_path, load_images=False)
         if ep.env_id != self.env_id:
             raise ConvertError(f"{demo_path}: a {ep.env_id} demo, the converter runs {self.env_id}")
-        keys = np.asarray(ep.hl["keyframes"], np.float64)  # (T + 1, 5) base-frame x, y, z, yaw, gripper (1 closed)
+        keys = np.asarray(ep.hl["keyframes"], np.float64).copy()  # (T + 1, 5) base-frame x, y, z, yaw, gripper (1 closed)
+        if ep.meta.get("target") in ROUND_KINDS:
+            keys[1:, 3] = keys[0, 3]  # a sphere is grasped in any yaw: keep the hand's, do not turn to the ball's
+
         env = self.env
         obs, _ = env.reset(seed=ep.seed)
         out = dict(actions=[], expert=[], obs=[E.state_vector(obs)], rgb=[], depth=[], at_goal=[], success=[], states=[_state_numpy(env)])
@@ -174,7 +188,7 @@ class Converter:
 
         def step(target, g):
             cur = current_tcp(env)
-            act = delta_action(cur, target, g, a.max_speed)
+            act = delta_action(cur, target, g, a.max_speed, a.gain)
             run = act.copy()
             if a.noise > 0 and np.linalg.norm(target[:3, 3] - cur[:3, 3]) > a.noise_free_radius:
                 run[:6] = np.clip(run[:6] + rng.normal(0.0, a.noise, 6).astype(np.float32), -1.0, 1.0)
@@ -190,22 +204,38 @@ class Converter:
                 out["rgb"].append(r)
                 out["depth"].append(d)
 
-        def reach(target, g, tol):
+        def reach(target, g, tol, rot_tol):
             for _ in range(a.max_steps_per_keyframe):
                 dp, dr = pose_error(current_tcp(env), target)
-                if dp <= tol and dr <= a.rot_tol:
+                if dp <= tol and dr <= rot_tol:
                     return
                 step(target, g)
 
+        g = 1.0  # open
         for k in range(1, len(keys)):
             target = G.tcp_down_matrix(keys[k, :3], keys[k, 3])  # the robot's root frame is the base frame
-            g = -1.0 if keys[k, 4] >= 0.5 else 1.0
-            if keys[k, 4] != keys[k - 1, 4]:  # close or open where the expert did, holding the pose
+            if keys[k, 4] != keys[k - 1, 4]:  # the gripper toggled on the way in; hold the pose until it has
+                g = -1.0 if keys[k, 4] >= 0.5 else 1.0
                 for _ in range(a.gripper_steps):
                     step(target, g)
                 continue
-            last_of_run = k == len(keys) - 1 or keys[k + 1, 4] != keys[k, 4] or not _same_direction(keys[k - 1], keys[k], keys[k + 1])
-            reach(target, g, a.pos_tol if last_of_run else a.pass_tol)
+            if k < len(keys) - 1 and keys[k + 1, 4] == keys[k, 4] and _same_direction(keys[k - 1], keys[k], keys[k + 1]):
+                continue  # a keyframe passed through on a straight move: aim at the end of the move instead
+            before_gripper = k < len(keys) - 1 and keys[k + 1, 4] != keys[k, 4]
+            if before_gripper:
+                # close (open) the fingers during the last ``toggle_distance`` of the approach, not after a stop:
+                # the toggle is then a function of how far the gripper is from the grasp (release)
+                g_next = -1.0 if keys[k + 1, 4] >= 0.5 else 1.0
+                for _ in range(a.max_steps_per_keyframe):
+                    dp, dr = pose_error(current_tcp(env), target)
+                    if dp <= a.pos_tol and dr <= a.rot_tol:
+                        break
+                    step(target, g_next if dp <= a.toggle_distance else g)
+                g = g_next
+            elif k == len(keys) - 1:
+                reach(target, g, a.pos_tol, a.rot_tol)
+            else:
+                reach(target, g, a.pass_tol, a.pass_rot_tol)  # a corner of the path: turn towards the next one early
         info = env.unwrapped.evaluate()
         n = len(out["actions"])
         return Converted(

@@ -48,7 +48,8 @@ class BCConfig:
     """CNN feature size"""
     image_size: int = G.DEFAULT_IMAGE_SIZE
     image_channels: int = 4
-    log_std_range: tuple[float, float] = (-6.0, 1.0)
+    log_std_range: tuple[float, float] = (-4.0, 1.0)
+    """bounds of the predicted log standard deviation (normalised action units)"""
     alpha: float = 1e-3
     """entropy weight"""
     l2: float = 1e-6
@@ -76,7 +77,7 @@ class BCConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "BCConfig":
         d = dict(d)
-        d["log_std_range"] = tuple(d.get("log_std_range", (-6.0, 1.0)))
+        d["log_std_range"] = tuple(d.get("log_std_range", (-4.0, 1.0)))
         return cls(**d)
 
 
