@@ -2,6 +2,8 @@
 
     python -m policies.report prediction runs/eval/pred/*.json     # Tables 1-3 (eval_prediction JSONs)
     python -m policies.report evaluation runs/eval/*/*/summary.json  # success / CEM iterations / time
+    python -m policies.report bc runs/bc_train/NAME ...              # BC Table 1 (pairs with runs/eval/bc/NAME)
+    python -m policies.report picks runs/eval/gqcnn/*/summary.json   # Table 7: what each pick held
 """
 
 from __future__ import annotations
@@ -49,11 +51,41 @@ def evaluation(paths: list[str]) -> str:
     return "\n".join(out)
 
 
+def bc(train_dirs: list[str], eval_root: str = "runs/eval/bc") -> str:
+    """One row per BC run: its ``result.json`` (training) and ``EVAL_ROOT/<name>/summary.json`` (test episodes)."""
+    import os
+
+    out = ["| model (run) | train demos | test episodes (seeds) | score (of steps) | success | success at end | parameters | batches/s |",
+           "|---|---|---|---|---|---|---|---|"]
+    for d in train_dirs:
+        r = json.load(open(os.path.join(d, "result.json")))
+        sp = os.path.join(eval_root, os.path.basename(d.rstrip("/")), "summary.json")
+        s = json.load(open(sp)) if os.path.exists(sp) else None
+        seeds = f"{s['episodes']} ({min(s['seeds'])}-{max(s['seeds'])})" if s else "not run"
+        cells = (f"{s['avg_score']:.1f} / {s['max_steps']}", f"{100 * s['success_rate']:.0f}%", f"{100 * s['success_at_end_rate']:.0f}%") if s else ("", "", "")
+        out.append(f"| {r['model']} (`{os.path.basename(d.rstrip('/'))}`, {r['steps']} steps) | {r['train_episodes']} | {seeds} | "
+                   + " | ".join(cells) + f" | {r['params']:,} | {r['batches_per_second_this_run']:.1f} |")
+    return "\n".join(out)
+
+
+def picks(paths: list[str]) -> str:
+    out = ["| policy | task | episodes (seeds) | first-pick success | target | missed | dropped | bowl | distractor | plan s / decision |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for p in paths:
+        s = json.load(open(p))
+        o = s["pick_outcomes"]
+        fp = "n/a" if s.get("first_pick_success_rate") is None else f"{100 * s['first_pick_success_rate']:.0f}%"
+        out.append(f"| {s['policy']} | {s['env_id']} | {s['episodes']} ({min(s['seeds'])}-{max(s['seeds'])}) | {fp} | "
+                   + " | ".join(str(o[k]) for k in ("target", "missed", "dropped", "bowl", "distractor")) + f" | {s['avg_plan_seconds']:.2f} |")
+    return "\n".join(out)
+
+
 def main(argv: list[str]) -> int:
-    if len(argv) < 2 or argv[0] not in ("prediction", "evaluation"):
+    tables = {"prediction": prediction, "evaluation": evaluation, "bc": bc, "picks": picks}
+    if len(argv) < 2 or argv[0] not in tables:
         print(__doc__, file=sys.stderr)
         return 2
-    print(prediction(argv[1:]) if argv[0] == "prediction" else evaluation(argv[1:]))
+    print(tables[argv[0]](argv[1:]))
     return 0
 
 
