@@ -102,7 +102,7 @@ def test_a_few_steps_lower_the_loss(name):
         opt.zero_grad()
         loss.backward()
         opt.step()
-    assert float(loss) < float(loss0) - 0.5, (float(loss0), float(loss))
+    assert float(loss.detach()) < float(loss0.detach()) - 0.5, (float(loss0.detach()), float(loss.detach()))
 
 
 @pytest.mark.slow
