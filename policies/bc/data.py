@@ -8,7 +8,6 @@ depth in metres, 4 channels).
 
 from __future__ import annotations
 
-import os
 
 import h5py
 import numpy as np
