@@ -114,19 +114,6 @@ class KeyframeExecutor:
             cols.append(q)
         return np.concatenate(cols)
 
-    def _object_heights(self) -> dict[str, float]:
-        objs = getattr(self.base_env, "objects", {})
-        return {k: float(a.pose.p[0, 2]) for k, a in objs.items()}
-
-    def _risen_object(self, before: dict[str, float], min_rise: float = 0.02) -> str | None:
-        """The object that rose most since ``before`` (at least ``min_rise`` m), i.e. the one in the gripper."""
-        now = self._object_heights()
-        rise = {k: now[k] - before[k] for k in before}
-        if not rise:
-            return None
-        k = max(rise, key=rise.get)
-        return k if rise[k] >= min_rise else None
-
     def execute(
         self, keyframes: np.ndarray, primitives: np.ndarray | None = None, check_grasp: bool = True,
         first_frame: tuple[np.ndarray, np.ndarray] | None = None,
@@ -161,7 +148,7 @@ class KeyframeExecutor:
             m.set_obstacle_points(None)
         reached = 1
         holding = False
-        heights0 = self._object_heights()
+        heights0 = object_heights(self.base_env)
         held_kind = None
         completed = True
         # one planned move per run of keyframes of the same primitive; the intermediate keyframes
@@ -196,7 +183,7 @@ class KeyframeExecutor:
             reached += len(run)
             if check_grasp and prim == "lift":
                 holding = m.finger_gap() > EMPTY_GAP
-                held_kind = self._risen_object(heights0) if holding else None
+                held_kind = risen_object(self.base_env, heights0) if holding else None
                 if not holding and status == "ok":
                     status, message = "grasp_missed", f"finger gap {m.finger_gap() * 1000:.1f} mm after the lift"
                     events.append(f"keyframe {run[-1]}: {message}")
@@ -227,6 +214,21 @@ class KeyframeExecutor:
 
     def execute_decomposition(self, dec: Decomposition, first_frame=None) -> ExecutionResult:
         return self.execute(dec.keyframes(), dec.step_primitive, check_grasp=True, first_frame=first_frame)
+
+
+def object_heights(base_env) -> dict[str, float]:
+    """World z of every object of an hl-tasks env (single sub-environment)."""
+    return {k: float(a.pose.p[0, 2]) for k, a in getattr(base_env, "objects", {}).items()}
+
+
+def risen_object(base_env, before: dict[str, float], min_rise: float = 0.02) -> str | None:
+    """The object that rose most since ``before`` (at least ``min_rise`` m), i.e. the one in the gripper."""
+    now = object_heights(base_env)
+    rise = {k: now[k] - before[k] for k in before}
+    if not rise:
+        return None
+    k = max(rise, key=rise.get)
+    return k if rise[k] >= min_rise else None
 
 
 @dataclass

@@ -14,11 +14,8 @@ import sapien
 import torch
 
 from hl_tasks import geometry as G
-from hl_tasks.executor import EMPTY_GAP
+from hl_tasks.executor import EMPTY_GAP, object_heights, risen_object
 from hl_tasks.motion import MotionError, PandaMotionPlanner, PlannerConfig
-
-PARKED_X = 2.0  # objects farther than this (world x) are parked outside the scene
-
 
 @dataclass(frozen=True)
 class TrialConfig:
@@ -51,14 +48,6 @@ class GraspTrialRunner:
         self.cfg = cfg
         self.motion = PandaMotionPlanner(env, PlannerConfig(rrt_planning_time=0.2))
 
-    def _object_heights(self) -> dict[str, float]:
-        out = {}
-        for k, a in self.u.objects.items():
-            p = a.pose.p[0].cpu().numpy()
-            if p[0] < PARKED_X:
-                out[k] = float(p[2])
-        return out
-
     def _teleport(self, tcp_base: np.ndarray, yaw: float) -> bool:
         m = self.motion
         m.sync_base_pose()
@@ -78,7 +67,7 @@ class GraspTrialRunner:
     def run(self, tcp_base, yaw: float) -> TrialResult:
         cfg = self.cfg
         tcp_base = np.asarray(tcp_base, dtype=np.float64)
-        before = self._object_heights()
+        before = object_heights(self.u)
         above = tcp_base + np.array([0.0, 0.0, cfg.approach_height])
         if not self._teleport(above, yaw):
             return TrialResult("unreachable", message="no IK solution above the grasp")
@@ -92,8 +81,6 @@ class GraspTrialRunner:
                 m.move_to_pose(G.tcp_down_matrix(G.base_to_world(lifted + np.array([0.0, dy, 0.0])), yaw), collision_aware=False)
         except MotionError as e:
             return TrialResult("unreachable", message=str(e))
-        after = self._object_heights()
-        rise = {k: after[k] - before[k] for k in before if k in after}
-        kind = max(rise, key=rise.get) if rise else None
-        held = m.finger_gap() > EMPTY_GAP and kind is not None and rise[kind] >= cfg.min_lift
+        kind = risen_object(self.u, before, cfg.min_lift)
+        held = m.finger_gap() > EMPTY_GAP and kind is not None
         return TrialResult("ok", label=bool(held), held_kind=kind if held else None)
