@@ -50,6 +50,10 @@ class Args:
     ignore_velocities: bool = False
     """drop the joint velocities from the state input (their normalisation makes them zero): cloned policies
     that see them copy the expert's speed instead of its decisions"""
+    toggle_weight: float = 1.0
+    """draw the rows where the expert's gripper command flips (and the row after) this many times more often
+    than the others (1: uniform, the study's setting); the decision to close or open happens in one or two
+    states of a demo, and a Gaussian head otherwise explains those labels as noise around keep-open"""
     head_hidden: int = 64
     """width of the head's hidden layer (the latent is half of it)"""
     max_episodes: int | None = None
@@ -127,9 +131,14 @@ def train(args: Args) -> dict:
     t0, s0, ema = time.perf_counter(), step, None
     train_seconds = 0.0
     model.train()
+    weights = ds.sampling_weights(args.toggle_weight) if args.toggle_weight != 1.0 else None
     while step < args.steps:
         t1 = time.perf_counter()
-        x, a = ds.batch(torch.randint(len(ds), (args.batch_size,), generator=gen))
+        if weights is None:
+            rows = torch.randint(len(ds), (args.batch_size,), generator=gen)
+        else:
+            rows = torch.multinomial(weights, args.batch_size, replacement=True, generator=gen)
+        x, a = ds.batch(rows)
         loss, parts = model.loss(x, a)
         opt.zero_grad()
         loss.backward()

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from policies.bc.models import IMAGE_MODELS, MODELS, BCConfig, BCModel
+from policies.bc import env as E
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +57,7 @@ def test_windows_are_zero_padded_at_the_episode_start(bc_data):
     _, out, _ = bc_data
     ds = BCDataset(out, window=5)
     x, a = ds.batch(torch.tensor([0, 2, 10]))
-    assert x.shape == (3, 5, 38) and a.shape == (3, 7)
+    assert x.shape == (3, 5, E.POLICY_STATE_DIM) and a.shape == (3, 7)
     assert (x[0, :4] == 0).all() and (x[0, 4] != 0).any()
     assert (x[1, :2] == 0).all() and (x[1, 2:] != 0).any(dim=-1).all()
     assert (x[2] != 0).any(dim=-1).all()
@@ -69,16 +70,54 @@ def test_windows_are_zero_padded_at_the_episode_start(bc_data):
     assert xi.shape == (1, 5, 4, 64, 64) and (xi[0, :3] == 0).all() and (xi[0, 3:] != 0).any()
 
 
+def test_policy_state_appends_the_object_to_goal_vector():
+    raw = np.zeros((2, E.RAW_STATE_DIM), np.float32)
+    raw[:, E.GOAL_SLICE] = [0.1, 0.2]
+    raw[0, E.OBJ_XY_SLICE] = [0.4, -0.2]
+    x = E.policy_state(raw, [E.kind_index("football"), E.kind_index("sponge")])
+    assert x.shape == (2, E.POLICY_STATE_DIM) and torch.equal(x[:, : E.RAW_STATE_DIM], torch.as_tensor(raw))
+    d = x[:, E.RAW_STATE_DIM : E.RAW_STATE_DIM + 3]
+    assert torch.allclose(d[0], torch.tensor([-0.3, 0.4, 0.5])) and torch.allclose(d[1], torch.tensor([0.1, 0.2, 0.05 ** 0.5]))
+    onehot = x[:, E.RAW_STATE_DIM + 6 :]
+    assert onehot[0, E.kind_index("football")] == 1 and onehot[1, E.kind_index("sponge")] == 1 and torch.all(onehot.sum(1) == 1)
+    assert torch.equal(E.policy_state(raw[0], E.kind_index("football")), x[0])  # one state, one kind
+    # yaw of the object relative to the hand, folded by the gripper's half-turn symmetry
+    def quat(yaw):
+        return [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+
+    raw[0, E.TCP_QUAT_SLICE], raw[0, E.OBJ_QUAT_SLICE] = quat(0.3), quat(0.3 + np.pi - 0.2)
+    y = E.policy_state(raw, 0)[0, E.RAW_STATE_DIM + 3 : E.RAW_STATE_DIM + 6]
+    assert torch.allclose(y, torch.tensor([-0.2, np.sin(-0.4), np.cos(-0.4)], dtype=torch.float32), atol=1e-5)
+    with pytest.raises(ValueError, match="plush"):
+        E.kind_index("plush")
+    assert BCConfig(model="bc_state").state_dim == E.POLICY_STATE_DIM
+
+
+@pytest.mark.slow
+def test_gripper_toggle_rows_are_the_flips_and_the_row_after(bc_data):
+    from policies.bc.data import BCDataset
+
+    _, out, _ = bc_data
+    ds = BCDataset(out)
+    g, t = ds.actions[:, -1], ds.step_in_episode
+    flips = [i for i in range(1, len(ds)) if t[i] > 0 and g[i] != g[i - 1]]
+    assert len(flips) == 2 * ds.num_episodes  # one close and one open per relocation
+    expected = sorted(set(flips) | {i + 1 for i in flips if i + 1 < len(ds) and t[i + 1] > 0})
+    assert torch.nonzero(ds.gripper_toggle).flatten().tolist() == expected
+    w = ds.sampling_weights(10.0)
+    assert torch.all(w[ds.gripper_toggle] == 10.0) and torch.all(w[~ds.gripper_toggle] == 1.0)
+
+
 @pytest.mark.parametrize("name", MODELS)
 def test_forward_shapes_and_padding(name):
     cfg = BCConfig(model=name)
     m = BCModel(cfg)
-    shape = (4, 64, 64) if cfg.images else (38,)
+    shape = (4, 64, 64) if cfg.images else (cfg.state_dim,)
     x = torch.rand(3, *((cfg.window,) if cfg.sequence else ()), *shape)
     mu, log_std = m(x)
     assert mu.shape == (3, 7) and log_std.shape == (3, 7)
     if cfg.sequence:  # padding rows are encoded as zeros whatever the normalisation
-        m.set_normalization(torch.full((38,), 5.0), torch.ones(38), torch.full((4,), 0.5), torch.ones(4))
+        m.set_normalization(torch.full((cfg.state_dim,), 5.0), torch.ones(cfg.state_dim), torch.full((4,), 0.5), torch.ones(4))
         f = m._features(torch.zeros(2, *shape))
         assert torch.all(f == 0)
         x[:, :2] = 0
@@ -91,7 +130,7 @@ def test_a_few_steps_lower_the_loss(name):
     torch.manual_seed(0)
     cfg = BCConfig(model=name)
     m = BCModel(cfg)
-    shape = (4, 64, 64) if cfg.images else (38,)
+    shape = (4, 64, 64) if cfg.images else (cfg.state_dim,)
     x = torch.rand(32, *((cfg.window,) if cfg.sequence else ()), *shape)
     flat = x.reshape(32, -1)
     a = torch.tanh(flat[:, :7] * 3 - 1.5)  # actions that depend on the input

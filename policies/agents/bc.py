@@ -42,7 +42,9 @@ class BCPolicy(Policy):
             from policies.bc.data import image_tensor
 
             return image_tensor(obs["rgb"], obs["depth"])
-        return torch.as_tensor(obs["state"], dtype=torch.float32)
+        from policies.bc.env import kind_index, policy_state
+
+        return policy_state(obs["state"], kind_index(obs["target_kind"]))
 
     def act(self, obs, env) -> Decision:
         t0 = time.perf_counter()

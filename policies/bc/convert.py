@@ -70,17 +70,32 @@ class Args:
     enough for a cloned policy to still move)"""
     max_speed: float = 0.5
     """translation actions are capped at this norm (normalised: 5 cm a step)"""
-    gripper_steps: int = 3
+    approach_speed: float = 0.2
+    """translation cap (normalised: 2 cm a step) on the last move before the fingers close or open: the
+    descent to a grasp spreads over several states (a cloned policy sees how the approach ends) and does not
+    knock the object"""
+    gripper_steps: int = 4
     """steps holding the pose after the gripper command changed, while the fingers finish closing or opening"""
-    toggle_distance: float = 0.012
-    """the gripper command changes this far (m) before the grasp or the release pose"""
+    gripper_lag: int = 3
+    """DART-style noise on the gripper (with ``noise`` > 0): at each toggle the executed gripper command keeps
+    its old value for 0 to this many steps (uniform) while the label already says close (open), so the
+    demos hold several "at the grasp, fingers still open: close" states, the state a clone stops in"""
+    toggle_distance: float = 0.0
+    """the gripper command changes this far (m) before the grasp or the release pose; 0: once the pose is
+    reached (within ``pos_tol``), so the fingers close on a still hand (closing during the last 1.2 cm of a
+    moving approach squeezed the football out of 38% of the grasps) and a clone that arrives at the grasp with
+    open fingers is in a state the demos label close"""
     max_steps_per_keyframe: int = 25
     noise: float = 0.15
     """DART-style noise: the executed action is the expert's plus Gaussian noise of this standard deviation
     (translation and rotation dims, normalised units) and the expert's own action is recorded as the
     label, so the demos show how the expert recovers from the deviations a learned policy makes (0: off)"""
-    noise_free_radius: float = 0.01
-    """no noise within this distance (m) of the keyframe: grasps and releases happen where the expert's did"""
+    noise_free_radius: float = 0.04
+    """no noise within this distance (m) of the keyframe: the last few cm of the descent to a grasp are
+    clean (a finger that brushes the football on the way down rolls it away)"""
+    carry_noise: float = 0.05
+    """the noise while the fingers are closed (carrying): jerks at the full ``noise`` shake the football out
+    of the hand"""
     quiet: bool = False
 
 
@@ -153,6 +168,7 @@ class Converted:
     env_states: list
     seconds: float
     source: str
+    target_kind: str
     noise: float = 0.0
 
 
@@ -186,12 +202,15 @@ class Converter:
             out["depth"].append(d)
         rng = np.random.default_rng(ep.seed + 31337)
 
-        def step(target, g):
+        def step(target, g, speed=None, run_gripper=None):
             cur = current_tcp(env)
-            act = delta_action(cur, target, g, a.max_speed, a.gain)
+            act = delta_action(cur, target, g, a.max_speed if speed is None else speed, a.gain)
             run = act.copy()
-            if a.noise > 0 and np.linalg.norm(target[:3, 3] - cur[:3, 3]) > a.noise_free_radius:
-                run[:6] = np.clip(run[:6] + rng.normal(0.0, a.noise, 6).astype(np.float32), -1.0, 1.0)
+            if run_gripper is not None:
+                run[6] = run_gripper
+            sigma = 0.0 if after_toggle[0] else a.noise if g > 0 else a.carry_noise
+            if sigma > 0 and np.linalg.norm(target[:3, 3] - cur[:3, 3]) > a.noise_free_radius:
+                run[:6] = np.clip(run[:6] + rng.normal(0.0, sigma, 6).astype(np.float32), -1.0, 1.0)
             o, _, _, _, info = env.step(run)
             out["actions"].append(run)
             out["expert"].append(act)
@@ -212,12 +231,17 @@ class Converter:
                 step(target, g)
 
         g = 1.0  # open
+        after_toggle = [False]  # the move right after the fingers closed (the lift) or opened (the retreat) runs noise-free
         for k in range(1, len(keys)):
             target = G.tcp_down_matrix(keys[k, :3], keys[k, 3])  # the robot's root frame is the base frame
             if keys[k, 4] != keys[k - 1, 4]:  # the gripper toggled on the way in; hold the pose until it has
-                g = -1.0 if keys[k, 4] >= 0.5 else 1.0
+                g_prev, g = g, -1.0 if keys[k, 4] >= 0.5 else 1.0
+                lag = int(rng.integers(0, a.gripper_lag + 1)) if a.noise > 0 else 0
+                for _ in range(lag):  # DART on the gripper: the label toggles, the executed command lags
+                    step(target, g, run_gripper=g_prev)
                 for _ in range(a.gripper_steps):
                     step(target, g)
+                after_toggle[0] = True  # a jerk here knocks the object out of (or back into) the fingers
                 continue
             if k < len(keys) - 1 and keys[k + 1, 4] == keys[k, 4] and _same_direction(keys[k - 1], keys[k], keys[k + 1]):
                 continue  # a keyframe passed through on a straight move: aim at the end of the move instead
@@ -230,12 +254,13 @@ class Converter:
                     dp, dr = pose_error(current_tcp(env), target)
                     if dp <= a.pos_tol and dr <= a.rot_tol:
                         break
-                    step(target, g_next if dp <= a.toggle_distance else g)
+                    step(target, g_next if dp <= a.toggle_distance else g, a.approach_speed)
                 g = g_next
             elif k == len(keys) - 1:
                 reach(target, g, a.pos_tol, a.rot_tol)
             else:
                 reach(target, g, a.pass_tol, a.pass_rot_tol)  # a corner of the path: turn towards the next one early
+            after_toggle[0] = False
         info = env.unwrapped.evaluate()
         n = len(out["actions"])
         return Converted(
@@ -244,7 +269,8 @@ class Converter:
             actions=np.stack(out["actions"]), expert_actions=np.stack(out["expert"]), obs=np.stack(out["obs"]),
             rgb=np.stack(out["rgb"]) if a.images else None, depth=np.stack(out["depth"]) if a.images else None,
             at_goal=np.asarray(out["at_goal"], bool).reshape(n), step_success=np.asarray(out["success"], bool).reshape(n),
-            env_states=out["states"], seconds=time.perf_counter() - t0, source=os.path.abspath(demo_path), noise=a.noise,
+            env_states=out["states"], seconds=time.perf_counter() - t0, source=os.path.abspath(demo_path),
+            target_kind=str(env.unwrapped.target_kind()), noise=a.noise,
         )
 
 
@@ -267,7 +293,7 @@ def write_converted(out_dir: str, c: Converted) -> str:
             t.create_dataset("depth", data=c.depth, compression="gzip", compression_opts=4)
         attrs = dict(format=BC_FORMAT, format_version=BC_FORMAT_VERSION, env_id=c.env_id, episode_index=c.index, seed=c.seed,
                      success=c.success, success_at_end=c.success_at_end, num_steps=n, noise=c.noise, control_mode=E.CONTROL_MODE, control_freq=E.CONTROL_FREQ,
-                     source=c.source, env_kwargs_json=json.dumps(E.bc_env_kwargs()), seconds=c.seconds)
+                     source=c.source, target_kind=c.target_kind, env_kwargs_json=json.dumps(E.bc_env_kwargs()), seconds=c.seconds)
         for k, v in attrs.items():
             f.attrs[k] = v
 

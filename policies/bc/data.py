@@ -40,8 +40,26 @@ def read_bc_episode(path: str, load_images: bool = True) -> dict:
     if d["obs"].shape[0] != n + 1:
         raise BCDataError(f"{path}: {n} actions but {d['obs'].shape[0]} observations (expected {n + 1})")
     d.update(episode_index=int(d["attrs"]["episode_index"]), success=bool(d["attrs"]["success"]), num_steps=n,
-             seed=int(d["attrs"]["seed"]))
+             seed=int(d["attrs"]["seed"]), target_kind=_target_kind(path, d["attrs"]))
     return d
+
+
+def _target_kind(path: str, attrs: dict) -> str:
+    """The relocated object's kind: the ``target_kind`` attribute, or (episodes converted before it was
+    written) the ``target`` of the source demo the ``source`` attribute names."""
+    kind = attrs.get("target_kind")
+    if kind is not None:
+        return str(kind)
+    from demos.reader import DatasetError, read_episode
+
+    src = str(attrs.get("source", ""))
+    try:
+        kind = read_episode(src, load_images=False).meta.get("target")
+    except (DatasetError, OSError, KeyError) as e:
+        raise BCDataError(f"{path}: no target_kind attribute, and its source demo {src!r} cannot be read ({e}); convert it again") from e
+    if kind is None:
+        raise BCDataError(f"{path}: no target_kind attribute, and its source demo {src!r} names no target")
+    return str(kind)
 
 
 def bc_episode_paths(folder: str) -> list[str]:
@@ -84,14 +102,30 @@ class BCDataset(torch.utils.data.Dataset):
         # the label is the expert's action (the executed one carries the DART noise)
         self.actions = torch.as_tensor(np.concatenate([e["expert_actions"] for e in eps]), dtype=torch.float32)
         # observation before each action (the last observation of an episode has no action)
-        self.states = torch.as_tensor(np.concatenate([e["obs"][:-1] for e in eps]), dtype=torch.float32)
+        from policies.bc.env import kind_index, policy_state
+
+        kinds = np.concatenate([np.full(len(e["actions"]), kind_index(e["target_kind"])) for e in eps])
+        self.states = policy_state(np.concatenate([e["obs"][:-1] for e in eps]), kinds)
         if images:
             self.rgb = torch.as_tensor(np.concatenate([e["rgb"][:-1] for e in eps]))
             self.depth = torch.as_tensor(np.concatenate([e["depth"][:-1] for e in eps]))
         starts = np.cumsum([0] + [len(e["actions"]) for e in eps])
         self.step_in_episode = torch.as_tensor(np.concatenate([np.arange(len(e["actions"])) for e in eps]))
+        g = self.actions[:, -1]
+        changed = torch.zeros(len(g), dtype=torch.bool)
+        changed[1:] = (g[1:] != g[:-1]) & (self.step_in_episode[1:] > 0)
+        # rows where the expert's gripper command flips (the first "close" at the grasp, the first "open" at
+        # the release), and the row after: a few states of a 70-step demo, which decide the task
+        self.gripper_toggle = changed.clone()
+        self.gripper_toggle[1:] |= changed[:-1] & (self.step_in_episode[1:] > 0)
         self.num_episodes = len(eps)
         self._starts = starts
+
+    def sampling_weights(self, toggle_weight: float) -> torch.Tensor:
+        """Per-row sampling weights: ``toggle_weight`` for the gripper-toggle rows, 1 for the others."""
+        w = torch.ones(len(self))
+        w[self.gripper_toggle] = float(toggle_weight)
+        return w
 
     def __len__(self) -> int:
         return len(self.actions)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from hl_tasks import geometry as G
+from hl_tasks.objects import TARGET_KINDS
 
 CONTROL_MODE = "pd_ee_delta_pose"
 CONTROL_FREQ = 10
@@ -47,6 +48,49 @@ def state_vector(obs) -> np.ndarray:
     return x.reshape(-1).astype(np.float32)
 
 
+RAW_STATE_DIM = 38
+"""qpos 9, qvel 9, TCP pose 7, goal 3, object pose 7, TCP-to-object 3 (the task's state observation)"""
+TCP_QUAT_SLICE, GOAL_SLICE, OBJ_XY_SLICE, OBJ_QUAT_SLICE = slice(21, 25), slice(25, 27), slice(28, 30), slice(31, 35)
+POLICY_STATE_DIM = RAW_STATE_DIM + 3 + 3 + len(TARGET_KINDS)
+
+
+def kind_index(kind: str) -> int:
+    if kind not in TARGET_KINDS:
+        raise ValueError(f"unknown target kind {kind!r} (the relocation targets are {TARGET_KINDS})")
+    return TARGET_KINDS.index(kind)
+
+
+def policy_state(raw, kinds):
+    """The state models' input: the state observation (..., 38), the object-to-goal vector in the plane
+    and its length (3), the object's yaw relative to the hand's, folded to [-pi/2, pi/2) (a parallel
+    gripper's symmetry), with its double-angle sine and cosine (3), and a one-hot of the target's kind
+    (``kinds``: one index, or one per row).
+
+    The expert's action next to the object depends on whether the object is already at the goal (descend
+    and grasp, or retreat after the release), and its wrist turn on the folded yaw difference: features a
+    small MLP otherwise has to learn from few examples (from quaternions, through a wrap-around). The kind is privileged state the task's observation
+    lacks: the sponge is grasped 1.6 cm above the table and turned to, the football 3 cm and in any yaw,
+    and at the start the two look alike in the pose numbers."""
+    import torch
+
+    x = torch.as_tensor(raw, dtype=torch.float32)
+    d = x[..., GOAL_SLICE] - x[..., OBJ_XY_SLICE]
+    dyaw = _quat_yaw(x[..., OBJ_QUAT_SLICE]) - _quat_yaw(x[..., TCP_QUAT_SLICE])
+    dyaw = torch.remainder(dyaw + torch.pi / 2, torch.pi) - torch.pi / 2
+    yaw = torch.stack([dyaw, torch.sin(2 * dyaw), torch.cos(2 * dyaw)], dim=-1)
+    k = torch.as_tensor(kinds, dtype=torch.long).expand(x.shape[:-1])
+    onehot = torch.nn.functional.one_hot(k, len(TARGET_KINDS)).to(x.dtype)
+    return torch.cat([x, d, torch.linalg.norm(d, dim=-1, keepdim=True), yaw, onehot], dim=-1)
+
+
+def _quat_yaw(q):
+    """Yaw of the local x axis of wxyz quaternions (..., 4) (as ``hl_tasks.tasks.base.quat_yaw``)."""
+    import torch
+
+    w, x, y, z = q.unbind(-1)
+    return torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
 def render_frame(env) -> tuple[np.ndarray, np.ndarray]:
     """(H, W, 3) uint8 RGB and (H, W) int16 depth (mm) of the scene camera now."""
     out = env.unwrapped.render_scene_camera()
@@ -55,8 +99,8 @@ def render_frame(env) -> tuple[np.ndarray, np.ndarray]:
 
 class ControlWrapper:
     """A BC-setting env for the evaluation harness: ``reset(seed)`` / ``step(action)`` return
-    ``obs = dict(state=(D,) float32, rgb=(H, W, 3) uint8, depth=(H, W) int16 mm)`` (images only when
-    ``images``), and ``step`` also the task's ``success`` and ``is_obj_at_goal`` for this step. An
+    ``obs = dict(state=(D,) float32, target_kind=str, rgb=(H, W, 3) uint8, depth=(H, W) int16 mm)`` (images
+    only when ``images``), and ``step`` also the task's ``success`` and ``is_obj_at_goal`` for this step. An
     episode runs ``max_steps`` steps whatever happens (the score counts the steps at the goal)."""
 
     picks = False
@@ -67,7 +111,7 @@ class ControlWrapper:
         self.t = 0
 
     def _obs(self, o) -> dict:
-        out = dict(state=state_vector(o))
+        out = dict(state=state_vector(o), target_kind=self.env.unwrapped.target_kind())
         if self.images:
             out["rgb"], out["depth"] = render_frame(self.env)
         return out
