@@ -76,6 +76,36 @@ def test_solved_pose_succeeds_and_initial_state_does_not(env_id):
         env.close()
 
 
+@pytest.mark.parametrize("env_id", ["HLRelocate-v1", "HLPlaceRoundBowl-v1"])
+def test_goal_test_uses_the_footballs_centre_not_its_origin(env_id):
+    """A football turned a quarter over has its origin (the bottom of the rest pose) a radius away from
+    its centre in the plane: the goal test follows the centre (inside with the origin outside, and the
+    other way round)."""
+    from mani_skill.utils.structs.pose import Pose
+
+    from hl_tasks.objects import FOOTBALL_RADIUS, OBJECT_SPECS
+
+    env = make_env(env_id)
+    try:
+        seed = next(s for s in range(50) if env.reset(seed=s) and env.unwrapped.target_kind(0) == "football")
+        env.reset(seed=seed)
+        u = env.unwrapped
+        thr = u.goal_thresh if env_id == "HLRelocate-v1" else OBJECT_SPECS["round_bowl"].inner_half_extent[0]
+        goal = torch.as_tensor(u._goal_target_pose(0)[:3], dtype=torch.float32)
+        q = torch.tensor([[0.7071068, 0.7071068, 0.0, 0.0]])  # a quarter turn about x: local z -> world -y
+        for dy, inside in ((thr - 0.015, True), (-(thr + 0.01), False)):
+            centre = goal + torch.tensor([0.0, dy, FOOTBALL_RADIUS])
+            origin = centre + torch.tensor([0.0, FOOTBALL_RADIUS, 0.0])  # origin = centre - r * (local z)
+            assert (torch.linalg.norm(origin[:2] - goal[:2]) <= thr) != inside  # the origin says the opposite
+            u.objects["football"].set_pose(Pose.create_from_pq(origin[None], q))
+            assert torch.allclose(u.target_centre()[0], centre, atol=1e-4)
+            info = u.evaluate()
+            key = "is_obj_at_goal" if "is_obj_at_goal" in info else "is_obj_in_bowl_footprint"
+            assert bool(info[key][0]) == inside, (dy, info)
+    finally:
+        env.close()
+
+
 def test_knocked_over_obstacle_fails_the_obstacles_task():
     from mani_skill.utils.structs.pose import Pose
 

@@ -247,12 +247,19 @@ class HLTaskEnv(BaseEnv):
         raw = self._select_target(lambda k: self.objects[k].pose.raw_pose)
         return raw[:, :3], raw[:, 3:]
 
-    def target_centre_z(self) -> torch.Tensor:
-        """World z of the target's geometric centre (its origin is at the bottom of the rest pose)."""
+    def target_centre(self) -> torch.Tensor:
+        """World position (n, 3) of the target's geometric centre: its origin is at the bottom of the rest
+        pose, so once the object has turned over (a football rolls in the hand and after a release) the
+        origin can lie a radius away from the centre in the plane; goal tests use the centre."""
         p, q = self.target_pose_pq()
         h = self._target_half_height
-        zz = 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2)  # world-z component of the local z axis
-        return p[:, 2] + h * zz
+        w, x, y, z = q.unbind(-1)
+        axis = torch.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], dim=-1)  # local z in the world
+        return p + h[:, None] * axis
+
+    def target_centre_z(self) -> torch.Tensor:
+        """World z of the target's geometric centre (its origin is at the bottom of the rest pose)."""
+        return self.target_centre()[:, 2]
 
     def _target_released_and_at_rest(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Released: the fingers are open wider than the target's grasp width, or it is far from the TCP.

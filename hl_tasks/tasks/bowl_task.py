@@ -56,9 +56,8 @@ class HLPlaceBowlEnv(HLTaskEnv):
         return np.concatenate([[bowl.x, bowl.y, z], yaw_quat(yaw, pl.flipped)])
 
     def evaluate(self):
-        p, _ = self.target_pose_pq()
         bowl = self.objects[self.bowl_kind].pose
-        d = p[:, :2] - bowl.p[:, :2]
+        d = self.target_centre()[:, :2] - bowl.p[:, :2]
         yaw = quat_yaw(bowl.q)
         c, s = torch.cos(yaw), torch.sin(yaw)
         local = torch.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], dim=-1)

@@ -61,8 +61,8 @@ class HLRelocateEnv(HLTaskEnv):
         return np.concatenate([[layout.goal_xy[0], layout.goal_xy[1], G.TABLE_Z + z], yaw_quat(pl.footprint.yaw, pl.flipped)])
 
     def evaluate(self):
-        p, _ = self.target_pose_pq()
-        dist = torch.linalg.norm(p[:, :2] - self.goal_site.pose.p[:, :2], dim=-1)
+        c = self.target_centre()
+        dist = torch.linalg.norm(c[:, :2] - self.goal_site.pose.p[:, :2], dim=-1)
         at_goal = dist <= self.goal_thresh
         released, at_rest = self._target_released_and_at_rest()
         return {
