@@ -3,6 +3,7 @@
     python -m policies.report prediction runs/eval/pred/*.json     # Tables 1-3 (eval_prediction JSONs)
     python -m policies.report evaluation runs/eval/*/*/summary.json  # success / CEM iterations / time
     python -m policies.report bc runs/bc_train/NAME ...              # BC Table 1 (pairs with runs/eval/bc/NAME)
+    python -m policies.report bc --eval-root runs/eval/bc3 runs/bc_train3/NAME ...
     python -m policies.report picks runs/eval/gqcnn/*/summary.json   # Table 7: what each pick held
 """
 
@@ -85,7 +86,16 @@ def main(argv: list[str]) -> int:
     if len(argv) < 2 or argv[0] not in tables:
         print(__doc__, file=sys.stderr)
         return 2
-    print(tables[argv[0]](argv[1:]))
+    args = argv[1:]
+    if argv[0] == "bc" and "--eval-root" in args:
+        i = args.index("--eval-root")
+        if i + 1 >= len(args):
+            print("error: --eval-root needs a folder", file=sys.stderr)
+            return 2
+        root = args[i + 1]
+        print(bc(args[:i] + args[i + 2:], eval_root=root))
+        return 0
+    print(tables[argv[0]](args))
     return 0
 
 

@@ -68,27 +68,22 @@ def policy_state(raw, kinds):
 
     The expert's action next to the object depends on whether the object is already at the goal (descend
     and grasp, or retreat after the release), and its wrist turn on the folded yaw difference: features a
-    small MLP otherwise has to learn from few examples (from quaternions, through a wrap-around). The kind is privileged state the task's observation
-    lacks: the sponge is grasped 1.6 cm above the table and turned to, the football 3 cm and in any yaw,
-    and at the start the two look alike in the pose numbers."""
+    small MLP otherwise has to learn from few examples (from quaternions, through a wrap-around). The
+    kind is privileged state the task's observation lacks: the sponge is grasped 1.6 cm above the table
+    and turned to, the football 3 cm and in any yaw, and at the start the two look alike in the pose
+    numbers."""
     import torch
+
+    from hl_tasks.tasks.base import quat_yaw
 
     x = torch.as_tensor(raw, dtype=torch.float32)
     d = x[..., GOAL_SLICE] - x[..., OBJ_XY_SLICE]
-    dyaw = _quat_yaw(x[..., OBJ_QUAT_SLICE]) - _quat_yaw(x[..., TCP_QUAT_SLICE])
+    dyaw = quat_yaw(x[..., OBJ_QUAT_SLICE]) - quat_yaw(x[..., TCP_QUAT_SLICE])
     dyaw = torch.remainder(dyaw + torch.pi / 2, torch.pi) - torch.pi / 2
     yaw = torch.stack([dyaw, torch.sin(2 * dyaw), torch.cos(2 * dyaw)], dim=-1)
     k = torch.as_tensor(kinds, dtype=torch.long).expand(x.shape[:-1])
     onehot = torch.nn.functional.one_hot(k, len(TARGET_KINDS)).to(x.dtype)
     return torch.cat([x, d, torch.linalg.norm(d, dim=-1, keepdim=True), yaw, onehot], dim=-1)
-
-
-def _quat_yaw(q):
-    """Yaw of the local x axis of wxyz quaternions (..., 4) (as ``hl_tasks.tasks.base.quat_yaw``)."""
-    import torch
-
-    w, x, y, z = q.unbind(-1)
-    return torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 def render_frame(env) -> tuple[np.ndarray, np.ndarray]:
