@@ -18,7 +18,7 @@ class HLPlaceRectBowlEnv(HLPlaceBowlEnv):
     - the tray's xy and yaw over the workspace; 0-2 distractors (``num_distractors`` fixes the count)
 
     **Success Conditions:**
-    - the target's xy lies inside the tray's inner rectangle (``is_obj_in_bowl_footprint``)
+    - the xy of the target's geometric centre lies inside the tray's inner rectangle (``is_obj_in_bowl_footprint``)
     - its centre is below the rim (``is_obj_below_rim``)
     - it is released and at rest (``is_released``, ``is_obj_at_rest``)
     """

@@ -18,7 +18,7 @@ class HLPlaceRoundBowlEnv(HLPlaceBowlEnv):
     - all footprints are overlap-free with a 2 cm gap
 
     **Success Conditions:**
-    - the target's xy lies inside the bowl's inner footprint (``is_obj_in_bowl_footprint``)
+    - the xy of the target's geometric centre lies inside the bowl's inner footprint (``is_obj_in_bowl_footprint``)
     - its centre is below the rim (``is_obj_below_rim``)
     - it is released and at rest (``is_released``, ``is_obj_at_rest``)
     """

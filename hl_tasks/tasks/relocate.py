@@ -30,7 +30,7 @@ class HLRelocateEnv(HLTaskEnv):
     - the goal xy over the workspace, at least 10 cm from the start, the object fitting there
 
     **Success Conditions:**
-    - the object's xy is within 3 cm of the goal (``is_obj_at_goal``)
+    - the xy of the object's geometric centre is within 3 cm of the goal (``is_obj_at_goal``)
     - the object is released (``is_released``) and at rest (``is_obj_at_rest``)
     """
 

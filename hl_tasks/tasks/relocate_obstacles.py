@@ -36,7 +36,7 @@ class HLRelocateObstaclesEnv(HLRelocateEnv):
       keeping 5 cm (plush) or 2 cm (hammer) clear of the start and the goal for the hand
 
     **Success Conditions:**
-    - the object's xy is within 3 cm of the goal, released and at rest (as in HLRelocate-v1)
+    - the object's centre is within 3 cm (xy) of the goal, released and at rest (as in HLRelocate-v1)
     - every obstacle is within 2 cm (xy) of its initial position (``obstacles_not_moved``) and tilted
       less than 30 degrees (``obstacles_upright``)
     """
