@@ -167,3 +167,17 @@ def test_train_cli_and_harness(bc_data, tmp_path, name):
     with pytest.raises(SystemExit, match="not bc_state"):
         evaluate(EvalArgs(policy="bc_state", env="HLRelocate-v1", out=str(tmp_path / "ev2"), episodes=1,
                           opt=[f"ckpt={tmp_path / 'm' / 'last.pt'}"]))
+
+
+@pytest.mark.parametrize("name", ["bc_state", "bc_image"])
+def test_shipped_checkpoints_load_by_name(name):
+    from policies.checkpoint_io import load_state
+    from policies.train_bc import SHIPPED, SHIPPED_DIR, load_bc
+
+    path = os.path.join(SHIPPED_DIR, SHIPPED[name])
+    data = load_state(path)
+    assert "optimizer" not in data and os.path.getsize(path) < 5e6
+    model, _ = load_bc(name)
+    assert model.cfg.images == (name == "bc_image")
+    if not model.cfg.images:
+        assert model.cfg.state_dim == E.POLICY_STATE_DIM
