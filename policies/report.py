@@ -21,11 +21,11 @@ def _ms(d, scale=1.0, digits=2):
 
 def prediction(paths: list[str]) -> str:
     rows = [(p, json.load(open(p))) for p in paths]
-    out = ["| model (file) | examples | last PSNR | last SSIM | seq PSNR | seq SSIM |", "|---|---|---|---|---|---|"]
+    out = _head("model (file)", "examples", "last PSNR", "last SSIM", "seq PSNR", "seq SSIM")
     for p, d in rows:
         out.append(f"| {d['kind']} `{p}` | {d['examples']} | {_ms(d['psnr_last'])} | {_ms(d['ssim_last'], digits=3)} | "
                    f"{_ms(d['psnr_seq'])} | {_ms(d['ssim_seq'], digits=3)} |")
-    out += ["", "| model (file) | approach PSNR / SSIM | grasp | move | release |", "|---|---|---|---|---|"]
+    out += [""] + _head("model (file)", "approach PSNR / SSIM", "grasp", "move", "release")
     for p, d in rows:
         if not d.get("per_stage"):
             continue
@@ -34,12 +34,21 @@ def prediction(paths: list[str]) -> str:
     return "\n".join(out)
 
 
+def _head(*cols: str) -> list[str]:
+    """A markdown table's header row and separator."""
+    return ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+
+
+def _episodes(summary: dict) -> str:
+    """``N (first-last seed)`` of an evaluation summary."""
+    return f"{summary['episodes']} ({min(summary['seeds'])}-{max(summary['seeds'])})"
+
+
 def evaluation(paths: list[str]) -> str:
-    out = ["| policy | task | episodes (seeds) | success | avg CEM iterations (solved) | avg decisions | plan s / decision | pick success |",
-           "|---|---|---|---|---|---|---|---|"]
+    out = _head("policy", "task", "episodes (seeds)", "success", "avg CEM iterations (solved)", "avg decisions",
+                "plan s / decision", "pick success")
     for p in paths:
         s = json.load(open(p))
-        seeds = s["seeds"]
         it = "n/a"
         if s["avg_cem_iterations"] is not None:
             solved = s["avg_cem_iterations_solved"]
@@ -47,7 +56,7 @@ def evaluation(paths: list[str]) -> str:
         pk = "n/a" if s["pick_success_rate"] is None else f"{100 * s['pick_success_rate']:.0f}%"
         opts = ", ".join(f"{k}={v}" for k, v in sorted(s.get("options", {}).items()))
         name = f"{s['policy']} ({opts})" if opts else s["policy"]
-        out.append(f"| {name} | {s['env_id']} | {s['episodes']} ({seeds[0]}-{seeds[-1]}) | {100 * s['success_rate']:.0f}% | {it} | "
+        out.append(f"| {name} | {s['env_id']} | {_episodes(s)} | {100 * s['success_rate']:.0f}% | {it} | "
                    f"{s['avg_steps']:.2f} | {s['avg_plan_seconds']:.2f} | {pk} |")
     return "\n".join(out)
 
@@ -56,13 +65,13 @@ def bc(train_dirs: list[str], eval_root: str = "runs/eval/bc") -> str:
     """One row per BC run: its ``result.json`` (training) and ``EVAL_ROOT/<name>/summary.json`` (test episodes)."""
     import os
 
-    out = ["| model (run) | train demos | test episodes (seeds) | score (of steps) | success | success at end | parameters | batches/s |",
-           "|---|---|---|---|---|---|---|---|"]
+    out = _head("model (run)", "train demos", "test episodes (seeds)", "score (of steps)", "success", "success at end",
+                "parameters", "batches/s")
     for d in train_dirs:
         r = json.load(open(os.path.join(d, "result.json")))
         sp = os.path.join(eval_root, os.path.basename(d.rstrip("/")), "summary.json")
         s = json.load(open(sp)) if os.path.exists(sp) else None
-        seeds = f"{s['episodes']} ({min(s['seeds'])}-{max(s['seeds'])})" if s else "not run"
+        seeds = _episodes(s) if s else "not run"
         cells = (f"{s['avg_score']:.1f} / {s['max_steps']}", f"{100 * s['success_rate']:.0f}%", f"{100 * s['success_at_end_rate']:.0f}%") if s else ("", "", "")
         out.append(f"| {r['model']} (`{os.path.basename(d.rstrip('/'))}`, {r['steps']} steps) | {r['train_episodes']} | {seeds} | "
                    + " | ".join(cells) + f" | {r['params']:,} | {r['batches_per_second_this_run']:.1f} |")
@@ -70,13 +79,13 @@ def bc(train_dirs: list[str], eval_root: str = "runs/eval/bc") -> str:
 
 
 def picks(paths: list[str]) -> str:
-    out = ["| policy | task | episodes (seeds) | first-pick success | target | missed | dropped | bowl | distractor | plan s / decision |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+    out = _head("policy", "task", "episodes (seeds)", "first-pick success", "target", "missed", "dropped", "bowl",
+                "distractor", "plan s / decision")
     for p in paths:
         s = json.load(open(p))
         o = s["pick_outcomes"]
         fp = "n/a" if s.get("first_pick_success_rate") is None else f"{100 * s['first_pick_success_rate']:.0f}%"
-        out.append(f"| {s['policy']} | {s['env_id']} | {s['episodes']} ({min(s['seeds'])}-{max(s['seeds'])}) | {fp} | "
+        out.append(f"| {s['policy']} | {s['env_id']} | {_episodes(s)} | {fp} | "
                    + " | ".join(str(o[k]) for k in ("target", "missed", "dropped", "bowl", "distractor")) + f" | {s['avg_plan_seconds']:.2f} |")
     return "\n".join(out)
 

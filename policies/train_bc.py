@@ -25,13 +25,12 @@ import numpy as np
 import torch
 import tyro
 
+from policies.bc import env as E
 from policies.bc.models import MODELS, BCConfig, BCModel, num_params
 from policies.checkpoint_io import load_typed, save_model
 
 SHIPPED_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "checkpoints")
 SHIPPED = {"bc_state": "bc_state.pt", "bc_image": "bc_image.pt"}
-VELOCITY_DIMS = slice(9, 18)
-"""the Panda's 9 joint velocities in ManiSkill's flat state (after the 9 joint positions)"""
 
 
 def load_bc(name_or_path: str) -> tuple[BCModel, dict]:
@@ -57,7 +56,8 @@ class Args:
     head_hidden: int = 64
     """width of the head's hidden layer (the latent is half of it)"""
     max_episodes: int | None = None
-    """train on the first N training episodes only (the dataset-size study)"""
+    """train on the first N episode indices of the training split only (the dataset-size study; failed
+    conversions among them are skipped, so fewer demos remain: result.json's train_episodes says how many)"""
     eval_every: int = 1000
     eval_batches: int = 20
     seed: int = 0
@@ -112,8 +112,8 @@ def train(args: Args) -> dict:
         model.set_normalization(st.mean(0), st.std(0))
     if args.ignore_velocities:
         with torch.no_grad():
-            model.state_std[VELOCITY_DIMS] = 1e6
-            model.state_mean[VELOCITY_DIMS] = 0.0
+            model.state_std[E.VELOCITY_SLICE] = 1e6
+            model.state_mean[E.VELOCITY_SLICE] = 0.0
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     os.makedirs(args.out, exist_ok=True)
     last = os.path.join(args.out, "last.pt")

@@ -50,6 +50,8 @@ def state_vector(obs) -> np.ndarray:
 
 RAW_STATE_DIM = 38
 """qpos 9, qvel 9, TCP pose 7, goal 3, object pose 7, TCP-to-object 3 (the task's state observation)"""
+VELOCITY_SLICE = slice(9, 18)
+"""the Panda's 9 joint velocities (after the 9 joint positions)"""
 TCP_QUAT_SLICE, GOAL_SLICE, OBJ_XY_SLICE, OBJ_QUAT_SLICE = slice(21, 25), slice(25, 27), slice(28, 30), slice(31, 35)
 POLICY_STATE_DIM = RAW_STATE_DIM + 3 + 3 + len(TARGET_KINDS)
 

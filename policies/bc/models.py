@@ -34,7 +34,7 @@ SEQUENCE_MODELS = ("bc_lstm", "bc_transformer", "bc_cnn_lstm", "bc_cnn_transform
 @dataclass(frozen=True)
 class BCConfig:
     model: str = "bc_state"
-    state_dim: int = 46
+    state_dim: int = E.POLICY_STATE_DIM
     action_dim: int = E.ACTION_DIM
     window: int = 5
     """steps seen by the sequence models (1 for the others)"""
