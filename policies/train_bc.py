@@ -55,6 +55,13 @@ class Args:
     states of a demo, and a Gaussian head otherwise explains those labels as noise around keep-open"""
     head_hidden: int = 64
     """width of the head's hidden layer (the latent is half of it)"""
+    encoder: str = "keypoints"
+    """image models' encoder: keypoints (spatial soft-argmax) or conv (the study's plain CNN)"""
+    proprio: bool = True
+    """image models also see the robot's joint positions and TCP pose (not the object, goal or kind)"""
+    residual: bool = True
+    """sequence models add their window encoding to the current step's feature (False: the study's form,
+    where everything passes through the 32-wide LSTM / transformer)"""
     max_episodes: int | None = None
     """train on the first N episode indices of the training split only (the dataset-size study; failed
     conversions among them are skipped, so fewer demos remain: result.json's train_episodes says how many)"""
@@ -77,7 +84,7 @@ def evaluate_loss(model: BCModel, ds, batches: int, batch_size: int, gen: torch.
     for _ in range(batches):
         rows = torch.randint(len(ds), (batch_size,), generator=gen)
         x, a = ds.batch(rows)
-        loss, parts = model.loss(x, a)
+        loss, parts = model.loss(x, a, ds.proprio(rows) if model.cfg.uses_proprio else None)
         out.append(dict(loss=float(loss), **parts))
     model.train()
     return {k: float(np.mean([o[k] for o in out])) for k in out[0]}
@@ -100,7 +107,8 @@ def train(args: Args) -> dict:
         train_idx = train_idx[: args.max_episodes]
     ds = BCDataset(args.data, train_idx, images=probe.images, window=probe.input_window)
     val = BCDataset(args.data, val_idx, images=probe.images, window=probe.input_window) if val_idx else None
-    cfg = BCConfig(model=args.model, state_dim=ds.states.shape[1], head_hidden=args.head_hidden, latent=args.head_hidden // 2)
+    cfg = BCConfig(model=args.model, state_dim=ds.states.shape[1], head_hidden=args.head_hidden, latent=args.head_hidden // 2,
+                   encoder=args.encoder, proprio=args.proprio, residual=args.residual)
     model = BCModel(cfg)
     st = ds.states
     if cfg.images:
@@ -139,7 +147,7 @@ def train(args: Args) -> dict:
         else:
             rows = torch.multinomial(weights, args.batch_size, replacement=True, generator=gen)
         x, a = ds.batch(rows)
-        loss, parts = model.loss(x, a)
+        loss, parts = model.loss(x, a, ds.proprio(rows) if cfg.uses_proprio else None)
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -114,15 +114,50 @@ def test_forward_shapes_and_padding(name):
     m = BCModel(cfg)
     shape = (4, 64, 64) if cfg.images else (cfg.state_dim,)
     x = torch.rand(3, *((cfg.window,) if cfg.sequence else ()), *shape)
-    mu, log_std = m(x)
+    p = torch.rand(3, len(E.PROPRIO_INDEX)) if cfg.uses_proprio else None
+    mu, log_std = m(x, p)
     assert mu.shape == (3, 7) and log_std.shape == (3, 7)
+    if cfg.uses_proprio:
+        with pytest.raises(ValueError, match="robot state"):
+            m(x)
+    if cfg.sequence:  # the residual's window encoder starts at zero: at first only the current step counts
+        x2 = x.clone()
+        x2[:, :-1] = torch.rand_like(x2[:, :-1])
+        assert torch.allclose(m(x2, p)[0], mu, atol=1e-6)
     if cfg.sequence:  # padding rows are encoded as zeros whatever the normalisation
         m.set_normalization(torch.full((cfg.state_dim,), 5.0), torch.ones(cfg.state_dim), torch.full((4,), 0.5), torch.ones(4))
         f = m._features(torch.zeros(2, *shape))
         assert torch.all(f == 0)
         x[:, :2] = 0
-        mu2, _ = m(x)
+        mu2, _ = m(x, p)
         assert torch.isfinite(mu2).all()
+
+
+def test_keypoint_encoder_finds_a_bright_spot():
+    from policies.bc.models import KeypointCNN
+
+    enc = KeypointCNN(channels=1, size=64, feature=8, maps=1)
+    with torch.no_grad():  # one channel passing the image through: its soft-argmax is the spot's position
+        for conv in (c for c in enc.convs if isinstance(c, torch.nn.Conv2d)):
+            conv.weight.zero_(); conv.bias.zero_()
+            conv.weight[0, 0, conv.kernel_size[0] // 2, conv.kernel_size[1] // 2] = 1.0
+        enc.convs[-1].weight.mul_(50.0)
+    img = torch.zeros(2, 1, 64, 64)
+    img[0, 0, 10, 50] = 1.0  # row 10 (y), column 50 (x)
+    img[1, 0, 40:42, 4:6] = 1.0
+    h = enc.convs(img).flatten(2)
+    prob = torch.softmax(h, -1)
+    kx, ky = (prob * enc.grid_x).sum(-1)[:, 0], (prob * enc.grid_y).sum(-1)[:, 0]
+    side = torch.linspace(-1, 1, 32)
+    assert torch.allclose(kx, torch.stack([side[25], side[2]]), atol=0.02) and torch.allclose(ky, torch.stack([side[5], side[20]]), atol=0.02)
+
+
+def test_configs_of_earlier_checkpoints_keep_their_architecture():
+    old = {k: v for k, v in BCConfig(model="bc_cnn_lstm").to_dict().items() if k not in ("encoder", "proprio", "residual")}
+    cfg = BCConfig.from_dict(old)
+    assert (cfg.encoder, cfg.proprio, cfg.residual) == ("conv", False, False)
+    with pytest.raises(ValueError, match="encoder"):
+        BCConfig(model="bc_cnn", encoder="resnet")
 
 
 @pytest.mark.parametrize("name", MODELS)
@@ -134,10 +169,11 @@ def test_a_few_steps_lower_the_loss(name):
     x = torch.rand(32, *((cfg.window,) if cfg.sequence else ()), *shape)
     flat = x.reshape(32, -1)
     a = torch.tanh(flat[:, :7] * 3 - 1.5)  # actions that depend on the input
+    p = torch.rand(32, len(E.PROPRIO_INDEX)) if cfg.uses_proprio else None
     opt = torch.optim.Adam(m.parameters(), lr=1e-3)
-    loss0, _ = m.loss(x, a)
+    loss0, _ = m.loss(x, a, p)
     for _ in range(25 if name in IMAGE_MODELS else 60):
-        loss, _ = m.loss(x, a)
+        loss, _ = m.loss(x, a, p)
         opt.zero_grad()
         loss.backward()
         opt.step()

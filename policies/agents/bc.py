@@ -56,7 +56,12 @@ class BCPolicy(Policy):
             x = torch.stack(pad + items)[None]
         else:
             x = self.window[-1][None]
-        a = self.model.act(x)[0].numpy()
+        p = None
+        if self.model.cfg.uses_proprio:
+            from policies.bc.env import proprio
+
+            p = proprio(obs["state"])[None]
+        a = self.model.act(x, p)[0].numpy()
         if self.binary_gripper:  # the expert's gripper command is open (1) or closed (-1), never between
             a[-1] = 1.0 if a[-1] >= 0 else -1.0
         return Decision(a, plan_seconds=time.perf_counter() - t0)

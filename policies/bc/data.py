@@ -148,6 +148,12 @@ class BCDataset(torch.utils.data.Dataset):
         x = x * valid.reshape(len(rows), self.window, *([1] * (x.dim() - 2))).to(x.dtype)  # zeros before the start
         return x, self.actions[rows]
 
+    def proprio(self, rows) -> torch.Tensor:
+        """The robot's state (n, 16) at dataset rows (the current step of each window)."""
+        from policies.bc.env import proprio
+
+        return proprio(self.states[torch.as_tensor(rows)])
+
     def __getitem__(self, i):
         x, a = self.batch(torch.as_tensor([i]))
         return x[0], a[0]

@@ -54,6 +54,16 @@ VELOCITY_SLICE = slice(9, 18)
 """the Panda's 9 joint velocities (after the 9 joint positions)"""
 TCP_QUAT_SLICE, GOAL_SLICE, OBJ_XY_SLICE, OBJ_QUAT_SLICE = slice(21, 25), slice(25, 27), slice(28, 30), slice(31, 35)
 POLICY_STATE_DIM = RAW_STATE_DIM + 3 + 3 + len(TARGET_KINDS)
+PROPRIO_INDEX = list(range(0, 9)) + list(range(18, 25))
+"""the robot's own state in the state vector: joint positions (9, fingers included) and TCP pose (7)"""
+
+
+def proprio(raw):
+    """The robot's own state (..., 16) of state vectors (..., >= 38): what an image policy is given besides
+    the image (the object, the goal and the target's kind it has to see)."""
+    import torch
+
+    return torch.as_tensor(raw, dtype=torch.float32)[..., PROPRIO_INDEX]
 
 
 def kind_index(kind: str) -> int:

@@ -3,11 +3,13 @@
 | name | input | encoder |
 |---|---|---|
 | ``bc_state`` | state vector | none (normalised state) |
-| ``bc_lstm`` | last 5 states | 2-layer LSTM (hidden 32), last output projected back to the state size |
-| ``bc_transformer`` | last 5 states | causal encoder-decoder transformer (d 32, 1 + 1 layers, 2 heads), last token projected back |
-| ``bc_cnn`` | RGB-D image | CNN to a 128-d feature |
-| ``bc_cnn_lstm`` | last 5 images | the CNN on each, then the LSTM |
-| ``bc_cnn_transformer`` | last 5 images | the CNN on each, then the transformer |
+| ``bc_lstm`` | last 5 states | 2-layer LSTM (hidden 32), last output projected back to the state size (+ the current state) |
+| ``bc_transformer`` | last 5 states | causal encoder-decoder transformer (d 32, 1 + 1 layers, 2 heads), last token projected back (+ the current state) |
+| ``bc_cnn`` | RGB-D image + robot state | CNN (spatial soft-argmax) to a 128-d feature, robot state appended |
+| ``bc_cnn_lstm`` | last 5 images + robot state | the CNN on each, then the LSTM (+ the current feature) |
+| ``bc_cnn_transformer`` | last 5 images + robot state | the CNN on each, then the transformer (+ the current feature) |
+
+(The "+" parts are ``BCConfig.residual``, ``encoder`` and ``proprio``: deviations from the study, see docs/bc.md.)
 
 The head is an MLP to a latent and a diagonal Gaussian over the action (mean and log standard
 deviation). Loss: ``-log N(a | mu, sigma) - alpha * H(N) + lambda * ||w||^2``. Steps before the
@@ -29,6 +31,7 @@ from policies.bc import env as E
 MODELS = ("bc_state", "bc_lstm", "bc_transformer", "bc_cnn", "bc_cnn_lstm", "bc_cnn_transformer")
 IMAGE_MODELS = ("bc_cnn", "bc_cnn_lstm", "bc_cnn_transformer")
 SEQUENCE_MODELS = ("bc_lstm", "bc_transformer", "bc_cnn_lstm", "bc_cnn_transformer")
+ENCODERS = ("keypoints", "conv")
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,17 @@ class BCConfig:
     heads: int = 2
     feature: int = 128
     """CNN feature size"""
+    encoder: str = "keypoints"
+    """image encoder: ``keypoints`` (convolutions at half resolution, a spatial soft-argmax per channel, a
+    linear layer to ``feature``: robomimic's and Levine et al.'s choice for manipulation) or ``conv`` (four
+    strided convolutions and a linear layer: the study's plain CNN)"""
+    proprio: bool = True
+    """image models also see the robot's own state (joint positions and TCP pose, ``policies.bc.env.PROPRIO``),
+    as robomimic's image policies do; the object, the goal and the target's kind come from the image only"""
+    residual: bool = True
+    """sequence models add the window encoder's projected output to the current step's feature (the output
+    layer starts at zero, so training starts from the single-step model); without it the current state reaches
+    the head only through the 32-wide LSTM / transformer"""
     image_size: int = G.DEFAULT_IMAGE_SIZE
     image_channels: int = 4
     log_std_range: tuple[float, float] = (-4.0, 1.0)
@@ -58,6 +72,8 @@ class BCConfig:
     def __post_init__(self):
         if self.model not in MODELS:
             raise ValueError(f"unknown BC model {self.model!r}; choose from {MODELS}")
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"unknown image encoder {self.encoder!r}; choose from {ENCODERS}")
 
     @property
     def images(self) -> bool:
@@ -66,6 +82,10 @@ class BCConfig:
     @property
     def sequence(self) -> bool:
         return self.model in SEQUENCE_MODELS
+
+    @property
+    def uses_proprio(self) -> bool:
+        return self.images and self.proprio
 
     @property
     def input_window(self) -> int:
@@ -78,6 +98,10 @@ class BCConfig:
     def from_dict(cls, d: dict) -> "BCConfig":
         d = dict(d)
         d["log_std_range"] = tuple(d.get("log_std_range", (-4.0, 1.0)))
+        # checkpoints written before these options existed hold the earlier architecture
+        d.setdefault("encoder", "conv")
+        d.setdefault("proprio", False)
+        d.setdefault("residual", False)
         return cls(**d)
 
 
@@ -97,6 +121,32 @@ class ImageCNN(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return F.relu(self.fc(self.convs(x).flatten(1)))
+
+
+class KeypointCNN(nn.Module):
+    """Three convolutions (16, 16, 32 channels; the first strided, so 32x32 maps for a 64x64 image), a spatial
+    soft-argmax per channel (the expected image coordinates of its activation, in [-1, 1]) and a linear
+    layer from the 2 x 32 coordinates to ``feature``. Where things are, to a fraction of a pixel, is what a
+    reaching policy needs, and a soft-argmax keeps it where a flattening layer has to learn it."""
+
+    def __init__(self, channels: int, size: int, feature: int, maps: int = 32):
+        super().__init__()
+        self.convs = nn.Sequential(
+            nn.Conv2d(channels, 16, 5, stride=2, padding=2), nn.ReLU(),
+            nn.Conv2d(16, 16, 3, padding=1), nn.ReLU(),
+            nn.Conv2d(16, maps, 3, padding=1),
+        )
+        side = (size + 1) // 2
+        lin = torch.linspace(-1.0, 1.0, side)
+        self.register_buffer("grid_x", lin[None, :].expand(side, side).reshape(-1), persistent=False)
+        self.register_buffer("grid_y", lin[:, None].expand(side, side).reshape(-1), persistent=False)
+        self.fc = nn.Linear(2 * maps, feature)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = self.convs(x).flatten(2)  # (n, maps, side * side)
+        p = torch.softmax(h, dim=-1)
+        kp = torch.cat([(p * self.grid_x).sum(-1), (p * self.grid_y).sum(-1)], dim=-1)
+        return F.relu(self.fc(kp))
 
 
 class CausalTransformer(nn.Module):
@@ -144,12 +194,17 @@ class BCModel(nn.Module):
         self.register_buffer("image_std", torch.ones(cfg.image_channels))
         feat = cfg.feature if cfg.images else cfg.state_dim
         if cfg.images:
-            self.cnn = ImageCNN(cfg.image_channels, cfg.image_size, cfg.feature)
+            cnn = KeypointCNN if cfg.encoder == "keypoints" else ImageCNN
+            self.cnn = cnn(cfg.image_channels, cfg.image_size, cfg.feature)
         if cfg.model in ("bc_lstm", "bc_cnn_lstm"):
             self.seq = LSTMEncoder(feat, cfg.lstm_hidden, cfg.lstm_layers, feat)
         elif cfg.model in ("bc_transformer", "bc_cnn_transformer"):
             self.seq = CausalTransformer(feat, cfg.d_model, cfg.heads, feat, cfg.window)
-        self.head = nn.Sequential(nn.Linear(feat, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, cfg.latent), nn.ReLU())
+        if cfg.sequence and cfg.residual:
+            nn.init.zeros_(self.seq.out.weight)
+            nn.init.zeros_(self.seq.out.bias)
+        head_in = feat + (len(E.PROPRIO_INDEX) if cfg.uses_proprio else 0)
+        self.head = nn.Sequential(nn.Linear(head_in, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, cfg.latent), nn.ReLU())
         self.mu = nn.Linear(cfg.latent, cfg.action_dim)
         self.log_std = nn.Linear(cfg.latent, cfg.action_dim)
 
@@ -170,21 +225,27 @@ class BCModel(nn.Module):
             f = (x - self.state_mean) / self.state_std
         return f * (~pad).to(f.dtype)[:, None]
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, x: torch.Tensor, proprio: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and log standard deviation (n, A) of the action; ``x`` is (n, window, ...) for sequence
-        models and (n, ...) for the others."""
+        models and (n, ...) for the others; ``proprio`` (n, P), the robot's state now (``policies.bc.env.proprio``),
+        is required by image models with ``cfg.proprio``."""
         if self.cfg.sequence:
             n, w = x.shape[:2]
             f = self._features(x.reshape(n * w, *x.shape[2:])).reshape(n, w, -1)
-            f = self.seq(f)
+            f = self.seq(f) + (f[:, -1] if self.cfg.residual else 0.0)
         else:
             f = self._features(x)
+        if self.cfg.uses_proprio:
+            if proprio is None:
+                raise ValueError(f"{self.cfg.model} with proprio=True needs the robot state (proprio) beside the images")
+            idx = E.PROPRIO_INDEX
+            f = torch.cat([f, (proprio - self.state_mean[idx]) / self.state_std[idx]], dim=-1)
         h = self.head(f)
         lo, hi = self.cfg.log_std_range
         return self.mu(h), self.log_std(h).clamp(lo, hi)
 
-    def loss(self, x: torch.Tensor, a: torch.Tensor) -> tuple[torch.Tensor, dict]:
-        mu, log_std = self(x)
+    def loss(self, x: torch.Tensor, a: torch.Tensor, proprio: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
+        mu, log_std = self(x, proprio)
         dist = torch.distributions.Normal(mu, log_std.exp())
         nll = -dist.log_prob(a).sum(-1).mean()
         ent = dist.entropy().sum(-1).mean()
@@ -193,9 +254,9 @@ class BCModel(nn.Module):
         return loss, dict(nll=float(nll.detach()), entropy=float(ent.detach()), mse=float(F.mse_loss(mu.detach(), a)))
 
     @torch.no_grad()
-    def act(self, x: torch.Tensor) -> torch.Tensor:
+    def act(self, x: torch.Tensor, proprio: torch.Tensor | None = None) -> torch.Tensor:
         """The mean action, clipped to the normalised action box."""
-        mu, _ = self(x)
+        mu, _ = self(x, proprio)
         return mu.clamp(-1.0, 1.0)
 
 
