@@ -62,6 +62,11 @@ class Args:
     residual: bool = True
     """sequence models add their window encoding to the current step's feature (False: the study's form,
     where everything passes through the 32-wide LSTM / transformer)"""
+    init: str | None = None
+    """start from the weights of another BC checkpoint wherever the names and shapes match (the rest keep
+    their initialisation), e.g. a sequence model from the trained single-step model of the same input: with
+    ``residual`` the window encoder starts at zero, so step 0 behaves as that model; the normalisation is
+    taken from the checkpoint too"""
     max_episodes: int | None = None
     """train on the first N episode indices of the training split only (the dataset-size study; failed
     conversions among them are skipped, so fewer demos remain: result.json's train_episodes says how many)"""
@@ -71,6 +76,20 @@ class Args:
     threads: int = 1
     auto_resume: bool = False
     quiet: bool = False
+
+
+def init_weights(model: BCModel, path: str) -> dict:
+    """Copy the tensors of checkpoint ``path`` whose names and shapes match ``model``'s; returns which."""
+    src, _ = load_bc(path)
+    if src.cfg.images != model.cfg.images:
+        raise SystemExit(f"error: --init {path} holds a {src.cfg.model} model: its input is not {model.cfg.model}'s")
+    own, theirs = model.state_dict(), src.state_dict()
+    copied = {k: v for k, v in theirs.items() if k in own and own[k].shape == v.shape}
+    if not any(not k.endswith(("_mean", "_std")) for k in copied):
+        raise SystemExit(f"error: --init {path} ({src.cfg.model}) shares no weights with {model.cfg.model} of this config")
+    own.update(copied)
+    model.load_state_dict(own)
+    return dict(path=path, model=src.cfg.model, copied=sorted(copied), kept=sorted(set(own) - set(copied)))
 
 
 def held_out(index: int) -> bool:
@@ -122,6 +141,9 @@ def train(args: Args) -> dict:
         with torch.no_grad():
             model.state_std[E.VELOCITY_SLICE] = 1e6
             model.state_mean[E.VELOCITY_SLICE] = 0.0
+    init_from = None
+    if args.init:
+        init_from = init_weights(model, args.init)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     os.makedirs(args.out, exist_ok=True)
     last = os.path.join(args.out, "last.pt")
@@ -170,7 +192,7 @@ def train(args: Args) -> dict:
     bar.close()
     from demos.writer import write_json_atomic
 
-    res = dict(args=asdict(args), model=args.model, steps=step, params=num_params(model), train_episodes=ds.num_episodes,
+    res = dict(args=asdict(args), model=args.model, initialised_from=init_from, steps=step, params=num_params(model), train_episodes=ds.num_episodes,
                train_samples=len(ds), val_episodes=val.num_episodes if val is not None else 0, best_val_mse=best,
                final_train_loss=ema, batches_per_second_this_run=(step - s0) / train_seconds if train_seconds > 0 else None,
                threads=args.threads)

@@ -217,3 +217,23 @@ def test_shipped_checkpoints_load_by_name(name):
     assert model.cfg.images == (name == "bc_image")
     if not model.cfg.images:
         assert model.cfg.state_dim == E.POLICY_STATE_DIM
+
+
+@pytest.mark.parametrize("single,seq", [("bc_state", "bc_lstm"), ("bc_cnn", "bc_cnn_transformer")])
+def test_a_sequence_model_initialised_from_the_single_step_model_starts_as_it(tmp_path, single, seq):
+    from policies.checkpoint_io import save_model
+    from policies.train_bc import init_weights
+
+    torch.manual_seed(0)
+    src = BCModel(BCConfig(model=single))
+    src.set_normalization(torch.rand(E.POLICY_STATE_DIM), torch.rand(E.POLICY_STATE_DIM) + 0.5, torch.rand(4), torch.rand(4) + 0.5)
+    save_model(str(tmp_path / "a.pt"), src)
+    dst = BCModel(BCConfig(model=seq))
+    info = init_weights(dst, str(tmp_path / "a.pt"))
+    assert "head.0.weight" in info["copied"] and any(k.startswith("seq.") for k in info["kept"])
+    shape = (4, 64, 64) if src.cfg.images else (E.POLICY_STATE_DIM,)
+    x = torch.rand(3, 5, *shape)
+    p = torch.rand(3, len(E.PROPRIO_INDEX))
+    assert torch.allclose(dst(x, p)[0], src(x[:, -1], p)[0], atol=1e-5)
+    with pytest.raises(SystemExit, match="input"):
+        init_weights(BCModel(BCConfig(model="bc_cnn" if single == "bc_state" else "bc_state")), str(tmp_path / "a.pt"))
