@@ -59,6 +59,9 @@ class Args:
     """image models' encoder: keypoints (spatial soft-argmax) or conv (the study's plain CNN)"""
     proprio: bool = True
     """image models also see the robot's joint positions and TCP pose (not the object, goal or kind)"""
+    aux_weight: float = 1.0
+    """image models: weight of the auxiliary read-out of the goal, object pose and kind from the image
+    feature (a training target, never an input; 0: off)"""
     residual: bool = True
     """sequence models add their window encoding to the current step's feature (False: the study's form,
     where everything passes through the 32-wide LSTM / transformer)"""
@@ -92,6 +95,13 @@ def init_weights(model: BCModel, path: str) -> dict:
     return dict(path=path, model=src.cfg.model, copied=sorted(copied), kept=sorted(set(own) - set(copied)))
 
 
+def model_extras(cfg: BCConfig, ds, rows) -> tuple:
+    """The robot state beside the images (``proprio``) and the auxiliary target (``state``) of a batch."""
+    proprio = ds.proprio(rows) if cfg.uses_proprio else None
+    state = ds.states[torch.as_tensor(rows)] if cfg.images and cfg.aux_weight > 0 else None
+    return proprio, state
+
+
 def held_out(index: int) -> bool:
     return index % 10 == 0
 
@@ -103,7 +113,7 @@ def evaluate_loss(model: BCModel, ds, batches: int, batch_size: int, gen: torch.
     for _ in range(batches):
         rows = torch.randint(len(ds), (batch_size,), generator=gen)
         x, a = ds.batch(rows)
-        loss, parts = model.loss(x, a, ds.proprio(rows) if model.cfg.uses_proprio else None)
+        loss, parts = model.loss(x, a, *model_extras(model.cfg, ds, rows))
         out.append(dict(loss=float(loss), **parts))
     model.train()
     return {k: float(np.mean([o[k] for o in out])) for k in out[0]}
@@ -127,7 +137,8 @@ def train(args: Args) -> dict:
     ds = BCDataset(args.data, train_idx, images=probe.images, window=probe.input_window)
     val = BCDataset(args.data, val_idx, images=probe.images, window=probe.input_window) if val_idx else None
     cfg = BCConfig(model=args.model, state_dim=ds.states.shape[1], head_hidden=args.head_hidden, latent=args.head_hidden // 2,
-                   encoder=args.encoder, proprio=args.proprio, residual=args.residual)
+                   encoder=args.encoder, proprio=args.proprio, residual=args.residual,
+                   aux_weight=args.aux_weight)
     model = BCModel(cfg)
     st = ds.states
     if cfg.images:
@@ -169,7 +180,7 @@ def train(args: Args) -> dict:
         else:
             rows = torch.multinomial(weights, args.batch_size, replacement=True, generator=gen)
         x, a = ds.batch(rows)
-        loss, parts = model.loss(x, a, ds.proprio(rows) if cfg.uses_proprio else None)
+        loss, parts = model.loss(x, a, *model_extras(cfg, ds, rows))
         opt.zero_grad()
         loss.backward()
         opt.step()

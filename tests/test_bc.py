@@ -153,9 +153,9 @@ def test_keypoint_encoder_finds_a_bright_spot():
 
 
 def test_configs_of_earlier_checkpoints_keep_their_architecture():
-    old = {k: v for k, v in BCConfig(model="bc_cnn_lstm").to_dict().items() if k not in ("encoder", "proprio", "residual")}
+    old = {k: v for k, v in BCConfig(model="bc_cnn_lstm").to_dict().items() if k not in ("encoder", "proprio", "residual", "aux_weight")}
     cfg = BCConfig.from_dict(old)
-    assert (cfg.encoder, cfg.proprio, cfg.residual) == ("conv", False, False)
+    assert (cfg.encoder, cfg.proprio, cfg.residual, cfg.aux_weight) == ("conv", False, False, 0.0)
     with pytest.raises(ValueError, match="encoder"):
         BCConfig(model="bc_cnn", encoder="resnet")
 
@@ -170,14 +170,19 @@ def test_a_few_steps_lower_the_loss(name):
     flat = x.reshape(32, -1)
     a = torch.tanh(flat[:, :7] * 3 - 1.5)  # actions that depend on the input
     p = torch.rand(32, len(E.PROPRIO_INDEX)) if cfg.uses_proprio else None
+    st = torch.rand(32, E.POLICY_STATE_DIM) if cfg.images else None  # the image models' auxiliary target
     opt = torch.optim.Adam(m.parameters(), lr=1e-3)
-    loss0, _ = m.loss(x, a, p)
+    loss0, parts0 = m.loss(x, a, p, st)
     for _ in range(25 if name in IMAGE_MODELS else 60):
-        loss, _ = m.loss(x, a, p)
+        loss, parts = m.loss(x, a, p, st)
         opt.zero_grad()
         loss.backward()
         opt.step()
     assert float(loss.detach()) < float(loss0.detach()) - 0.5, (float(loss0.detach()), float(loss.detach()))
+    if cfg.images:
+        assert parts["aux_mse"] < parts0["aux_mse"]
+        with pytest.raises(ValueError, match="training target"):
+            m.loss(x, a, p)
 
 
 @pytest.mark.slow

@@ -57,6 +57,11 @@ POLICY_STATE_DIM = RAW_STATE_DIM + 3 + 3 + len(TARGET_KINDS)
 PROPRIO_INDEX = list(range(0, 9)) + list(range(18, 25))
 """the robot's own state in the state vector: joint positions (9, fingers included) and TCP pose (7)"""
 
+AUX_INDEX = list(range(25, 27)) + list(range(28, 31)) + list(range(35, POLICY_STATE_DIM))
+"""what an image model is trained to read from its image (``BCConfig.aux_weight``): the goal, the object's
+position, the TCP-to-object and object-to-goal vectors, the folded yaw difference and the kind one-hot of
+the policy state (not its input: a training target only)"""
+
 
 def proprio(raw):
     """The robot's own state (..., 16) of state vectors (..., >= 38): what an image policy is given besides

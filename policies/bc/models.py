@@ -56,6 +56,12 @@ class BCConfig:
     proprio: bool = True
     """image models also see the robot's own state (joint positions and TCP pose, ``policies.bc.env.PROPRIO``),
     as robomimic's image policies do; the object, the goal and the target's kind come from the image only"""
+    aux_weight: float = 1.0
+    """image models: weight of an auxiliary loss during training, the squared error of a linear read-out
+    of the image feature against the scene part of the (normalised) policy state (``policies.bc.env.AUX_INDEX``:
+    goal, object position, TCP-to-object and object-to-goal vectors, folded yaw, kind); it teaches the
+    encoder where things are (Levine et al. 2016 pretrain their soft-argmax encoder on object poses the
+    same way). The policy never sees those numbers; 0 turns it off"""
     residual: bool = True
     """sequence models add the window encoder's projected output to the current step's feature (the output
     layer starts at zero, so training starts from the single-step model); without it the current state reaches
@@ -102,6 +108,7 @@ class BCConfig:
         d.setdefault("encoder", "conv")
         d.setdefault("proprio", False)
         d.setdefault("residual", False)
+        d.setdefault("aux_weight", 0.0)
         return cls(**d)
 
 
@@ -205,6 +212,8 @@ class BCModel(nn.Module):
             nn.init.zeros_(self.seq.out.bias)
         head_in = feat + (len(E.PROPRIO_INDEX) if cfg.uses_proprio else 0)
         self.head = nn.Sequential(nn.Linear(head_in, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, cfg.latent), nn.ReLU())
+        if cfg.images and cfg.aux_weight > 0:
+            self.aux = nn.Linear(cfg.feature, len(E.AUX_INDEX))
         self.mu = nn.Linear(cfg.latent, cfg.action_dim)
         self.log_std = nn.Linear(cfg.latent, cfg.action_dim)
 
@@ -229,12 +238,17 @@ class BCModel(nn.Module):
         """Mean and log standard deviation (n, A) of the action; ``x`` is (n, window, ...) for sequence
         models and (n, ...) for the others; ``proprio`` (n, P), the robot's state now (``policies.bc.env.proprio``),
         is required by image models with ``cfg.proprio``."""
+        return self._forward(x, proprio)[:2]
+
+    def _forward(self, x: torch.Tensor, proprio: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Mean, log standard deviation, and the current step's encoded input (n, F)."""
         if self.cfg.sequence:
             n, w = x.shape[:2]
             f = self._features(x.reshape(n * w, *x.shape[2:])).reshape(n, w, -1)
-            f = self.seq(f) + (f[:, -1] if self.cfg.residual else 0.0)
+            now = f[:, -1]
+            f = self.seq(f) + (now if self.cfg.residual else 0.0)
         else:
-            f = self._features(x)
+            f = now = self._features(x)
         if self.cfg.uses_proprio:
             if proprio is None:
                 raise ValueError(f"{self.cfg.model} with proprio=True needs the robot state (proprio) beside the images")
@@ -242,16 +256,28 @@ class BCModel(nn.Module):
             f = torch.cat([f, (proprio - self.state_mean[idx]) / self.state_std[idx]], dim=-1)
         h = self.head(f)
         lo, hi = self.cfg.log_std_range
-        return self.mu(h), self.log_std(h).clamp(lo, hi)
+        return self.mu(h), self.log_std(h).clamp(lo, hi), now
 
-    def loss(self, x: torch.Tensor, a: torch.Tensor, proprio: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
-        mu, log_std = self(x, proprio)
+    def loss(self, x: torch.Tensor, a: torch.Tensor, proprio: torch.Tensor | None = None,
+             state: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
+        """Training loss of a batch; ``state`` (n, D), the current policy state, is the auxiliary target of
+        image models with ``aux_weight`` > 0 (required by them, unused by the others)."""
+        mu, log_std, now = self._forward(x, proprio)
         dist = torch.distributions.Normal(mu, log_std.exp())
         nll = -dist.log_prob(a).sum(-1).mean()
         ent = dist.entropy().sum(-1).mean()
         l2 = sum((p ** 2).sum() for n, p in self.named_parameters() if p.dim() > 1)
         loss = nll - self.cfg.alpha * ent + self.cfg.l2 * l2
-        return loss, dict(nll=float(nll.detach()), entropy=float(ent.detach()), mse=float(F.mse_loss(mu.detach(), a)))
+        parts = dict(nll=float(nll.detach()), entropy=float(ent.detach()), mse=float(F.mse_loss(mu.detach(), a)))
+        if hasattr(self, "aux"):
+            if state is None:
+                raise ValueError(f"{self.cfg.model} with aux_weight > 0 needs the policy state as its training target")
+            idx = E.AUX_INDEX
+            target = (state[:, idx] - self.state_mean[idx]) / self.state_std[idx]
+            aux = F.mse_loss(self.aux(now), target)
+            loss = loss + self.cfg.aux_weight * aux
+            parts["aux_mse"] = float(aux.detach())
+        return loss, parts
 
     @torch.no_grad()
     def act(self, x: torch.Tensor, proprio: torch.Tensor | None = None) -> torch.Tensor:
