@@ -145,11 +145,17 @@ def test_keypoint_encoder_finds_a_bright_spot():
     img = torch.zeros(2, 1, 64, 64)
     img[0, 0, 10, 50] = 1.0  # row 10 (y), column 50 (x)
     img[1, 0, 40:42, 4:6] = 1.0
-    h = enc.convs(img).flatten(2)
-    prob = torch.softmax(h, -1)
-    kx, ky = (prob * enc.grid_x).sum(-1)[:, 0], (prob * enc.grid_y).sum(-1)[:, 0]
+    kp = enc.keypoints(img)[:, 0]
     side = torch.linspace(-1, 1, 32)
-    assert torch.allclose(kx, torch.stack([side[25], side[2]]), atol=0.02) and torch.allclose(ky, torch.stack([side[5], side[20]]), atol=0.02)
+    assert torch.allclose(kp[:, 0], torch.stack([side[25], side[2]]), atol=0.02)
+    assert torch.allclose(kp[:, 1], torch.stack([side[5], side[20]]), atol=0.02)
+    # an elongated bar: along x -> elongation (+1, 0); along the diagonal -> (0, +1) (double angle)
+    bar = torch.zeros(2, 1, 64, 64)
+    bar[0, 0, 30, 20:44] = 1.0
+    for i in range(12):
+        bar[1, 0, 20 + 2 * i, 20 + 2 * i] = 1.0
+    e = enc.keypoints(bar)[:, 0, 3:5]
+    assert e[0, 0] > 0.8 and abs(e[0, 1]) < 0.1 and e[1, 1] > 0.8 and abs(e[1, 0]) < 0.1, e
 
 
 def test_configs_of_earlier_checkpoints_keep_their_architecture():

@@ -131,10 +131,16 @@ class ImageCNN(nn.Module):
 
 
 class KeypointCNN(nn.Module):
-    """Three convolutions (16, 16, 32 channels; the first strided, so 32x32 maps for a 64x64 image), a spatial
-    soft-argmax per channel (the expected image coordinates of its activation, in [-1, 1]) and a linear
-    layer from the 2 x 32 coordinates to ``feature``. Where things are, to a fraction of a pixel, is what a
-    reaching policy needs, and a soft-argmax keeps it where a flattening layer has to learn it."""
+    """Three convolutions (16, 16, 32 channels; the first strided, so 32x32 maps for a 64x64 image), then,
+    per map, the spatial softmax's moments and its strongest response, and a linear layer to ``feature``.
+
+    Per map: the expected image coordinates (x, y: where, to a fraction of a pixel; Levine et al.'s
+    spatial soft-argmax), the spread of the distribution and its elongation as a double angle
+    ``((var_x - var_y), 2 cov) / (var_x + var_y)`` (a map that fires on an elongated object says how it is
+    turned, modulo a half-turn: the parallel gripper's own symmetry), and the map's maximum before the
+    softmax (what is there: a soft-argmax alone says where a feature is even when it is absent)."""
+
+    per_map = 6
 
     def __init__(self, channels: int, size: int, feature: int, maps: int = 32):
         super().__init__()
@@ -147,13 +153,22 @@ class KeypointCNN(nn.Module):
         lin = torch.linspace(-1.0, 1.0, side)
         self.register_buffer("grid_x", lin[None, :].expand(side, side).reshape(-1), persistent=False)
         self.register_buffer("grid_y", lin[:, None].expand(side, side).reshape(-1), persistent=False)
-        self.fc = nn.Linear(2 * maps, feature)
+        self.fc = nn.Linear(self.per_map * maps, feature)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def keypoints(self, x: torch.Tensor) -> torch.Tensor:
+        """(n, maps, 6): x, y, spread, elongation cos / sin of the double angle, peak."""
         h = self.convs(x).flatten(2)  # (n, maps, side * side)
         p = torch.softmax(h, dim=-1)
-        kp = torch.cat([(p * self.grid_x).sum(-1), (p * self.grid_y).sum(-1)], dim=-1)
-        return F.relu(self.fc(kp))
+        gx, gy = self.grid_x, self.grid_y
+        mx, my = (p * gx).sum(-1), (p * gy).sum(-1)
+        vx = (p * gx * gx).sum(-1) - mx * mx
+        vy = (p * gy * gy).sum(-1) - my * my
+        cxy = (p * gx * gy).sum(-1) - mx * my
+        tot = (vx + vy).clamp_min(1e-6)
+        return torch.stack([mx, my, tot.sqrt(), (vx - vy) / tot, 2 * cxy / tot, h.amax(-1)], dim=-1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.relu(self.fc(self.keypoints(x).flatten(1)))
 
 
 class CausalTransformer(nn.Module):
