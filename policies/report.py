@@ -68,7 +68,11 @@ def bc(train_dirs: list[str], eval_root: str = "runs/eval/bc") -> str:
     out = _head("model (run)", "train demos", "test episodes (seeds)", "score (of steps)", "success", "success at end",
                 "parameters", "batches/s")
     for d in train_dirs:
-        r = json.load(open(os.path.join(d, "result.json")))
+        rp = os.path.join(d, "result.json")
+        if not os.path.exists(rp):  # a run still training (or stopped before its end): say so, do not guess
+            out.append(f"| `{os.path.basename(d.rstrip('/'))}`: no result.json (training not finished) |" + " |" * 7)
+            continue
+        r = json.load(open(rp))
         sp = os.path.join(eval_root, os.path.basename(d.rstrip("/")), "summary.json")
         s = json.load(open(sp)) if os.path.exists(sp) else None
         seeds = _episodes(s) if s else "not run"
