@@ -30,7 +30,8 @@ from policies.bc.models import MODELS, BCConfig, BCModel, num_params
 from policies.checkpoint_io import load_typed, save_model
 
 SHIPPED_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "checkpoints")
-SHIPPED = {"bc_state": "bc_state.pt", "bc_image": "bc_image.pt"}
+SHIPPED = {"bc_state": "bc_state.pt", "bc_transformer": "bc_transformer.pt", "bc_image": "bc_image.pt"}
+"""shipped names: the best MLP on the state, the best state model (a sequence model), the best image model"""
 
 
 def load_bc(name_or_path: str) -> tuple[BCModel, dict]:

@@ -216,7 +216,7 @@ def test_train_cli_and_harness(bc_data, tmp_path, name):
                           opt=[f"ckpt={tmp_path / 'm' / 'last.pt'}"]))
 
 
-@pytest.mark.parametrize("name", ["bc_state", "bc_image"])
+@pytest.mark.parametrize("name", ["bc_state", "bc_transformer", "bc_image"])
 def test_shipped_checkpoints_load_by_name(name):
     from policies.checkpoint_io import load_state
     from policies.train_bc import SHIPPED, SHIPPED_DIR, load_bc

@@ -13,7 +13,7 @@ from policies.registry import Decision, Policy, register
 
 class BCPolicy(Policy):
     """Option ``ckpt``: a checkpoint of ``python -m policies.train_bc`` (default: the shipped ``bc_state`` or
-    ``bc_image`` if it holds this model). The mean of the Gaussian head is the action; sequence models see the last
+    ``bc_transformer`` or ``bc_image`` if it holds this model). The mean of the Gaussian head is the action; sequence models see the last
     ``window`` observations, zeros before the episode start. Option ``binary_gripper`` (default 1): the
     gripper command is snapped to open / closed, as the expert's always is (0: the raw mean)."""
 
@@ -68,7 +68,7 @@ class BCPolicy(Policy):
 
 
 def shipped_for(model_name: str) -> str | None:
-    """The shipped checkpoint (``bc_state``, ``bc_image``) that holds a model of this name, if any."""
+    """The shipped checkpoint (``bc_state``, ``bc_transformer``, ``bc_image``) that holds a model of this name, if any."""
     import os
 
     from policies.checkpoint_io import load_state
