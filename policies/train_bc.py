@@ -66,6 +66,9 @@ class Args:
     residual: bool = True
     """sequence models add their window encoding to the current step's feature (False: the study's form,
     where everything passes through the 32-wide LSTM / transformer)"""
+    shift_pixels: int = 0
+    """image models: shift each training sample's images by up to this many pixels (random-crop
+    augmentation; 0: none)"""
     init: str | None = None
     """start from the weights of another BC checkpoint wherever the names and shapes match (the rest keep
     their initialisation), e.g. a sequence model from the trained single-step model of the same input: with
@@ -123,7 +126,7 @@ def evaluate_loss(model: BCModel, ds, batches: int, batch_size: int, gen: torch.
 def train(args: Args) -> dict:
     from tqdm import tqdm
 
-    from policies.bc.data import BCDataset, bc_episode_paths, read_bc_episode
+    from policies.bc.data import BCDataset, bc_episode_paths, random_shift, read_bc_episode
 
     if args.model not in MODELS:
         raise SystemExit(f"error: unknown model {args.model!r}; choose from {', '.join(MODELS)}")
@@ -181,6 +184,8 @@ def train(args: Args) -> dict:
         else:
             rows = torch.multinomial(weights, args.batch_size, replacement=True, generator=gen)
         x, a = ds.batch(rows)
+        if cfg.images and args.shift_pixels:
+            x = random_shift(x, args.shift_pixels, gen)
         loss, parts = model.loss(x, a, *model_extras(cfg, ds, rows))
         opt.zero_grad()
         loss.backward()

@@ -248,3 +248,17 @@ def test_a_sequence_model_initialised_from_the_single_step_model_starts_as_it(tm
     assert torch.allclose(dst(x, p)[0], src(x[:, -1], p)[0], atol=1e-5)
     with pytest.raises(SystemExit, match="input"):
         init_weights(BCModel(BCConfig(model="bc_cnn" if single == "bc_state" else "bc_state")), str(tmp_path / "a.pt"))
+
+
+def test_random_shift_moves_whole_windows_and_keeps_padding():
+    from policies.bc.data import random_shift
+
+    x = torch.zeros(64, 3, 4, 16, 16)
+    x[:, 1:, :, 8, 8] = 1.0  # a dot in frames 1-2; frame 0 is padding
+    y = random_shift(x, 2, torch.Generator().manual_seed(0))
+    assert y.shape == x.shape and torch.all(y[:, 0] == 0)
+    pos = [torch.nonzero(y[i, 1, 0]).tolist() for i in range(64)]
+    assert all(len(p) == 1 and abs(p[0][0] - 8) <= 2 and abs(p[0][1] - 8) <= 2 for p in pos)
+    assert all(torch.equal(y[i, 1], y[i, 2]) for i in range(64))  # one shift for the whole window
+    assert len({tuple(p[0]) for p in pos}) > 10  # and different shifts across samples
+    assert torch.equal(random_shift(x, 0), x)

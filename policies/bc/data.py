@@ -78,6 +78,23 @@ def image_tensor(rgb: np.ndarray, depth_mm: np.ndarray) -> torch.Tensor:
     return torch.cat([x, d], dim=-3)
 
 
+def random_shift(x: torch.Tensor, pixels: int, gen: torch.Generator | None = None) -> torch.Tensor:
+    """Shift each sample's images by up to ``pixels`` in x and y (edge pixels repeated), the same shift for
+    every frame of a window: DrQ's / robomimic's random-crop augmentation. ``x`` is (n, C, H, W) or
+    (n, window, C, H, W); all-zero padding frames stay zero."""
+    if pixels <= 0:
+        return x
+    import torch.nn.functional as F
+
+    n = x.shape[0]
+    flat = x.reshape(n, -1, *x.shape[-2:])  # frames and channels together: one shift per sample
+    h, w = flat.shape[-2:]
+    padded = F.pad(flat, (pixels,) * 4, mode="replicate")
+    off = torch.randint(0, 2 * pixels + 1, (n, 2), generator=gen)
+    out = torch.stack([padded[i, :, off[i, 0]: off[i, 0] + h, off[i, 1]: off[i, 1] + w] for i in range(n)])
+    return out.reshape(x.shape)
+
+
 class BCDataset(torch.utils.data.Dataset):
     """Every step of the given successful episodes: ``(x, action)``; ``x`` is (window, D) states or
     (window, 4, H, W) images (``window`` 1 for single-step models, without the window axis)."""
