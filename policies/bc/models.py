@@ -5,11 +5,12 @@
 | ``bc_state`` | state vector | none (normalised state) |
 | ``bc_lstm`` | last 5 states | 2-layer LSTM (hidden 32), last output projected back to the state size (+ the current state) |
 | ``bc_transformer`` | last 5 states | causal encoder-decoder transformer (d 32, 1 + 1 layers, 2 heads), last token projected back (+ the current state) |
-| ``bc_cnn`` | RGB-D image + robot state | CNN (spatial soft-argmax) to a 128-d feature, robot state appended |
+| ``bc_cnn`` | RGB-D image + robot state | CNN (spatial soft-argmax with each map's spread, elongation and peak) to a 128-d feature, robot state appended |
 | ``bc_cnn_lstm`` | last 5 images + robot state | the CNN on each, then the LSTM (+ the current feature) |
 | ``bc_cnn_transformer`` | last 5 images + robot state | the CNN on each, then the transformer (+ the current feature) |
 
-(The "+" parts are ``BCConfig.residual``, ``encoder`` and ``proprio``: deviations from the study, see docs/bc.md.)
+(The "+" parts and the soft-argmax are ``BCConfig.residual``, ``proprio`` and ``encoder``, and image models are
+trained with an auxiliary read-out of the scene state, ``aux_weight``: deviations from the study, see docs/bc.md.)
 
 The head is an MLP to a latent and a diagonal Gaussian over the action (mean and log standard
 deviation). Loss: ``-log N(a | mu, sigma) - alpha * H(N) + lambda * ||w||^2``. Steps before the
@@ -50,11 +51,12 @@ class BCConfig:
     feature: int = 128
     """CNN feature size"""
     encoder: str = "keypoints"
-    """image encoder: ``keypoints`` (convolutions at half resolution, a spatial soft-argmax per channel, a
-    linear layer to ``feature``: robomimic's and Levine et al.'s choice for manipulation) or ``conv`` (four
-    strided convolutions and a linear layer: the study's plain CNN)"""
+    """image encoder: ``keypoints`` (``KeypointCNN``: convolutions at half resolution, a spatial soft-argmax
+    per map with the map's spread, elongation and peak, a linear layer to ``feature``; the soft-argmax is
+    robomimic's and Levine et al.'s choice for manipulation) or ``conv`` (``ImageCNN``: four strided
+    convolutions and a linear layer, the study's plain CNN)"""
     proprio: bool = True
-    """image models also see the robot's own state (joint positions and TCP pose, ``policies.bc.env.PROPRIO``),
+    """image models also see the robot's own state (joint positions and TCP pose, ``policies.bc.env.PROPRIO_INDEX``),
     as robomimic's image policies do; the object, the goal and the target's kind come from the image only"""
     aux_weight: float = 1.0
     """image models: weight of an auxiliary loss during training, the squared error of a linear read-out
