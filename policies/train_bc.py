@@ -56,14 +56,14 @@ class Args:
     states of a demo, and a Gaussian head otherwise explains those labels as noise around keep-open"""
     head_hidden: int = 64
     """width of the head's hidden layer (the latent is half of it)"""
-    encoder: str = "keypoints"
+    encoder: str = BCConfig.encoder
     """image models' encoder: keypoints (spatial soft-argmax) or conv (the study's plain CNN)"""
-    proprio: bool = True
+    proprio: bool = BCConfig.proprio
     """image models also see the robot's joint positions and TCP pose (not the object, goal or kind)"""
-    aux_weight: float = 1.0
+    aux_weight: float = BCConfig.aux_weight
     """image models: weight of the auxiliary read-out of the goal, object pose and kind from the image
     feature (a training target, never an input; 0: off)"""
-    residual: bool = True
+    residual: bool = BCConfig.residual
     """sequence models add their window encoding to the current step's feature (False: the study's form,
     where everything passes through the 32-wide LSTM / transformer)"""
     shift_pixels: int = 0
