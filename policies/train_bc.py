@@ -63,6 +63,8 @@ class Args:
     aux_weight: float = BCConfig.aux_weight
     """image models: weight of the auxiliary read-out of the goal, object pose and kind from the image
     feature (a training target, never an input; 0: off)"""
+    first_frame: bool = BCConfig.first_frame
+    """image models also see the episode's first image (where the goal is not yet covered by the arm)"""
     residual: bool = BCConfig.residual
     """sequence models add their window encoding to the current step's feature (False: the study's form,
     where everything passes through the 32-wide LSTM / transformer)"""
@@ -100,10 +102,12 @@ def init_weights(model: BCModel, path: str) -> dict:
 
 
 def model_extras(cfg: BCConfig, ds, rows) -> tuple:
-    """The robot state beside the images (``proprio``) and the auxiliary target (``state``) of a batch."""
+    """The robot state beside the images (``proprio``), the auxiliary target (``state``) and the episodes'
+    first images (``first``) of a batch: ``BCModel.loss``'s arguments after the input and the action."""
     proprio = ds.proprio(rows) if cfg.uses_proprio else None
     state = ds.states[torch.as_tensor(rows)] if cfg.images and cfg.aux_weight > 0 else None
-    return proprio, state
+    first = ds.first_images(rows) if cfg.uses_first_frame else None
+    return proprio, state, first
 
 
 def held_out(index: int) -> bool:
@@ -142,7 +146,7 @@ def train(args: Args) -> dict:
     val = BCDataset(args.data, val_idx, images=probe.images, window=probe.input_window) if val_idx else None
     cfg = BCConfig(model=args.model, state_dim=ds.states.shape[1], head_hidden=args.head_hidden, latent=args.head_hidden // 2,
                    encoder=args.encoder, proprio=args.proprio, residual=args.residual,
-                   aux_weight=args.aux_weight)
+                   aux_weight=args.aux_weight, first_frame=args.first_frame)
     model = BCModel(cfg)
     st = ds.states
     if cfg.images:

@@ -3,6 +3,7 @@
     python -m policies.train_predictive --data runs/data/random800 --out runs/train/predictive [--config small]
     python -m policies.train_predictive --data runs/data/babbling400 --out runs/train/babbling
     python -m policies.train_predictive --data runs/data/random800 --out runs/train/finetune --init runs/train/babbling/last.pt
+    python -m policies.train_predictive --data runs/data/random800 --out runs/train/lastw --init predictive --last-weight 10
     python -m policies.train_predictive --data runs/data/random800 --out runs/train/cvae --model cvae
     python -m policies.train_predictive ... --resume    # continue from OUT/last.pt
 
@@ -43,6 +44,8 @@ class Args:
     """total optimisation steps"""
     batch_size: int | None = None
     lr: float | None = None
+    last_weight: float | None = None
+    """weight of the last frame's error in the predictor's loss (default: the config's, 1)"""
     seed: int = 0
     resume: bool = False
     """continue from OUT/last.pt (an error when there is none)"""
@@ -144,7 +147,8 @@ def train(args: Args) -> dict:
         raise SystemExit(f"error: no training episodes in {args.data}")
     val_ids = val_ids[: args.val_examples] or train_ids[: min(8, len(train_ids))]
     cfg = PRESETS[args.config]
-    cfg = replace(cfg, **{k: v for k, v in (("batch_size", args.batch_size), ("lr", args.lr)) if v is not None})
+    overrides = {k: v for k, v in (("batch_size", args.batch_size), ("lr", args.lr), ("last_weight", args.last_weight)) if v is not None}
+    cfg = replace(cfg, **overrides)
     last = os.path.join(args.out, "last.pt")
     if args.auto_resume and os.path.exists(last):
         args = replace(args, resume=True)
@@ -157,6 +161,9 @@ def train(args: Args) -> dict:
         from policies.predictive.config import PredictiveConfig
 
         cfg = PredictiveConfig.from_dict(state["config"])
+        changed = {k: v for k, v in overrides.items() if getattr(cfg, k) != v}
+        if changed:
+            raise SystemExit(f"error: --resume continues {last} with its own settings; {changed} differ from them")
         step = int(state["step"])
     model = (SVGPredictor if args.model == "svg" else CVAE)(cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
@@ -165,8 +172,10 @@ def train(args: Args) -> dict:
         opt.load_state_dict(state["optimizer"])
     elif args.init:
         init = load_checkpoint(args.init)
-        if init["kind"] != model.kind or init["config"] != cfg.to_dict():
-            raise SystemExit(f"error: --init {args.init} is a {init['kind']} with another config; use --config matching it")
+        from policies.predictive.config import PredictiveConfig
+
+        if init["kind"] != model.kind or PredictiveConfig.from_dict(init["config"]).architecture() != cfg.architecture():
+            raise SystemExit(f"error: --init {args.init} is a {init['kind']} with another architecture; use --config matching it")
         model.load_state_dict(init["state_dict"])
     log_path = os.path.join(args.out, "log.csv")
     fields = ["step", "train_loss", "train_mse", "train_kl", "val_psnr_last", "val_ssim_last", "val_psnr_seq", "seconds", "seq_per_s"]

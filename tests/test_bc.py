@@ -133,6 +133,33 @@ def test_forward_shapes_and_padding(name):
         assert torch.isfinite(mu2).all()
 
 
+@pytest.mark.parametrize("name", ["bc_cnn", "bc_cnn_lstm"])
+def test_first_frame_models_see_the_episode_start(name):
+    torch.manual_seed(0)
+    cfg = BCConfig(model=name, first_frame=True)
+    m = BCModel(cfg)
+    x = torch.rand(2, *((cfg.window,) if cfg.sequence else ()), 4, 64, 64)
+    p = torch.rand(2, len(E.PROPRIO_INDEX))
+    first = torch.rand(2, 4, 64, 64)
+    mu, _ = m(x, p, first)
+    assert mu.shape == (2, 7)
+    assert not torch.allclose(m(x, p, torch.rand(2, 4, 64, 64))[0], mu)  # the first image is an input
+    with pytest.raises(ValueError, match="first image"):
+        m(x, p)
+    assert BCConfig.from_dict({k: v for k, v in BCConfig(model=name).to_dict().items() if k != "first_frame"}).first_frame is False
+
+
+def test_first_images_are_each_rows_episode_start(bc_data):
+    from policies.bc.data import BCDataset
+
+    _, out, _ = bc_data
+    ds = BCDataset(out, images=True)
+    starts = torch.nonzero(ds.step_in_episode == 0).flatten()
+    rows = torch.tensor([1, int(starts[-1]) + 3, int(starts[-1])])
+    want = ds.batch(torch.tensor([0, int(starts[-1]), int(starts[-1])]))[0]
+    assert torch.equal(ds.first_images(rows), want)
+
+
 def test_keypoint_encoder_finds_a_bright_spot():
     from policies.bc.models import KeypointCNN
 
@@ -192,8 +219,8 @@ def test_a_few_steps_lower_the_loss(name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["bc_lstm", "bc_cnn"])
-def test_train_cli_and_harness(bc_data, tmp_path, name):
+@pytest.mark.parametrize("name,first_frame", [("bc_lstm", False), ("bc_cnn", True)])
+def test_train_cli_and_harness(bc_data, tmp_path, name, first_frame):
     import json
 
     from policies.evaluate import Args as EvalArgs
@@ -201,10 +228,10 @@ def test_train_cli_and_harness(bc_data, tmp_path, name):
     from policies.train_bc import Args, load_bc, train
 
     _, out, _ = bc_data
-    res = train(Args(model=name, data=out, out=str(tmp_path / "m"), steps=30, eval_every=15, quiet=True))
+    res = train(Args(model=name, data=out, out=str(tmp_path / "m"), steps=30, eval_every=15, quiet=True, first_frame=first_frame))
     assert res["params"] > 0 and res["batches_per_second_this_run"] > 0
     model, _ = load_bc(str(tmp_path / "m" / "best.pt"))
-    assert model.cfg.model == name
+    assert model.cfg.model == name and model.cfg.uses_first_frame == first_frame
     ev = str(tmp_path / "ev")
     s = evaluate(EvalArgs(policy=name, env="HLRelocate-v1", out=ev, episodes=2, max_control_steps=12, quiet=True,
                           opt=[f"ckpt={tmp_path / 'm' / 'last.pt'}"]))

@@ -166,3 +166,35 @@ def test_export_strips_the_optimizer(tmp_path):
     assert os.path.getsize(dst) < os.path.getsize(src)
     m2, data = load_model(str(dst))
     assert "optimizer" not in data and data["step"] == 3
+
+
+def test_last_weight_adds_the_last_frames_error_and_keeps_the_architecture(tiny_dataset, tmp_path):
+    from dataclasses import replace
+
+    from demos.torch_dataset import KeyframeDataset
+    from policies.train_predictive import batch_of
+
+    ds = KeyframeDataset(tiny_dataset)
+    b = batch_of(ds, list(range(len(ds))))
+    m = SVGPredictor(CFG)
+    m.train()
+    torch.manual_seed(0)
+    plain = m(b["frames"], b["s0"], b["a_low"])
+    m.cfg = replace(CFG, last_weight=5.0)
+    torch.manual_seed(0)  # the same posterior draws: only the loss weighting differs
+    weighted = m(b["frames"], b["s0"], b["a_low"])
+    last = ((plain["preds"][:, -1] - b["frames"][:, -1]) ** 2).flatten(1).sum(1).mean()
+    torch.testing.assert_close(weighted["loss"], plain["loss"] + 4.0 * last)
+    torch.testing.assert_close(weighted["mse"], plain["mse"])  # the logged error stays the plain average
+    assert replace(CFG, last_weight=5.0, lr=1e-3).architecture() == CFG.architecture()
+    # fine-tuning with another weight starts from a checkpoint of the same architecture; resuming keeps its own
+    init = tmp_path / "init.pt"
+    save_checkpoint(str(init), SVGPredictor(PRESETS["tiny"]), step=0)
+    base = [sys.executable, "-m", "policies.train_predictive", "--data", tiny_dataset, "--config", "tiny",
+            "--val-every", "2", "--quiet", "--threads", "1", "--steps", "2"]
+    r = subprocess.run(base + ["--out", str(tmp_path / "ft"), "--init", str(init), "--last-weight", "5"],
+                       capture_output=True, text=True, env=ENV, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert load_model(str(tmp_path / "ft" / "last.pt"))[0].cfg.last_weight == 5.0
+    r = subprocess.run(base + ["--out", str(tmp_path / "ft"), "--resume", "--last-weight", "2"], capture_output=True, text=True, env=ENV, timeout=600)
+    assert r.returncode != 0 and "last_weight" in r.stderr

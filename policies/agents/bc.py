@@ -32,10 +32,12 @@ class BCPolicy(Policy):
         self.needs_images = self.model.cfg.images
         self.binary_gripper = bool(int(options.get("binary_gripper", 1)))
         self.window: deque = deque(maxlen=self.model.cfg.input_window)
+        self.first = None
 
     def reset(self, env, seed: int) -> None:
         super().reset(env, seed)
         self.window.clear()
+        self.first = None
 
     def _input(self, obs) -> torch.Tensor:
         if self.model.cfg.images:
@@ -49,6 +51,8 @@ class BCPolicy(Policy):
     def act(self, obs, env) -> Decision:
         t0 = time.perf_counter()
         self.window.append(self._input(obs))
+        if self.first is None:  # the episode's first observation (image models with first_frame)
+            self.first = self.window[-1]
         if self.model.cfg.sequence:
             w = self.model.cfg.input_window
             items = list(self.window)
@@ -61,7 +65,8 @@ class BCPolicy(Policy):
             from policies.bc.env import proprio
 
             p = proprio(obs["state"])[None]
-        a = self.model.act(x, p)[0].numpy()
+        first = self.first[None] if self.model.cfg.uses_first_frame else None
+        a = self.model.act(x, p, first)[0].numpy()
         if self.binary_gripper:  # the expert's gripper command is open (1) or closed (-1), never between
             a[-1] = 1.0 if a[-1] >= 0 else -1.0
         return Decision(a, plan_seconds=time.perf_counter() - t0)

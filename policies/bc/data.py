@@ -165,6 +165,13 @@ class BCDataset(torch.utils.data.Dataset):
         x = x * valid.reshape(len(rows), self.window, *([1] * (x.dim() - 2))).to(x.dtype)  # zeros before the start
         return x, self.actions[rows]
 
+    def first_images(self, rows) -> torch.Tensor:
+        """The first image (n, 4, H, W) of the episode of each row (``BCConfig.first_frame``)."""
+        if not self.images:
+            raise BCDataError("first_images needs a dataset loaded with images")
+        rows = torch.as_tensor(rows)
+        return self._obs(rows - self.step_in_episode[rows])
+
     def proprio(self, rows) -> torch.Tensor:
         """The robot's state (n, 16) at dataset rows (the current step of each window)."""
         from policies.bc.env import proprio

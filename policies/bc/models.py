@@ -64,6 +64,11 @@ class BCConfig:
     goal, object position, TCP-to-object and object-to-goal vectors, folded yaw, kind); it teaches the
     encoder where things are (Levine et al. 2016 pretrain their soft-argmax encoder on object poses the
     same way). The policy never sees those numbers; 0 turns it off"""
+    first_frame: bool = False
+    """image models also see the episode's first image (stacked on the current image's channels): the goal
+    disc and the object are in plain view there, while later the arm and the carried object cover the goal
+    for much of the episode (a read-out of the goal from the current image alone is off by 2.4-2.7 cm on
+    held-out frames, from the two images by 0.3 cm; docs/bc.md)"""
     residual: bool = True
     """sequence models add the window encoder's projected output to the current step's feature (the output
     layer starts at zero, so training starts from the single-step model); without it the current state reaches
@@ -96,6 +101,10 @@ class BCConfig:
         return self.images and self.proprio
 
     @property
+    def uses_first_frame(self) -> bool:
+        return self.images and self.first_frame
+
+    @property
     def input_window(self) -> int:
         return self.window if self.sequence else 1
 
@@ -111,6 +120,7 @@ class BCConfig:
         d.setdefault("proprio", False)
         d.setdefault("residual", False)
         d.setdefault("aux_weight", 0.0)
+        d.setdefault("first_frame", False)
         return cls(**d)
 
 
@@ -219,7 +229,7 @@ class BCModel(nn.Module):
         feat = cfg.feature if cfg.images else cfg.state_dim
         if cfg.images:
             cnn = KeypointCNN if cfg.encoder == "keypoints" else ImageCNN
-            self.cnn = cnn(cfg.image_channels, cfg.image_size, cfg.feature)
+            self.cnn = cnn(cfg.image_channels * (2 if cfg.first_frame else 1), cfg.image_size, cfg.feature)
         if cfg.model in ("bc_lstm", "bc_cnn_lstm"):
             self.seq = LSTMEncoder(feat, cfg.lstm_hidden, cfg.lstm_layers, feat)
         elif cfg.model in ("bc_transformer", "bc_cnn_transformer"):
@@ -241,31 +251,42 @@ class BCModel(nn.Module):
             self.image_mean.copy_(torch.as_tensor(image_mean, dtype=torch.float32))
             self.image_std.copy_(torch.as_tensor(image_std, dtype=torch.float32).clamp_min(1e-3))
 
-    def _features(self, x: torch.Tensor) -> torch.Tensor:
-        """(n, D) states or (n, C, H, W) images -> (n, F); all-zero inputs (padding) -> zeros."""
+    def _features(self, x: torch.Tensor, first: torch.Tensor | None = None) -> torch.Tensor:
+        """(n, D) states or (n, C, H, W) images (and the episode's first images ``first``, (n, C, H, W), with
+        ``cfg.first_frame``) -> (n, F); all-zero inputs (padding) -> zeros."""
         pad = x.flatten(1).abs().sum(1) == 0
         if self.cfg.images:
             z = (x - self.image_mean[:, None, None]) / self.image_std[:, None, None]
+            if self.cfg.first_frame:
+                z = torch.cat([z, (first - self.image_mean[:, None, None]) / self.image_std[:, None, None]], dim=1)
             f = self.cnn(z)
         else:
             f = (x - self.state_mean) / self.state_std
         return f * (~pad).to(f.dtype)[:, None]
 
-    def forward(self, x: torch.Tensor, proprio: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, x: torch.Tensor, proprio: torch.Tensor | None = None,
+                first: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and log standard deviation (n, A) of the action; ``x`` is (n, window, ...) for sequence
         models and (n, ...) for the others; ``proprio`` (n, P), the robot's state now (``policies.bc.env.proprio``),
-        is required by image models with ``cfg.proprio``."""
-        return self._forward(x, proprio)[:2]
+        is required by image models with ``cfg.proprio``, and ``first`` (n, C, H, W), the episode's first
+        image, by image models with ``cfg.first_frame``."""
+        return self._forward(x, proprio, first)[:2]
 
-    def _forward(self, x: torch.Tensor, proprio: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _forward(self, x: torch.Tensor, proprio: torch.Tensor | None,
+                 first: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Mean, log standard deviation, and the current step's encoded input (n, F)."""
+        if self.cfg.uses_first_frame and first is None:
+            raise ValueError(f"{self.cfg.model} with first_frame=True needs the episode's first image (first)")
         if self.cfg.sequence:
             n, w = x.shape[:2]
-            f = self._features(x.reshape(n * w, *x.shape[2:])).reshape(n, w, -1)
+            fw = None
+            if self.cfg.uses_first_frame:
+                fw = first[:, None].expand(n, w, *first.shape[1:]).reshape(n * w, *first.shape[1:])
+            f = self._features(x.reshape(n * w, *x.shape[2:]), fw).reshape(n, w, -1)
             now = f[:, -1]
             f = self.seq(f) + (now if self.cfg.residual else 0.0)
         else:
-            f = now = self._features(x)
+            f = now = self._features(x, first)
         if self.cfg.uses_proprio:
             if proprio is None:
                 raise ValueError(f"{self.cfg.model} with proprio=True needs the robot state (proprio) beside the images")
@@ -276,10 +297,10 @@ class BCModel(nn.Module):
         return self.mu(h), self.log_std(h).clamp(lo, hi), now
 
     def loss(self, x: torch.Tensor, a: torch.Tensor, proprio: torch.Tensor | None = None,
-             state: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
+             state: torch.Tensor | None = None, first: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
         """Training loss of a batch; ``state`` (n, D), the current policy state, is the auxiliary target of
         image models with ``aux_weight`` > 0 (required by them, unused by the others)."""
-        mu, log_std, now = self._forward(x, proprio)
+        mu, log_std, now = self._forward(x, proprio, first)
         dist = torch.distributions.Normal(mu, log_std.exp())
         nll = -dist.log_prob(a).sum(-1).mean()
         ent = dist.entropy().sum(-1).mean()
@@ -297,9 +318,9 @@ class BCModel(nn.Module):
         return loss, parts
 
     @torch.no_grad()
-    def act(self, x: torch.Tensor, proprio: torch.Tensor | None = None) -> torch.Tensor:
+    def act(self, x: torch.Tensor, proprio: torch.Tensor | None = None, first: torch.Tensor | None = None) -> torch.Tensor:
         """The mean action, clipped to the normalised action box."""
-        mu, _ = self(x, proprio)
+        mu, _ = self(x, proprio, first)
         return mu.clamp(-1.0, 1.0)
 
 

@@ -30,6 +30,9 @@ class PredictiveConfig:
     """weight of KL(posterior || prior) against the squared error summed over pixels and frames (SVG-LP's
     1e-4 is against the error averaged over pixels: 1e-4 x 64 x 64 x 3 is about 1; far smaller, the KL is
     free, the posterior carries the future and rollouts from the learned prior fail)"""
+    last_weight: float = 1.0
+    """weight of the last predicted frame's squared error (1 = the study's plain sum over frames). The planner
+    scores only the last frame; above 1 the training spends more of the model on it (predictor only)"""
     lr: float = 5e-4
     batch_size: int = 16
 
@@ -44,10 +47,19 @@ class PredictiveConfig:
             d["xy_center"] = tuple(d["xy_center"])
         return cls(**d)
 
+    def architecture(self) -> dict:
+        """The fields that shape the network (the others only weight the loss or set the optimiser)."""
+        d = self.to_dict()
+        for k in TRAINING_FIELDS:
+            d.pop(k)
+        return d
+
     @property
     def feat_size(self) -> int:
         return self.image_size // (2 ** len(self.enc_channels))
 
+
+TRAINING_FIELDS = ("beta", "last_weight", "lr", "batch_size")
 
 PRESETS = {
     "tiny": PredictiveConfig(enc_channels=(8, 16, 16), hidden=16, z_channels=2, batch_size=4),

@@ -10,8 +10,8 @@ the map):
 * predictor: ConvLSTM over [h_{t-1}, z_t, c_{t-1}] -> g_t, and I_t = Dec(g_t, skips of I_0) composited
   over I_0 (``CompositingDecoder``)
 
-Loss: per-frame squared error summed over pixels and predicted frames, plus beta times
-KL(posterior || prior). At test time z is drawn from the learned prior and the rollout is
+Loss: per-frame squared error summed over pixels and predicted frames (the last frame weighted by
+``cfg.last_weight``, 1 by default), plus beta times KL(posterior || prior). At test time z is drawn from the learned prior and the rollout is
 autoregressive from I_0 (each predicted frame is encoded back).
 """
 
@@ -71,7 +71,7 @@ class SVGPredictor(nn.Module):
         feats = hs.unflatten(0, (B, K))
         skips = [s.unflatten(0, (B, K))[:, 0] for s in sk]
         sp = sq = sg = None
-        mse, kl, preds = 0.0, 0.0, []
+        mse, wmse, kl, preds = 0.0, 0.0, 0.0, []
         for t in range(1, T + 1):
             c = self._cond(a_low[:, t - 1], states[:, t - 1])
             mu_q, lv_q, sq = self.posterior(torch.cat([feats[:, t], c], 1), sq)
@@ -80,9 +80,11 @@ class SVGPredictor(nn.Module):
             g, sg = self.predictor(torch.cat([feats[:, t - 1], z, c], 1), sg)
             x = self.decoder(g, skips, frames[:, 0])
             preds.append(x)
-            mse = mse + ((x - frames[:, t]) ** 2).flatten(1).sum(1)
+            err = ((x - frames[:, t]) ** 2).flatten(1).sum(1)
+            mse = mse + err
+            wmse = wmse + (self.cfg.last_weight if t == T else 1.0) * err
             kl = kl + kl_gaussians(mu_q, lv_q, mu_p, lv_p)
-        loss = (mse + self.cfg.beta * kl).mean()
+        loss = (wmse + self.cfg.beta * kl).mean()
         return dict(loss=loss, mse=mse.mean() / (T * frames[0, 0].numel()), kl=kl.mean(), preds=torch.stack(preds, 1))
 
     def sample_noise(self, batch: int, T: int, generator: torch.Generator | None = None, device=None) -> torch.Tensor:
