@@ -63,6 +63,9 @@ class Args:
     aux_weight: float = BCConfig.aux_weight
     """image models: weight of the auxiliary read-out of the goal, object pose and kind from the image
     feature (a training target, never an input; 0: off)"""
+    nll_beta: float = BCConfig.nll_beta
+    """beta-NLL: weight each action dimension's NLL by its predicted variance^beta (no gradient through the
+    weight); 0: the study's plain NLL, 1: the mean learns as under a squared error"""
     first_frame: bool = BCConfig.first_frame
     """image models also see the episode's first image (where the goal is not yet covered by the arm)"""
     residual: bool = BCConfig.residual
@@ -146,7 +149,7 @@ def train(args: Args) -> dict:
     val = BCDataset(args.data, val_idx, images=probe.images, window=probe.input_window) if val_idx else None
     cfg = BCConfig(model=args.model, state_dim=ds.states.shape[1], head_hidden=args.head_hidden, latent=args.head_hidden // 2,
                    encoder=args.encoder, proprio=args.proprio, residual=args.residual,
-                   aux_weight=args.aux_weight, first_frame=args.first_frame)
+                   aux_weight=args.aux_weight, first_frame=args.first_frame, nll_beta=args.nll_beta)
     model = BCModel(cfg)
     st = ds.states
     if cfg.images:

@@ -160,6 +160,23 @@ def test_first_images_are_each_rows_episode_start(bc_data):
     assert torch.equal(ds.first_images(rows), want)
 
 
+def test_beta_nll_gives_the_mean_the_squared_errors_gradient():
+    from policies.bc.models import beta_nll
+
+    g = torch.Generator().manual_seed(0)
+    mu = torch.randn(8, 7, generator=g).requires_grad_()
+    log_std = (torch.rand(8, 7, generator=g) * -4).requires_grad_()
+    a = torch.randn(8, 7, generator=g)
+    beta_nll(mu, log_std, a, 1.0).backward()
+    torch.testing.assert_close(mu.grad, (mu - a).detach() / 8)  # (mu - a) / n, not (mu - a) / (n sigma^2)
+    # the variance's fixed point is unchanged: sigma^2 = (a - mu)^2
+    ls = (a - mu).detach().abs().log().requires_grad_()
+    beta_nll(mu.detach(), ls, a, 1.0).backward()
+    assert ls.grad.abs().max() < 1e-5
+    plain = -torch.distributions.Normal(mu, log_std.exp()).log_prob(a).sum(-1).mean()
+    torch.testing.assert_close(beta_nll(mu, log_std, a, 0.0), plain)
+
+
 def test_keypoint_encoder_finds_a_bright_spot():
     from policies.bc.models import KeypointCNN
 

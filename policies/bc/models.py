@@ -79,6 +79,12 @@ class BCConfig:
     """bounds of the predicted log standard deviation (normalised action units)"""
     alpha: float = 1e-3
     """entropy weight"""
+    nll_beta: float = 0.0
+    """beta-NLL (Seitzer et al. 2022): each action dimension's negative log-likelihood is weighted by its
+    predicted variance to the power beta, held constant (no gradient). 0 is the plain NLL of the study; with
+    1 the mean's gradient is the squared error's, whatever the predicted variance. With the plain NLL the
+    mean's gradient is scaled by 1 / sigma^2 (300-3,000 here), so the encoder learns from the dimensions the
+    head is most certain of and the auxiliary read-out's gradient is ~1,000 times weaker than the action's"""
     l2: float = 1e-6
     """weight of the squared L2 norm of the weights"""
 
@@ -121,6 +127,7 @@ class BCConfig:
         d.setdefault("residual", False)
         d.setdefault("aux_weight", 0.0)
         d.setdefault("first_frame", False)
+        d.setdefault("nll_beta", 0.0)
         return cls(**d)
 
 
@@ -303,9 +310,10 @@ class BCModel(nn.Module):
         mu, log_std, now = self._forward(x, proprio, first)
         dist = torch.distributions.Normal(mu, log_std.exp())
         nll = -dist.log_prob(a).sum(-1).mean()
+        fit = nll if self.cfg.nll_beta == 0 else beta_nll(mu, log_std, a, self.cfg.nll_beta)
         ent = dist.entropy().sum(-1).mean()
         l2 = sum((p ** 2).sum() for n, p in self.named_parameters() if p.dim() > 1)
-        loss = nll - self.cfg.alpha * ent + self.cfg.l2 * l2
+        loss = fit - self.cfg.alpha * ent + self.cfg.l2 * l2
         parts = dict(nll=float(nll.detach()), entropy=float(ent.detach()), mse=float(F.mse_loss(mu.detach(), a)))
         if hasattr(self, "aux"):
             if state is None:
@@ -322,6 +330,13 @@ class BCModel(nn.Module):
         """The mean action, clipped to the normalised action box."""
         mu, _ = self(x, proprio, first)
         return mu.clamp(-1.0, 1.0)
+
+
+def beta_nll(mu: torch.Tensor, log_std: torch.Tensor, a: torch.Tensor, beta: float) -> torch.Tensor:
+    """The negative log-likelihood of ``a`` under N(mu, sigma), each dimension weighted by sigma^(2 beta)
+    without gradient (``BCConfig.nll_beta``): summed over dimensions, averaged over the batch."""
+    nll = -torch.distributions.Normal(mu, log_std.exp()).log_prob(a)
+    return (nll * (2 * beta * log_std).exp().detach()).sum(-1).mean()
 
 
 def num_params(model: nn.Module) -> int:
