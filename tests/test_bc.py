@@ -306,3 +306,31 @@ def test_random_shift_moves_whole_windows_and_keeps_padding():
     assert all(torch.equal(y[i, 1], y[i, 2]) for i in range(64))  # one shift for the whole window
     assert len({tuple(p[0]) for p in pos}) > 10  # and different shifts across samples
     assert torch.equal(random_shift(x, 0), x)
+
+
+@pytest.mark.slow
+def test_dagger_rollouts_are_labelled_by_the_teacher(tmp_path):
+    from policies.bc.dagger import Args, run
+    from policies.bc.data import BCDataset, read_bc_episode
+    from policies.bc.env import kind_index, policy_state
+    from policies.train_bc import load_bc
+
+    out = str(tmp_path / "dg")
+    res = run(Args(student="bc_image", teacher="bc_state", out=out, episodes=1, seed=2000, steps=5, quiet=True), log=lambda *_: None)
+    assert res["rollouts"] == 1
+    e = read_bc_episode(os.path.join(out, "episodes", "ep_002000.h5"))
+    assert e["num_steps"] == 5 and e["teacher_labels"] and e["rgb"].shape[0] == 6
+    teacher, _ = load_bc("bc_state")
+    x = policy_state(e["obs"][:-1], kind_index(e["target_kind"]))
+    want = teacher.act(x).numpy()
+    want[:, -1] = np.where(want[:, -1] >= 0, 1.0, -1.0)  # the policy snaps the gripper command
+    np.testing.assert_allclose(e["expert_actions"], want, atol=1e-5)
+    assert len(BCDataset(out, images=True)) == 5  # counted although the 5-step rollout did not succeed
+    with pytest.raises(SystemExit, match="--resume"):
+        run(Args(student="bc_image", teacher="bc_state", out=out, episodes=1, seed=2000, steps=5, quiet=True), log=lambda *_: None)
+    assert run(Args(student="bc_image", teacher="bc_state", out=out, episodes=1, seed=2000, steps=5, quiet=True, resume=True),
+               log=lambda *_: None)["skipped"] == 1
+    with pytest.raises(SystemExit, match="test seeds"):
+        run(Args(student="bc_image", out=out, episodes=10, seed=995, quiet=True), log=lambda *_: None)
+    with pytest.raises(SystemExit, match="state model"):
+        run(Args(student="bc_state", out=out, episodes=1, seed=3000, quiet=True), log=lambda *_: None)

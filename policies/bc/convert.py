@@ -170,6 +170,8 @@ class Converted:
     source: str
     target_kind: str
     noise: float = 0.0
+    labeler: str = "converter"
+    """who gave the labels: the converter's controller, or ``teacher:<ckpt>`` (``policies.bc.dagger``)"""
 
 
 class Converter:
@@ -293,7 +295,7 @@ def write_converted(out_dir: str, c: Converted) -> str:
             t.create_dataset("depth", data=c.depth, compression="gzip", compression_opts=4)
         attrs = dict(format=BC_FORMAT, format_version=BC_FORMAT_VERSION, env_id=c.env_id, episode_index=c.index, seed=c.seed,
                      success=c.success, success_at_end=c.success_at_end, num_steps=n, noise=c.noise, control_mode=E.CONTROL_MODE, control_freq=E.CONTROL_FREQ,
-                     source=c.source, target_kind=c.target_kind, env_kwargs_json=json.dumps(E.bc_env_kwargs()), seconds=c.seconds)
+                     source=c.source, target_kind=c.target_kind, labeler=c.labeler, env_kwargs_json=json.dumps(E.bc_env_kwargs()), seconds=c.seconds)
         for k, v in attrs.items():
             f.attrs[k] = v
 

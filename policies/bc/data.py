@@ -40,7 +40,8 @@ def read_bc_episode(path: str, load_images: bool = True) -> dict:
     if d["obs"].shape[0] != n + 1:
         raise BCDataError(f"{path}: {n} actions but {d['obs'].shape[0]} observations (expected {n + 1})")
     d.update(episode_index=int(d["attrs"]["episode_index"]), success=bool(d["attrs"]["success"]), num_steps=n,
-             seed=int(d["attrs"]["seed"]), target_kind=_target_kind(path, d["attrs"]))
+             seed=int(d["attrs"]["seed"]), target_kind=_target_kind(path, d["attrs"]),
+             teacher_labels=str(d["attrs"].get("labeler", "converter")).startswith("teacher:"))
     return d
 
 
@@ -96,7 +97,7 @@ def random_shift(x: torch.Tensor, pixels: int, gen: torch.Generator | None = Non
 
 
 class BCDataset(torch.utils.data.Dataset):
-    """Every step of the given successful episodes: ``(x, action)``; ``x`` is (window, D) states or
+    """Every step of the given successful episodes (and of DAgger rollouts, whatever their outcome): ``(x, action)``; ``x`` is (window, D) states or
     (window, 4, H, W) images (``window`` 1 for single-step models, without the window axis)."""
 
     def __init__(self, folder: str, indices: list[int] | None = None, images: bool = False, window: int = 1,
@@ -105,8 +106,8 @@ class BCDataset(torch.utils.data.Dataset):
         eps = []
         for p in paths:
             e = read_bc_episode(p, load_images=images)
-            if not e["success"]:
-                continue  # a demo the converter could not reproduce is no demonstration
+            if not e["success"] and not e["teacher_labels"]:
+                continue  # a demo the converter could not reproduce is no demonstration (a DAgger rollout's labels count either way)
             if indices is not None and e["episode_index"] not in indices:
                 continue
             eps.append(e)
