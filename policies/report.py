@@ -61,6 +61,11 @@ def evaluation(paths: list[str]) -> str:
     return "\n".join(out)
 
 
+def _rate(v) -> str:
+    """Batches per second, or n/a for a run whose last invocation trained no steps (resumed at its end)."""
+    return "n/a" if v is None else f"{v:.1f}"
+
+
 def bc(train_dirs: list[str], eval_root: str = "runs/eval/bc") -> str:
     """One row per BC run: its ``result.json`` (training) and ``EVAL_ROOT/<name>/summary.json`` (test episodes)."""
     import os
@@ -78,7 +83,7 @@ def bc(train_dirs: list[str], eval_root: str = "runs/eval/bc") -> str:
         seeds = _episodes(s) if s else "not run"
         cells = (f"{s['avg_score']:.1f} / {s['max_steps']}", f"{100 * s['success_rate']:.0f}%", f"{100 * s['success_at_end_rate']:.0f}%") if s else ("", "", "")
         out.append(f"| {r['model']} (`{os.path.basename(d.rstrip('/'))}`, {r['steps']} steps) | {r['train_episodes']} | {seeds} | "
-                   + " | ".join(cells) + f" | {r['params']:,} | {r['batches_per_second_this_run']:.1f} |")
+                   + " | ".join(cells) + f" | {r['params']:,} | {_rate(r['batches_per_second_this_run'])} |")
     return "\n".join(out)
 
 

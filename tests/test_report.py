@@ -23,3 +23,12 @@ def test_bc_table_has_a_row_per_run_and_names_unfinished_runs(tmp_path):
     assert "bc_lstm (`bc_lstm`, 300 steps) | 7 |" in lines[2] and "42.0 / 150 | 90% | 80% | 1,234 | 12.5 |" in lines[2]
     assert "`bc_cnn`: no result.json (training not finished)" in lines[3]
     assert lines[3].count("|") == lines[0].count("|")
+
+
+def test_bc_table_says_na_for_a_run_resumed_at_its_end(tmp_path):
+    d = tmp_path / "bc_cnn_transformer"
+    d.mkdir()
+    (d / "result.json").write_text(json.dumps(dict(model="bc_cnn_transformer", steps=1500, train_episodes=438, params=99,
+                                                   batches_per_second_this_run=None)))
+    row = report.bc([str(d)], eval_root=str(tmp_path / "eval")).splitlines()[2]
+    assert row.endswith("| 99 | n/a |") and "not run" in row
