@@ -10,7 +10,9 @@
 | ``bc_cnn_transformer`` | last 5 images + robot state | the CNN on each, then the transformer (+ the current feature) |
 
 (The "+" parts and the soft-argmax are ``BCConfig.residual``, ``proprio`` and ``encoder``, and image models are
-trained with an auxiliary read-out of the scene state, ``aux_weight``: deviations from the study, see docs/bc.md.)
+trained with an auxiliary read-out of the scene state, ``aux_weight``; image models can also see the episode's
+first image, ``first_frame``, and any model can train with beta-NLL, ``nll_beta``: deviations from the study,
+see docs/bc.md.)
 
 The head is an MLP to a latent and a diagonal Gaussian over the action (mean and log standard
 deviation). Loss: ``-log N(a | mu, sigma) - alpha * H(N) + lambda * ||w||^2``. Steps before the
