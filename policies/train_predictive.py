@@ -26,7 +26,7 @@ import torch
 import tyro
 
 from policies.predictive.checkpoint import load_checkpoint, save_checkpoint
-from policies.predictive.config import PRESETS
+from policies.predictive.config import PRESETS, PredictiveConfig
 from policies.predictive.cvae import CVAE
 from policies.predictive.metrics import psnr, ssim
 from policies.predictive.model import SVGPredictor
@@ -158,8 +158,6 @@ def train(args: Args) -> dict:
         if not os.path.exists(last):
             raise SystemExit(f"error: --resume but no {last}")
         state = load_checkpoint(last)
-        from policies.predictive.config import PredictiveConfig
-
         cfg = PredictiveConfig.from_dict(state["config"])
         changed = {k: v for k, v in overrides.items() if getattr(cfg, k) != v}
         if changed:
@@ -172,8 +170,6 @@ def train(args: Args) -> dict:
         opt.load_state_dict(state["optimizer"])
     elif args.init:
         init = load_checkpoint(args.init)
-        from policies.predictive.config import PredictiveConfig
-
         if init["kind"] != model.kind or PredictiveConfig.from_dict(init["config"]).architecture() != cfg.architecture():
             raise SystemExit(f"error: --init {args.init} is a {init['kind']} with another architecture; use --config matching it")
         model.load_state_dict(init["state_dict"])

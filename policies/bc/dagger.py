@@ -66,8 +66,8 @@ def _policy(ckpt: str):
     return make_policy(model.cfg.model, ckpt=ckpt)
 
 
-def rollout(env, student, teacher, seed: int, teacher_prob: float, steps: int, env_id: str):
-    """One episode in a ``ControlWrapper``: returns a ``policies.bc.convert.Converted`` whose labels are the
+def rollout(env, student, teacher, seed: int, teacher_prob: float, env_id: str):
+    """One episode in a ``ControlWrapper`` (it ends the episode at its ``max_steps``): returns a ``policies.bc.convert.Converted`` whose labels are the
     teacher's actions at the visited states."""
     from hl_tasks.collection import _state_numpy
     from policies.bc.convert import Converted
@@ -87,12 +87,12 @@ def rollout(env, student, teacher, seed: int, teacher_prob: float, steps: int, e
         obs, info, done = env.step(run)
         out["actions"].append(np.clip(run, -1.0, 1.0))
         out["labels"].append(a_t)
-        for k in ("state", "rgb", "depth"):
-            out["obs" if k == "state" else k].append(obs[k])
+        out["obs"].append(obs["state"])
+        out["rgb"].append(obs["rgb"])
+        out["depth"].append(obs["depth"])
         out["at_goal"].append(info["at_goal"])
         out["success"].append(info["success"])
         out["states"].append(_state_numpy(env.env))
-        done = done or env.t >= steps
     return Converted(
         index=seed, seed=seed, env_id=env_id, success=bool(any(out["success"])),
         success_at_end=bool(out["success"][-1]), actions=np.stack(out["actions"]), expert_actions=np.stack(out["labels"]),
@@ -146,7 +146,7 @@ def run(args: Args, log=print) -> dict:
     done, ok = 0, 0
     try:
         for s in tqdm(todo, desc="dagger", disable=args.quiet, dynamic_ncols=True):
-            c = rollout(env, student, teacher, s, args.teacher_prob, args.steps, args.env)
+            c = rollout(env, student, teacher, s, args.teacher_prob, args.env)
             write_converted(args.out, c)
             done += 1
             ok += c.success
