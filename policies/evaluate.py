@@ -292,7 +292,8 @@ def evaluate(args: Args) -> dict:
         if policy.kind == "control":
             from policies.bc.env import ControlWrapper
 
-            wenv = ControlWrapper(args.env, _max_steps(args, policy), images=getattr(policy, "needs_images", True))
+            wenv = ControlWrapper(args.env, _max_steps(args, policy), images=getattr(policy, "needs_images", True),
+                                  hand_camera=getattr(policy, "needs_hand_camera", False))
             episode = lambda p, w, sd: run_control_episode(p, w, sd, video_every=5 if args.videos else 0)  # noqa: E731
         else:
             wenv = make_env(args.env, policy.kind, _max_steps(args, policy), policy.env_kwargs)

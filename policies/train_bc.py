@@ -68,6 +68,9 @@ class Args:
     weight); 0: the study's plain NLL, 1: the mean learns as under a squared error"""
     first_frame: bool = BCConfig.first_frame
     """image models also see the episode's first image (where the goal is not yet covered by the arm)"""
+    hand_camera: bool = BCConfig.hand_camera
+    """image models also see the eye-in-hand camera, through an encoder of its own (the episodes must hold its
+    images: ``python -m policies.bc.convert --hand-camera``, or ``python -m policies.bc.add_hand_camera``)"""
     residual: bool = BCConfig.residual
     """sequence models add their window encoding to the current step's feature (False: the study's form,
     where everything passes through the 32-wide LSTM / transformer)"""
@@ -145,17 +148,19 @@ def train(args: Args) -> dict:
     val_idx = [i for i in idx if held_out(i)]
     if args.max_episodes is not None:
         train_idx = train_idx[: args.max_episodes]
-    ds = BCDataset(args.data, train_idx, images=probe.images, window=probe.input_window)
-    val = BCDataset(args.data, val_idx, images=probe.images, window=probe.input_window) if val_idx else None
+    if args.hand_camera and not probe.images:
+        raise SystemExit(f"error: --hand-camera is for image models; {args.model} sees the state")
+    hand = args.hand_camera and probe.images
+    ds = BCDataset(args.data, train_idx, images=probe.images, window=probe.input_window, hand=hand)
+    val = BCDataset(args.data, val_idx, images=probe.images, window=probe.input_window, hand=hand) if val_idx else None
     cfg = BCConfig(model=args.model, state_dim=ds.states.shape[1], head_hidden=args.head_hidden, latent=args.head_hidden // 2,
                    encoder=args.encoder, proprio=args.proprio, residual=args.residual,
-                   aux_weight=args.aux_weight, first_frame=args.first_frame, nll_beta=args.nll_beta)
+                   aux_weight=args.aux_weight, first_frame=args.first_frame, nll_beta=args.nll_beta,
+                   hand_camera=hand)
     model = BCModel(cfg)
     st = ds.states
     if cfg.images:
-        from policies.bc.data import image_tensor
-
-        sample = image_tensor(ds.rgb[:: max(1, len(ds) // 2000)].numpy(), ds.depth[:: max(1, len(ds) // 2000)].numpy())
+        sample = ds.image_sample(len(ds) // 2000)
         model.set_normalization(st.mean(0), st.std(0), sample.mean((0, 2, 3)), sample.std((0, 2, 3)))
     else:
         model.set_normalization(st.mean(0), st.std(0))

@@ -46,6 +46,9 @@ class Args:
     lr: float | None = None
     last_weight: float | None = None
     """weight of the last frame's error in the predictor's loss (default: the config's, 1)"""
+    self_feed: bool | None = None
+    """train the predictor on its own previous predictions, as it rolls out at test time (default: the
+    config's, off: teacher forcing)"""
     seed: int = 0
     resume: bool = False
     """continue from OUT/last.pt (an error when there is none)"""
@@ -147,7 +150,8 @@ def train(args: Args) -> dict:
         raise SystemExit(f"error: no training episodes in {args.data}")
     val_ids = val_ids[: args.val_examples] or train_ids[: min(8, len(train_ids))]
     cfg = PRESETS[args.config]
-    overrides = {k: v for k, v in (("batch_size", args.batch_size), ("lr", args.lr), ("last_weight", args.last_weight)) if v is not None}
+    overrides = {k: v for k, v in (("batch_size", args.batch_size), ("lr", args.lr), ("last_weight", args.last_weight),
+                                                 ("self_feed", args.self_feed)) if v is not None}
     cfg = replace(cfg, **overrides)
     last = os.path.join(args.out, "last.pt")
     if args.auto_resume and os.path.exists(last):

@@ -334,3 +334,98 @@ def test_dagger_rollouts_are_labelled_by_the_teacher(tmp_path):
         run(Args(student="bc_image", out=out, episodes=10, seed=995, quiet=True), log=lambda *_: None)
     with pytest.raises(SystemExit, match="state model"):
         run(Args(student="bc_state", out=out, episodes=1, seed=3000, quiet=True), log=lambda *_: None)
+
+
+@pytest.mark.parametrize("name", ["bc_cnn", "bc_cnn_transformer"])
+def test_hand_camera_models_encode_the_second_view(name):
+    torch.manual_seed(0)
+    cfg = BCConfig(model=name, hand_camera=True, first_frame=True)
+    m = BCModel(cfg)
+    assert cfg.views == 2 and m.image_mean.shape == (8,)
+    lead = (2, cfg.window) if cfg.sequence else (2,)
+    x = torch.rand(*lead, 8, 64, 64)
+    p = torch.rand(2, len(E.PROPRIO_INDEX))
+    first = torch.rand(2, 8, 64, 64)
+    mu, _ = m(x, p, first)
+    assert mu.shape == (2, 7)
+    x2 = x.clone()
+    x2[..., 4:, :, :] = torch.rand_like(x2[..., 4:, :, :])  # another hand view, the same scene view
+    assert not torch.allclose(m(x2, p, first)[0], mu)
+    with pytest.raises(ValueError, match="channels"):
+        m(x[..., :4, :, :], p, first)
+    st = torch.rand(2, E.POLICY_STATE_DIM)
+    loss, parts = m.loss(x, torch.rand(2, 7) * 2 - 1, p, st, first)
+    assert torch.isfinite(loss) and "aux_mse" in parts
+    assert BCConfig.from_dict({k: v for k, v in BCConfig(model=name).to_dict().items() if k != "hand_camera"}).hand_camera is False
+    assert BCConfig(model="bc_state", hand_camera=True).views == 1  # state models see no camera
+
+
+@pytest.mark.slow
+def test_hand_camera_added_by_replay_equals_the_converters_and_mismatches_are_reported(bc_data, tmp_path):
+    import shutil
+
+    import h5py
+
+    from policies.bc.add_hand_camera import Args as HandArgs
+    from policies.bc.add_hand_camera import main as hand_main
+    from policies.bc.add_hand_camera import run as add_hand
+    from policies.bc.convert import Args, run
+    from policies.bc.data import BCDataError, BCDataset, bc_episode_paths, read_bc_episode
+
+    demos, out, _ = bc_data
+    data = str(tmp_path / "bc")
+    shutil.copytree(out, data)
+    with pytest.raises(BCDataError, match="add_hand_camera"):
+        BCDataset(data, images=True, hand=True)
+    res = add_hand(HandArgs(data=data, all=True, quiet=True), log=lambda *_: None)
+    assert res["written"] == 2 and not res["failed"] and res["worst_scene_difference"] <= 1.0
+    for p in bc_episode_paths(data):
+        e = read_bc_episode(p, load_images=True, hand=True)
+        assert e["hand_rgb"].shape == e["rgb"].shape and e["hand_depth"].shape == e["depth"].shape
+        assert e["hand_rgb"][0].std() > 0 and np.abs(e["hand_rgb"][0].astype(int) - e["hand_rgb"][-20].astype(int)).mean() > 1
+    assert add_hand(HandArgs(data=data, all=True, quiet=True), log=lambda *_: None)["written"] == 0  # done: skipped
+
+    conv = str(tmp_path / "conv")  # the converter recording the view while it converts gives (nearly) the same frames
+    run(Args(src=demos, out=conv, num_episodes=1, hand_camera=True, quiet=True), log=lambda *_: None)
+    a = read_bc_episode(bc_episode_paths(conv)[0], load_images=True, hand=True)
+    b = read_bc_episode(bc_episode_paths(data)[0], load_images=True, hand=True)
+    assert a["hand_rgb"].shape == b["hand_rgb"].shape
+    diff = np.abs(a["hand_rgb"].astype(int) - b["hand_rgb"].astype(int))
+    # the replay sets the float32 states the converter stored: at most an edge pixel moves
+    assert diff.mean() < 0.5 and (diff.max(-1) > 30).mean() < 0.01, (diff.mean(), (diff.max(-1) > 30).mean())
+
+    bad = str(tmp_path / "bad")  # a recorded state moved: the replay no longer reproduces the scene frame
+    shutil.copytree(out, bad)
+    p = bc_episode_paths(bad)[0]
+    with h5py.File(p, "a") as f:
+        g = f["traj/env_states/actors"]
+        for name in g:
+            if name not in ("goal_site",):
+                g[name][:, 0] += 0.05
+    assert hand_main(HandArgs(data=bad, all=True, quiet=True, check_every=5)) == 1
+    with h5py.File(p, "r") as f:
+        assert "hand_rgb" not in f["traj"]
+
+
+@pytest.mark.slow
+def test_hand_camera_model_trains_and_runs_in_the_harness(bc_data, tmp_path):
+    import shutil
+
+    from policies.bc.add_hand_camera import Args as HandArgs
+    from policies.bc.add_hand_camera import run as add_hand
+    from policies.evaluate import Args as EvalArgs
+    from policies.evaluate import evaluate
+    from policies.train_bc import Args, load_bc, train
+
+    _, out, _ = bc_data
+    data = str(tmp_path / "bc")
+    shutil.copytree(out, data)
+    add_hand(HandArgs(data=data, quiet=True), log=lambda *_: None)
+    train(Args(model="bc_cnn", data=data, out=str(tmp_path / "m"), steps=20, eval_every=10, quiet=True, hand_camera=True))
+    model, _ = load_bc(str(tmp_path / "m" / "last.pt"))
+    assert model.cfg.uses_hand_camera
+    s = evaluate(EvalArgs(policy="bc_cnn", env="HLRelocate-v1", out=str(tmp_path / "ev"), episodes=2, max_control_steps=8, quiet=True,
+                          opt=[f"ckpt={tmp_path / 'm' / 'last.pt'}"]))
+    assert s["episodes"] == 2 and s["max_steps"] == 8
+    with pytest.raises(SystemExit, match="hand-camera"):
+        train(Args(model="bc_state", data=data, out=str(tmp_path / "s"), steps=2, quiet=True, hand_camera=True))

@@ -198,3 +198,26 @@ def test_last_weight_adds_the_last_frames_error_and_keeps_the_architecture(tiny_
     assert load_model(str(tmp_path / "ft" / "last.pt"))[0].cfg.last_weight == 5.0
     r = subprocess.run(base + ["--out", str(tmp_path / "ft"), "--resume", "--last-weight", "2"], capture_output=True, text=True, env=ENV, timeout=600)
     assert r.returncode != 0 and "last_weight" in r.stderr
+
+
+@pytest.mark.parametrize("self_feed", [False, True])
+def test_self_feed_trains_on_the_models_own_previous_prediction(self_feed):
+    from dataclasses import replace
+
+    torch.manual_seed(0)
+    cfg = replace(CFG, self_feed=self_feed)
+    m = SVGPredictor(cfg)
+    frames, s0, a = _batch(B=2, T=4)
+    seen = []
+    m.predictor.register_forward_pre_hook(lambda mod, inp: seen.append(inp[0][:, : cfg.enc_channels[-1]].detach()))
+    out = m(frames, s0, a)
+    assert len(seen) == 4 and torch.isfinite(out["loss"])
+    with torch.no_grad():
+        own = m.encoder(out["preds"][:, 0])[0]  # the encoding of the step-1 prediction
+        true = m.encoder(frames[:, 1])[0]
+        assert torch.allclose(seen[0], m.encoder(frames[:, 0])[0], atol=1e-5)  # step 1 starts from I_0 either way
+    want, other = (own, true) if self_feed else (true, own)
+    assert torch.allclose(seen[1], want, atol=1e-5) and not torch.allclose(seen[1], other, atol=1e-3)
+    out["loss"].backward()  # the self-fed graph reaches back through the predictions
+    assert all(p.grad is not None for p in m.predictor.parameters())
+    assert replace(CFG, self_feed=True).architecture() == CFG.architecture()  # a training setting: --init works

@@ -88,10 +88,12 @@ class HLTaskEnv(BaseEnv):
 
     def __init__(
         self, *args, robot_uids="panda", robot_init_qpos_noise: float = 0.0, goal_marker_visible: bool = False,
-        render_goal_at_reset: bool = True, view_camera_size: int | None = None, **kwargs,
+        render_goal_at_reset: bool = True, view_camera_size: int | None = None,
+        hand_camera_size: int | None = None, **kwargs,
     ):
         self.robot_init_qpos_noise = robot_init_qpos_noise
         self.view_camera_size = view_camera_size
+        self.hand_camera_size = hand_camera_size
         self.render_goal_at_reset = render_goal_at_reset
         self.goal_marker_visible = goal_marker_visible
         self._layouts: list[EpisodeLayout] = []
@@ -120,6 +122,10 @@ class HLTaskEnv(BaseEnv):
         if self.view_camera_size:  # the same view at a higher resolution, rendered only on request (teleop)
             s = int(self.view_camera_size)
             cams.append(CameraConfig(G.VIEW_CAMERA_UID, pose, s, s, G.SCENE_CAMERA_FOV, G.CAMERA_NEAR, G.CAMERA_FAR))
+        if self.hand_camera_size:  # an eye-in-hand camera looking down past the fingers (behaviour cloning)
+            s = int(self.hand_camera_size)
+            cams.append(CameraConfig(G.HAND_CAMERA_UID, sapien.Pose(G.HAND_CAMERA_POSE_IN_HAND), s, s, G.HAND_CAMERA_FOV,
+                                     G.CAMERA_NEAR, G.CAMERA_FAR, mount=self.agent.robot.links_map[G.HAND_CAMERA_LINK]))
         return cams
 
     @property

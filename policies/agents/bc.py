@@ -30,6 +30,7 @@ class BCPolicy(Policy):
         if self.model.cfg.model != self.name:
             raise SystemExit(f"error: {ckpt} holds a {self.model.cfg.model} model, not {self.name}")
         self.needs_images = self.model.cfg.images
+        self.needs_hand_camera = self.model.cfg.uses_hand_camera
         self.binary_gripper = bool(int(options.get("binary_gripper", 1)))
         self.window: deque = deque(maxlen=self.model.cfg.input_window)
         self.first = None
@@ -43,7 +44,12 @@ class BCPolicy(Policy):
         if self.model.cfg.images:
             from policies.bc.data import image_tensor
 
-            return image_tensor(obs["rgb"], obs["depth"])
+            x = image_tensor(obs["rgb"], obs["depth"])
+            if self.model.cfg.uses_hand_camera:
+                if "hand_rgb" not in obs:
+                    raise ValueError("this image policy sees the eye-in-hand camera: run it in an env made with hand_camera=True")
+                x = torch.cat([x, image_tensor(obs["hand_rgb"], obs["hand_depth"])], dim=0)
+            return x
         from policies.bc.env import kind_index, policy_state
 
         return policy_state(obs["state"], kind_index(obs["target_kind"]))

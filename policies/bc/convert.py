@@ -55,6 +55,8 @@ class Args:
     resume: bool = False
     images: bool = True
     """render and store the scene camera at every step (image models need it)"""
+    hand_camera: bool = False
+    """also render and store the eye-in-hand camera (``traj/hand_rgb``, ``traj/hand_depth``; ``train_bc --hand-camera``)"""
     pos_tol: float = 0.005
     """a keyframe before a gripper change (and the last) is reached within this (m) ...; keyframes passed
     through on a straight move are not targets"""
@@ -170,6 +172,9 @@ class Converted:
     source: str
     target_kind: str
     noise: float = 0.0
+    hand_rgb: np.ndarray | None = None
+    hand_depth: np.ndarray | None = None
+    """the eye-in-hand camera's frames (N+1), when recorded"""
     labeler: str = "converter"
     """who gave the labels: the converter's controller, or ``teacher:<ckpt>`` (``policies.bc.dagger``)"""
 
@@ -177,7 +182,9 @@ class Converted:
 class Converter:
     def __init__(self, env_id: str, args: Args):
         self.env_id, self.args = env_id, args
-        self.env = E.make_bc_env(env_id)
+        if args.hand_camera and not args.images:
+            raise ConvertError("--hand-camera needs --images")
+        self.env = E.make_bc_env(env_id, hand_camera=args.hand_camera)
 
     def close(self):
         self.env.close()
@@ -197,11 +204,20 @@ class Converter:
 
         env = self.env
         obs, _ = env.reset(seed=ep.seed)
-        out = dict(actions=[], expert=[], obs=[E.state_vector(obs)], rgb=[], depth=[], at_goal=[], success=[], states=[_state_numpy(env)])
-        if a.images:
-            r, d = E.render_frame(env)
-            out["rgb"].append(r)
-            out["depth"].append(d)
+        out = dict(actions=[], expert=[], obs=[E.state_vector(obs)], rgb=[], depth=[], hand_rgb=[], hand_depth=[], at_goal=[], success=[],
+                   states=[_state_numpy(env)])
+
+        def record_images():
+            if a.images:
+                r, d = E.render_frame(env)
+                out["rgb"].append(r)
+                out["depth"].append(d)
+            if a.hand_camera:
+                r, d = E.render_hand(env)
+                out["hand_rgb"].append(r)
+                out["hand_depth"].append(d)
+
+        record_images()
         rng = np.random.default_rng(ep.seed + 31337)
 
         def step(target, g, speed=None, run_gripper=None):
@@ -220,10 +236,7 @@ class Converter:
             out["at_goal"].append(bool(info["is_obj_at_goal"][0]))
             out["success"].append(bool(info["success"][0]))
             out["states"].append(_state_numpy(env))
-            if a.images:
-                r, d = E.render_frame(env)
-                out["rgb"].append(r)
-                out["depth"].append(d)
+            record_images()
 
         def reach(target, g, tol, rot_tol):
             for _ in range(a.max_steps_per_keyframe):
@@ -273,6 +286,7 @@ class Converter:
             at_goal=np.asarray(out["at_goal"], bool).reshape(n), step_success=np.asarray(out["success"], bool).reshape(n),
             env_states=out["states"], seconds=time.perf_counter() - t0, source=os.path.abspath(demo_path),
             target_kind=str(env.unwrapped.target_kind()), noise=a.noise,
+            hand_rgb=np.stack(out["hand_rgb"]) if a.hand_camera else None, hand_depth=np.stack(out["hand_depth"]) if a.hand_camera else None,
         )
 
 
@@ -293,6 +307,9 @@ def write_converted(out_dir: str, c: Converted) -> str:
         if c.rgb is not None:
             t.create_dataset("rgb", data=c.rgb, compression="gzip", compression_opts=4)
             t.create_dataset("depth", data=c.depth, compression="gzip", compression_opts=4)
+        if c.hand_rgb is not None:
+            t.create_dataset("hand_rgb", data=c.hand_rgb, compression="gzip", compression_opts=4)
+            t.create_dataset("hand_depth", data=c.hand_depth, compression="gzip", compression_opts=4)
         attrs = dict(format=BC_FORMAT, format_version=BC_FORMAT_VERSION, env_id=c.env_id, episode_index=c.index, seed=c.seed,
                      success=c.success, success_at_end=c.success_at_end, num_steps=n, noise=c.noise, control_mode=E.CONTROL_MODE, control_freq=E.CONTROL_FREQ,
                      source=c.source, target_kind=c.target_kind, labeler=c.labeler, env_kwargs_json=json.dumps(E.bc_env_kwargs()), seconds=c.seconds)

@@ -3,7 +3,8 @@
 A sample at step ``t`` of an episode is the observation at ``t`` (``window = 1``) or the observations
 ``t - window + 1 .. t``, zero-padded before the episode start (the sequence models), and the action
 of the expert at ``t``. Observations are the state vector, or the scene camera's RGB-D image (RGB / 255 and
-depth in metres, 4 channels).
+depth in metres, 4 channels), followed on the channel axis by the eye-in-hand camera's (``hand=True``, 8
+channels; ``python -m policies.bc.add_hand_camera`` adds it to episodes converted without it).
 """
 
 from __future__ import annotations
@@ -20,7 +21,9 @@ class BCDataError(RuntimeError):
     """A converted episode that is missing, unreadable or not in the BC format (named in the message)."""
 
 
-def read_bc_episode(path: str, load_images: bool = True) -> dict:
+def read_bc_episode(path: str, load_images: bool = True, hand: bool = False) -> dict:
+    """A converted episode as a dict; ``load_images`` reads the scene camera's frames, and ``hand`` with it the
+    eye-in-hand camera's (``hand_rgb``, ``hand_depth``)."""
     try:
         with h5py.File(path, "r") as f:
             if f.attrs.get("format") != BC_FORMAT:
@@ -32,6 +35,13 @@ def read_bc_episode(path: str, load_images: bool = True) -> dict:
                 if "rgb" not in t:
                     raise BCDataError(f"{path}: converted without images (--images)")
                 d.update(rgb=t["rgb"][()], depth=t["depth"][()])
+                if hand:
+                    if "hand_rgb" not in t:
+                        raise BCDataError(f"{path}: no hand-camera images; add them with "
+                                          f"python -m policies.bc.add_hand_camera --data <its folder>")
+                    d.update(hand_rgb=t["hand_rgb"][()], hand_depth=t["hand_depth"][()])
+                    if len(d["hand_rgb"]) != len(d["rgb"]):
+                        raise BCDataError(f"{path}: {len(d['hand_rgb'])} hand-camera frames but {len(d['rgb'])} scene frames")
     except BCDataError:
         raise
     except (OSError, KeyError, ValueError) as e:
@@ -98,24 +108,28 @@ def random_shift(x: torch.Tensor, pixels: int, gen: torch.Generator | None = Non
 
 class BCDataset(torch.utils.data.Dataset):
     """Every step of the given successful episodes (and of DAgger rollouts, whatever their outcome): ``(x, action)``; ``x`` is (window, D) states or
-    (window, 4, H, W) images (``window`` 1 for single-step models, without the window axis)."""
+    (window, 4, H, W) images (8 channels with ``hand``; ``window`` 1 for single-step models, without the window axis)."""
 
     def __init__(self, folder: str, indices: list[int] | None = None, images: bool = False, window: int = 1,
-                 max_episodes: int | None = None):
+                 max_episodes: int | None = None, hand: bool = False):
+        if hand and not images:
+            raise BCDataError("hand=True (the eye-in-hand camera) needs images=True")
         paths = bc_episode_paths(folder)
         eps = []
         for p in paths:
-            e = read_bc_episode(p, load_images=images)
+            e = read_bc_episode(p, load_images=False)
             if not e["success"] and not e["teacher_labels"]:
                 continue  # a demo the converter could not reproduce is no demonstration (a DAgger rollout's labels count either way)
             if indices is not None and e["episode_index"] not in indices:
                 continue
+            if images:
+                e = read_bc_episode(p, load_images=True, hand=hand)
             eps.append(e)
             if max_episodes is not None and len(eps) >= max_episodes:
                 break
         if not eps:
             raise BCDataError(f"{folder}: no successful converted episodes in the selection")
-        self.images, self.window = images, window
+        self.images, self.window, self.hand = images, window, hand
         self.episode_index = [e["episode_index"] for e in eps]
         # the label is the expert's action (the executed one carries the DART noise)
         self.actions = torch.as_tensor(np.concatenate([e["expert_actions"] for e in eps]), dtype=torch.float32)
@@ -127,6 +141,9 @@ class BCDataset(torch.utils.data.Dataset):
         if images:
             self.rgb = torch.as_tensor(np.concatenate([e["rgb"][:-1] for e in eps]))
             self.depth = torch.as_tensor(np.concatenate([e["depth"][:-1] for e in eps]))
+            if hand:
+                self.hand_rgb = torch.as_tensor(np.concatenate([e["hand_rgb"][:-1] for e in eps]))
+                self.hand_depth = torch.as_tensor(np.concatenate([e["hand_depth"][:-1] for e in eps]))
         starts = np.cumsum([0] + [len(e["actions"]) for e in eps])
         self.step_in_episode = torch.as_tensor(np.concatenate([np.arange(len(e["actions"])) for e in eps]))
         g = self.actions[:, -1]
@@ -150,8 +167,17 @@ class BCDataset(torch.utils.data.Dataset):
 
     def _obs(self, rows: torch.Tensor) -> torch.Tensor:
         if self.images:
-            return image_tensor(self.rgb[rows].numpy(), self.depth[rows].numpy())
+            x = image_tensor(self.rgb[rows].numpy(), self.depth[rows].numpy())
+            if self.hand:
+                x = torch.cat([x, image_tensor(self.hand_rgb[rows].numpy(), self.hand_depth[rows].numpy())], dim=1)
+            return x
         return self.states[rows]
+
+    def image_sample(self, every: int) -> torch.Tensor:
+        """The images (n, C, H, W) of every ``every``-th row (input normalisation statistics)."""
+        if not self.images:
+            raise BCDataError("image_sample needs a dataset loaded with images")
+        return self._obs(torch.arange(0, len(self), max(1, int(every))))
 
     def batch(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Inputs and actions of dataset rows (a batch at once: faster than per-item indexing)."""

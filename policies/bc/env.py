@@ -26,20 +26,26 @@ EPISODE_STEPS = 150
 """control steps of a test episode (converted demos take about 80-90)"""
 
 
-def bc_env_kwargs() -> dict:
-    return dict(
+def bc_env_kwargs(hand_camera: bool = False) -> dict:
+    """``gym.make`` kwargs of the BC setting; ``hand_camera`` adds the eye-in-hand camera
+    (``hl_tasks.geometry.HAND_CAMERA_UID``, at the scene camera's resolution)."""
+    s = G.DEFAULT_IMAGE_SIZE
+    kw = dict(
         obs_mode="state", control_mode=CONTROL_MODE, reward_mode="sparse", sim_backend="physx_cpu",
         sim_config=dict(control_freq=CONTROL_FREQ), goal_marker_visible=True, render_goal_at_reset=False,
-        sensor_configs={G.SCENE_CAMERA_UID: dict(width=G.DEFAULT_IMAGE_SIZE, height=G.DEFAULT_IMAGE_SIZE)},
+        sensor_configs={G.SCENE_CAMERA_UID: dict(width=s, height=s)},
     )
+    if hand_camera:
+        kw["hand_camera_size"] = s
+    return kw
 
 
-def make_bc_env(env_id: str = "HLRelocate-v1"):
+def make_bc_env(env_id: str = "HLRelocate-v1", hand_camera: bool = False):
     import gymnasium as gym
 
     import hl_tasks  # noqa: F401
 
-    return gym.make(env_id, **bc_env_kwargs())
+    return gym.make(env_id, **bc_env_kwargs(hand_camera))
 
 
 def state_vector(obs) -> np.ndarray:
@@ -109,23 +115,32 @@ def render_frame(env) -> tuple[np.ndarray, np.ndarray]:
     return out["rgb"][0].cpu().numpy(), out["depth"][0, ..., 0].cpu().numpy().astype(np.int16)
 
 
+def render_hand(env) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W, 3) uint8 RGB and (H, W) int16 depth (mm) of the eye-in-hand camera now (``make_bc_env(hand_camera=True)``)."""
+    out = env.unwrapped.render_scene_camera(camera_uid=G.HAND_CAMERA_UID)
+    d = out["depth"][0, ..., 0].cpu().numpy().clip(0, np.iinfo(np.int16).max)
+    return out["rgb"][0].cpu().numpy(), d.astype(np.int16)
+
+
 class ControlWrapper:
     """A BC-setting env for the evaluation harness: ``reset(seed)`` / ``step(action)`` return
     ``obs = dict(state=(D,) float32, target_kind=str, rgb=(H, W, 3) uint8, depth=(H, W) int16 mm)`` (images
-    only when ``images``), and ``step`` also the task's ``success`` and ``is_obj_at_goal`` for this step. An
+    only when ``images``; with ``hand_camera`` also ``hand_rgb`` and ``hand_depth``, the eye-in-hand view), and ``step`` also the task's ``success`` and ``is_obj_at_goal`` for this step. An
     episode runs ``max_steps`` steps whatever happens (the score counts the steps at the goal)."""
 
     picks = False
 
-    def __init__(self, env_id: str, max_steps: int = EPISODE_STEPS, images: bool = True):
-        self.env = make_bc_env(env_id)
-        self.max_steps, self.images = max_steps, images
+    def __init__(self, env_id: str, max_steps: int = EPISODE_STEPS, images: bool = True, hand_camera: bool = False):
+        self.env = make_bc_env(env_id, hand_camera=hand_camera)
+        self.max_steps, self.images, self.hand_camera = max_steps, images, hand_camera
         self.t = 0
 
     def _obs(self, o) -> dict:
         out = dict(state=state_vector(o), target_kind=self.env.unwrapped.target_kind())
         if self.images:
             out["rgb"], out["depth"] = render_frame(self.env)
+        if self.hand_camera:
+            out["hand_rgb"], out["hand_depth"] = render_hand(self.env)
         return out
 
     def reset(self, seed: int) -> dict:

@@ -9,6 +9,9 @@
 | ``bc_cnn_lstm`` | last 5 images + robot state | the CNN on each, then the LSTM (+ the current feature) |
 | ``bc_cnn_transformer`` | last 5 images + robot state | the CNN on each, then the transformer (+ the current feature) |
 
+(With ``hand_camera`` an image model's input is the scene camera's and the eye-in-hand camera's images, each
+through its own CNN, the two features side by side.)
+
 (The "+" parts and the soft-argmax are ``BCConfig.residual``, ``proprio`` and ``encoder``, and image models are
 trained with an auxiliary read-out of the scene state, ``aux_weight``; image models can also see the episode's
 first image, ``first_frame``, and any model can train with beta-NLL, ``nll_beta``: deviations from the study,
@@ -71,12 +74,18 @@ class BCConfig:
     disc and the object are in plain view there, while later the arm and the carried object cover the goal
     for much of the episode (a read-out of the goal from the current image alone is off by 2.4-2.7 cm on
     held-out frames, from the two images by 0.3 cm; docs/bc.md)"""
+    hand_camera: bool = False
+    """image models also see the eye-in-hand camera (``hl_tasks.geometry.HAND_CAMERA_UID``; its RGB-D image follows the
+    scene camera's on the channel axis of the input) through an encoder of its own, whose feature is appended to the
+    scene camera's (robomimic's agent-view plus eye-in-hand setting). The top-down scene camera cannot see an
+    object under the hand at the grasp; the hand camera sees it between the fingers"""
     residual: bool = True
     """sequence models add the window encoder's projected output to the current step's feature (the output
     layer starts at zero, so training starts from the single-step model); without it the current state reaches
     the head only through the 32-wide LSTM / transformer"""
     image_size: int = G.DEFAULT_IMAGE_SIZE
     image_channels: int = 4
+    """channels of one camera's image (RGB-D)"""
     log_std_range: tuple[float, float] = (-4.0, 1.0)
     """bounds of the predicted log standard deviation (normalised action units)"""
     alpha: float = 1e-3
@@ -113,6 +122,15 @@ class BCConfig:
         return self.images and self.first_frame
 
     @property
+    def uses_hand_camera(self) -> bool:
+        return self.images and self.hand_camera
+
+    @property
+    def views(self) -> int:
+        """cameras in the image input: the scene camera, and the hand camera with ``hand_camera``"""
+        return 2 if self.uses_hand_camera else 1
+
+    @property
     def input_window(self) -> int:
         return self.window if self.sequence else 1
 
@@ -130,6 +148,7 @@ class BCConfig:
         d.setdefault("aux_weight", 0.0)
         d.setdefault("first_frame", False)
         d.setdefault("nll_beta", 0.0)
+        d.setdefault("hand_camera", False)
         return cls(**d)
 
 
@@ -233,12 +252,14 @@ class BCModel(nn.Module):
         self.cfg = cfg
         self.register_buffer("state_mean", torch.zeros(cfg.state_dim))
         self.register_buffer("state_std", torch.ones(cfg.state_dim))
-        self.register_buffer("image_mean", torch.zeros(cfg.image_channels))
-        self.register_buffer("image_std", torch.ones(cfg.image_channels))
-        feat = cfg.feature if cfg.images else cfg.state_dim
+        self.register_buffer("image_mean", torch.zeros(cfg.image_channels * cfg.views))
+        self.register_buffer("image_std", torch.ones(cfg.image_channels * cfg.views))
+        feat = cfg.feature * cfg.views if cfg.images else cfg.state_dim
         if cfg.images:
             cnn = KeypointCNN if cfg.encoder == "keypoints" else ImageCNN
             self.cnn = cnn(cfg.image_channels * (2 if cfg.first_frame else 1), cfg.image_size, cfg.feature)
+            if cfg.uses_hand_camera:
+                self.hand_cnn = cnn(cfg.image_channels, cfg.image_size, cfg.feature)
         if cfg.model in ("bc_lstm", "bc_cnn_lstm"):
             self.seq = LSTMEncoder(feat, cfg.lstm_hidden, cfg.lstm_layers, feat)
         elif cfg.model in ("bc_transformer", "bc_cnn_transformer"):
@@ -249,7 +270,7 @@ class BCModel(nn.Module):
         head_in = feat + (len(E.PROPRIO_INDEX) if cfg.uses_proprio else 0)
         self.head = nn.Sequential(nn.Linear(head_in, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, cfg.latent), nn.ReLU())
         if cfg.images and cfg.aux_weight > 0:
-            self.aux = nn.Linear(cfg.feature, len(E.AUX_INDEX))
+            self.aux = nn.Linear(feat, len(E.AUX_INDEX))
         self.mu = nn.Linear(cfg.latent, cfg.action_dim)
         self.log_std = nn.Linear(cfg.latent, cfg.action_dim)
 
@@ -261,14 +282,22 @@ class BCModel(nn.Module):
             self.image_std.copy_(torch.as_tensor(image_std, dtype=torch.float32).clamp_min(1e-3))
 
     def _features(self, x: torch.Tensor, first: torch.Tensor | None = None) -> torch.Tensor:
-        """(n, D) states or (n, C, H, W) images (and the episode's first images ``first``, (n, C, H, W), with
-        ``cfg.first_frame``) -> (n, F); all-zero inputs (padding) -> zeros."""
+        """(n, D) states or (n, C, H, W) images (C = 4 per camera; and the episode's first images ``first``,
+        (n, C, H, W), with ``cfg.first_frame``: only its scene-camera part is used) -> (n, F); all-zero inputs
+        (padding) -> zeros."""
         pad = x.flatten(1).abs().sum(1) == 0
         if self.cfg.images:
+            c = self.cfg.image_channels
+            if x.shape[1] != c * self.cfg.views:
+                raise ValueError(f"{self.cfg.model}: image input has {x.shape[1]} channels, expected {c * self.cfg.views} "
+                                 f"({self.cfg.views} camera(s) x {c}; hand_camera={self.cfg.hand_camera})")
             z = (x - self.image_mean[:, None, None]) / self.image_std[:, None, None]
+            scene = z[:, :c]
             if self.cfg.first_frame:
-                z = torch.cat([z, (first - self.image_mean[:, None, None]) / self.image_std[:, None, None]], dim=1)
-            f = self.cnn(z)
+                scene = torch.cat([scene, (first[:, :c] - self.image_mean[:c, None, None]) / self.image_std[:c, None, None]], dim=1)
+            f = self.cnn(scene)
+            if self.cfg.uses_hand_camera:
+                f = torch.cat([f, self.hand_cnn(z[:, c:])], dim=1)
         else:
             f = (x - self.state_mean) / self.state_std
         return f * (~pad).to(f.dtype)[:, None]

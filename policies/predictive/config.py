@@ -33,6 +33,11 @@ class PredictiveConfig:
     last_weight: float = 1.0
     """weight of the last predicted frame's squared error (1 = the study's plain sum over frames). The planner
     scores only the last frame; above 1 the training spends more of the model on it (predictor only)"""
+    self_feed: bool = False
+    """training feeds the predictor and the learned prior the encoding of the model's own previous prediction,
+    as the rollout does at test time, instead of the true previous frame (teacher forcing, the study's
+    training); the posterior still sees the true frames. The last frame of a test rollout is predicted from
+    19 predicted frames, a state teacher-forced training never visits (predictor only)"""
     lr: float = 5e-4
     batch_size: int = 16
 
@@ -45,6 +50,7 @@ class PredictiveConfig:
         d["enc_channels"] = tuple(d["enc_channels"])
         if "xy_center" in d:
             d["xy_center"] = tuple(d["xy_center"])
+        d.setdefault("self_feed", False)
         return cls(**d)
 
     def architecture(self) -> dict:
@@ -59,7 +65,7 @@ class PredictiveConfig:
         return self.image_size // (2 ** len(self.enc_channels))
 
 
-TRAINING_FIELDS = ("beta", "last_weight", "lr", "batch_size")
+TRAINING_FIELDS = ("beta", "last_weight", "self_feed", "lr", "batch_size")
 
 PRESETS = {
     "tiny": PredictiveConfig(enc_channels=(8, 16, 16), hidden=16, z_channels=2, batch_size=4),

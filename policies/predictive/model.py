@@ -11,7 +11,9 @@ the map):
   over I_0 (``CompositingDecoder``)
 
 Loss: per-frame squared error summed over pixels and predicted frames (the last frame weighted by
-``cfg.last_weight``, 1 by default), plus beta times KL(posterior || prior). At test time z is drawn from the learned prior and the rollout is
+``cfg.last_weight``, 1 by default), plus beta times KL(posterior || prior). Training is teacher-forced (the
+previous true frame is the input), or with ``cfg.self_feed`` fed the model's own previous prediction, as in
+the rollout. At test time z is drawn from the learned prior and the rollout is
 autoregressive from I_0 (each predicted frame is encoded back).
 """
 
@@ -72,14 +74,17 @@ class SVGPredictor(nn.Module):
         skips = [s.unflatten(0, (B, K))[:, 0] for s in sk]
         sp = sq = sg = None
         mse, wmse, kl, preds = 0.0, 0.0, 0.0, []
+        h_prev = feats[:, 0]
         for t in range(1, T + 1):
             c = self._cond(a_low[:, t - 1], states[:, t - 1])
             mu_q, lv_q, sq = self.posterior(torch.cat([feats[:, t], c], 1), sq)
-            mu_p, lv_p, sp = self.prior(torch.cat([feats[:, t - 1], c], 1), sp)
+            mu_p, lv_p, sp = self.prior(torch.cat([h_prev, c], 1), sp)
             z = mu_q + torch.randn_like(mu_q) * (0.5 * lv_q).exp()
-            g, sg = self.predictor(torch.cat([feats[:, t - 1], z, c], 1), sg)
+            g, sg = self.predictor(torch.cat([h_prev, z, c], 1), sg)
             x = self.decoder(g, skips, frames[:, 0])
             preds.append(x)
+            if t < T:  # the next step's input: the true frame (teacher forcing) or this prediction (cfg.self_feed)
+                h_prev = self.encoder(x)[0] if self.cfg.self_feed else feats[:, t]
             err = ((x - frames[:, t]) ** 2).flatten(1).sum(1)
             mse = mse + err
             wmse = wmse + (self.cfg.last_weight if t == T else 1.0) * err

@@ -1,0 +1,184 @@
+"""Add the eye-in-hand camera's images to converted BC episodes, by replaying their recorded sim states.
+
+    python -m policies.bc.add_hand_camera --data runs/bc/relocate_v3 --num-procs 2
+
+Every converted episode stores ManiSkill's sim state at every step (``traj/env_states``). This resets the BC
+env with the episode's seed and hand camera (``hl_tasks.geometry.HAND_CAMERA_*``), sets each recorded state
+and renders the hand camera, and writes ``traj/hand_rgb`` (N+1, H, W, 3) uint8 and ``traj/hand_depth``
+(N+1, H, W) int16 mm into the episode (a copy is written and renamed over it: an interrupted run leaves every
+episode whole, and a rerun skips the episodes that have the images). Before it trusts a replay it renders the
+scene camera at the first and every ``--check-every``-th step and compares it with the recorded frame: an
+episode whose replay does not reproduce its images is reported and left unchanged (the run then fails).
+
+Episodes the BC dataset does not train on (conversions that did not succeed and are not DAgger rollouts)
+are skipped unless ``--all``. (``python -m policies.bc.convert --hand-camera`` records the view while it
+converts; this is for episodes converted without it.)
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import shutil
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from policies.bc import env as E
+
+
+@dataclass
+class Args:
+    data: str
+    """folder of converted episodes (``python -m policies.bc.convert``)"""
+    num_procs: int = 1
+    """worker processes (each one simulator and renderer)"""
+    check_every: int = 10
+    """compare the replayed scene camera with the recorded frame at the first and every N-th step"""
+    tolerance: float = 1.0
+    """largest mean absolute RGB difference (0-255) of a checked frame that counts as reproduced"""
+    all: bool = False
+    """also episodes the BC dataset skips (failed conversions)"""
+    num_episodes: int | None = None
+    """only the first N episodes (in file order)"""
+    quiet: bool = False
+
+
+class ReplayMismatch(RuntimeError):
+    """A recorded state that does not re-render to the recorded scene image."""
+
+
+def _states_at(group, i: int) -> dict:
+    import torch
+
+    return {k: {n: torch.as_tensor(group[k][n][i])[None] for n in group[k]} for k in ("actors", "articulations")}
+
+
+_ENV = None
+
+
+def _init() -> None:
+    global _ENV
+    import torch
+
+    torch.set_num_threads(1)
+    _ENV = E.make_bc_env("HLRelocate-v1", hand_camera=True)
+
+
+def hand_images(env, path: str, check_every: int, tolerance: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """The hand camera's RGB and depth at every recorded state of the converted episode at ``path``, and the
+    largest checked scene-image difference; raises ``ReplayMismatch`` above ``tolerance``."""
+    import h5py
+
+    from policies.bc.data import read_bc_episode
+
+    ep = read_bc_episode(path, load_images=False)
+    u = env.unwrapped
+    env.reset(seed=ep["seed"])
+    rgb, depth, worst = [], [], 0.0
+    with h5py.File(path, "r") as f:
+        t = f["traj"]
+        n = len(t["obs"])
+        for i in range(n):
+            u.set_state_dict(_states_at(t["env_states"], i))
+            if i % check_every == 0:
+                scene, _ = E.render_frame(env)
+                diff = float(np.abs(scene.astype(np.int16) - t["rgb"][i].astype(np.int16)).mean())
+                worst = max(worst, diff)
+                if diff > tolerance:
+                    raise ReplayMismatch(f"{path}: step {i}: the replayed scene camera differs from the recorded frame by {diff:.2f} "
+                                         f"(mean |RGB|, tolerance {tolerance}); the recorded states do not reproduce this episode")
+            r, d = E.render_hand(env)
+            rgb.append(r)
+            depth.append(d)
+    return np.stack(rgb), np.stack(depth), worst
+
+
+def write_hand_images(path: str, rgb: np.ndarray, depth: np.ndarray) -> None:
+    """Write the hand images into the episode at ``path`` through a renamed copy (the file is never half written)."""
+    import h5py
+
+    real = os.path.realpath(path)  # DAgger folders link the demos: write the file, keep the link
+    tmp = os.path.join(os.path.dirname(real), f".{os.path.basename(real)}.{os.getpid()}.hand.tmp")
+    try:
+        shutil.copyfile(real, tmp)
+        with h5py.File(tmp, "a") as f:
+            t = f["traj"]
+            for k in ("hand_rgb", "hand_depth"):
+                if k in t:
+                    del t[k]
+            t.create_dataset("hand_rgb", data=rgb, compression="gzip", compression_opts=4)
+            t.create_dataset("hand_depth", data=depth, compression="gzip", compression_opts=4)
+            f.flush()
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, real)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def _work(job: tuple[str, int, float]) -> tuple[str, str | None, float]:
+    path, check_every, tol = job
+    try:
+        rgb, depth, worst = hand_images(_ENV, path, check_every, tol)
+    except ReplayMismatch as e:
+        return path, str(e), float("nan")
+    write_hand_images(path, rgb, depth)
+    return path, None, worst
+
+
+def needs_hand_images(path: str, include_all: bool) -> bool:
+    import h5py
+
+    from policies.bc.data import read_bc_episode
+
+    e = read_bc_episode(path, load_images=False)
+    if not include_all and not e["success"] and not e["teacher_labels"]:
+        return False
+    with h5py.File(path, "r") as f:
+        return "hand_rgb" not in f["traj"]
+
+
+def run(args: Args, log=print) -> dict:
+    from tqdm import tqdm
+
+    from policies.bc.data import bc_episode_paths
+
+    paths = bc_episode_paths(args.data)
+    if args.num_episodes is not None:
+        paths = paths[: args.num_episodes]
+    todo = [p for p in paths if needs_hand_images(p, args.all)]
+    log(f"{len(todo)} of {len(paths)} episodes need the hand camera")
+    failed, worst = [], 0.0
+    jobs = [(p, args.check_every, args.tolerance) for p in todo]
+    pool = mp.get_context("spawn").Pool(args.num_procs, initializer=_init) if args.num_procs > 1 and todo else None
+    if pool is None and todo:
+        _init()
+    try:
+        it = pool.imap_unordered(_work, jobs) if pool is not None else map(_work, jobs)
+        for path, err, w in tqdm(it, total=len(jobs), desc="hand camera", disable=args.quiet, dynamic_ncols=True):
+            if err:
+                failed.append(err)
+                log(err)
+            else:
+                worst = max(worst, w)
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+    return dict(episodes=len(paths), written=len(todo) - len(failed), failed=failed, worst_scene_difference=worst)
+
+
+def main(args: Args) -> int:
+    res = run(args)
+    print(f"wrote the hand camera into {res['written']} episodes; largest checked scene-image difference "
+          f"{res['worst_scene_difference']:.3f}; {len(res['failed'])} failed")
+    return 1 if res["failed"] else 0
+
+
+if __name__ == "__main__":
+    import tyro
+
+    sys.exit(main(tyro.cli(Args, description=__doc__)))
