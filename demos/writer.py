@@ -52,13 +52,18 @@ def write_states(group: h5py.Group, states: list[dict]) -> None:
             sub.create_dataset(name, data=np.stack([s[kind][name] for s in states]).astype(np.float32))
 
 
-def write_h5_atomic(final: str, fill) -> str:
+def write_h5_atomic(final: str, fill, copy_of: str | None = None) -> str:
     """Write an HDF5 file at ``final`` atomically: ``fill(h5py.File)`` writes a temporary file, which is
-    fsynced and renamed; a crash or an exception never leaves a half file under the final name."""
+    fsynced and renamed; a crash or an exception never leaves a half file under the final name. With
+    ``copy_of`` the temporary file starts as a copy of that file (``fill`` adds to it: an in-place edit)."""
+    import shutil
+
     os.makedirs(os.path.dirname(os.path.abspath(final)), exist_ok=True)
     tmp = os.path.join(os.path.dirname(final), f".{os.path.basename(final)}.{os.getpid()}.tmp")
     try:
-        with h5py.File(tmp, "w") as f:
+        if copy_of is not None:
+            shutil.copyfile(copy_of, tmp)
+        with h5py.File(tmp, "a" if copy_of is not None else "w") as f:
             fill(f)
             f.flush()
         with open(tmp, "rb") as fh:

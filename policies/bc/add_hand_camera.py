@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import shutil
 import sys
 from dataclasses import dataclass
 
@@ -97,26 +96,18 @@ def hand_images(env, path: str, check_every: int, tolerance: float) -> tuple[np.
 
 def write_hand_images(path: str, rgb: np.ndarray, depth: np.ndarray) -> None:
     """Write the hand images into the episode at ``path`` through a renamed copy (the file is never half written)."""
-    import h5py
+    from demos.writer import write_h5_atomic
+
+    def fill(f):
+        t = f["traj"]
+        for k in ("hand_rgb", "hand_depth"):
+            if k in t:
+                del t[k]
+        t.create_dataset("hand_rgb", data=rgb, compression="gzip", compression_opts=4)
+        t.create_dataset("hand_depth", data=depth, compression="gzip", compression_opts=4)
 
     real = os.path.realpath(path)  # DAgger folders link the demos: write the file, keep the link
-    tmp = os.path.join(os.path.dirname(real), f".{os.path.basename(real)}.{os.getpid()}.hand.tmp")
-    try:
-        shutil.copyfile(real, tmp)
-        with h5py.File(tmp, "a") as f:
-            t = f["traj"]
-            for k in ("hand_rgb", "hand_depth"):
-                if k in t:
-                    del t[k]
-            t.create_dataset("hand_rgb", data=rgb, compression="gzip", compression_opts=4)
-            t.create_dataset("hand_depth", data=depth, compression="gzip", compression_opts=4)
-            f.flush()
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, real)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    write_h5_atomic(real, fill, copy_of=real)
 
 
 def _work(job: tuple[str, int, float]) -> tuple[str, str | None, float]:
