@@ -57,12 +57,12 @@ def _states_at(group, i: int) -> dict:
 _ENV = None
 
 
-def _init() -> None:
+def _init(env_id: str) -> None:
     global _ENV
     import torch
 
     torch.set_num_threads(1)
-    _ENV = E.make_bc_env("HLRelocate-v1", hand_camera=True)
+    _ENV = E.make_bc_env(env_id, hand_camera=True)
 
 
 def hand_images(env, path: str, check_every: int, tolerance: float) -> tuple[np.ndarray, np.ndarray, float]:
@@ -74,6 +74,8 @@ def hand_images(env, path: str, check_every: int, tolerance: float) -> tuple[np.
 
     ep = read_bc_episode(path, load_images=False)
     u = env.unwrapped
+    if ep["attrs"].get("env_id") != u.spec.id:
+        raise ReplayMismatch(f"{path}: a {ep['attrs'].get('env_id')} episode, the replay env is {u.spec.id}")
     env.reset(seed=ep["seed"])
     rgb, depth, worst = [], [], 0.0
     with h5py.File(path, "r") as f:
@@ -135,7 +137,7 @@ def needs_hand_images(path: str, include_all: bool) -> bool:
 def run(args: Args, log=print) -> dict:
     from tqdm import tqdm
 
-    from policies.bc.data import bc_episode_paths
+    from policies.bc.data import bc_episode_paths, read_bc_episode
 
     paths = bc_episode_paths(args.data)
     if args.num_episodes is not None:
@@ -144,9 +146,10 @@ def run(args: Args, log=print) -> dict:
     log(f"{len(todo)} of {len(paths)} episodes need the hand camera")
     failed, worst = [], 0.0
     jobs = [(p, args.check_every, args.tolerance) for p in todo]
-    pool = mp.get_context("spawn").Pool(args.num_procs, initializer=_init) if args.num_procs > 1 and todo else None
+    env_id = str(read_bc_episode(todo[0], load_images=False)["attrs"]["env_id"]) if todo else None
+    pool = mp.get_context("spawn").Pool(args.num_procs, initializer=_init, initargs=(env_id,)) if args.num_procs > 1 and todo else None
     if pool is None and todo:
-        _init()
+        _init(env_id)
     try:
         it = pool.imap_unordered(_work, jobs) if pool is not None else map(_work, jobs)
         for path, err, w in tqdm(it, total=len(jobs), desc="hand camera", disable=args.quiet, dynamic_ncols=True):
