@@ -57,7 +57,6 @@ SCENE_CAMERA_FOV = 2.0 * float(np.arctan(SCENE_CAMERA_VIEW_HALF_WIDTH / SCENE_CA
 DEFAULT_IMAGE_SIZE = 64
 CAMERA_NEAR, CAMERA_FAR = 0.01, 10.0
 
-
 GRASP_IMAGE_SIZE = 128
 """Side of the scene camera's depth image for grasp planning (the view camera at this size): 3.9 mm a pixel."""
 GRASP_CROP_SIZE = 32
@@ -93,8 +92,10 @@ HAND_CAMERA_UID = "hand_camera"
 HAND_CAMERA_LINK = "panda_hand"
 """The link it rides on: its z axis points from the hand to the fingertips (the TCP is 0.1034 m along it)."""
 HAND_CAMERA_POSE_IN_HAND = look_at_matrix([0.07, 0.0, 0.02], [0.0, 0.0, 0.13], [1.0, 0.0, 0.0])
-"""Beside the fingers (offset along the hand's x, across the fingers' closing axis y, so they do not cover the
-view), looking at a point 2.7 cm past the TCP: an object between the fingers is in the middle of the image."""
+"""Beside the fingers (offset 7 cm along the hand's x, across the fingers' closing axis y, so they do not cover
+the view), looking obliquely at a point 2.7 cm past the TCP: the fingertips are at the bottom of the image and an
+object between them just above. Being oblique, the image position of an object depends on its height as well as
+on its offset from the fingers (docs/RESULTS.md, behaviour cloning round 6)."""
 HAND_CAMERA_FOV = 1.4
 """rad (80 degrees): the fingers and 15-20 cm of table below the hand"""
 
