@@ -312,7 +312,7 @@ def write_converted(out_dir: str, c: Converted) -> str:
             t.create_dataset("hand_depth", data=c.hand_depth, compression="gzip", compression_opts=4)
         attrs = dict(format=BC_FORMAT, format_version=BC_FORMAT_VERSION, env_id=c.env_id, episode_index=c.index, seed=c.seed,
                      success=c.success, success_at_end=c.success_at_end, num_steps=n, noise=c.noise, control_mode=E.CONTROL_MODE, control_freq=E.CONTROL_FREQ,
-                     source=c.source, target_kind=c.target_kind, labeler=c.labeler, env_kwargs_json=json.dumps(E.bc_env_kwargs()), seconds=c.seconds)
+                     source=c.source, target_kind=c.target_kind, labeler=c.labeler, env_kwargs_json=json.dumps(E.bc_env_kwargs(hand_camera=c.hand_rgb is not None)), seconds=c.seconds)
         for k, v in attrs.items():
             f.attrs[k] = v
 
