@@ -150,7 +150,7 @@ def train(args: Args) -> dict:
         train_idx = train_idx[: args.max_episodes]
     if args.hand_camera and not probe.images:
         raise SystemExit(f"error: --hand-camera is for image models; {args.model} sees the state")
-    hand = args.hand_camera and probe.images
+    hand = args.hand_camera
     ds = BCDataset(args.data, train_idx, images=probe.images, window=probe.input_window, hand=hand)
     val = BCDataset(args.data, val_idx, images=probe.images, window=probe.input_window, hand=hand) if val_idx else None
     cfg = BCConfig(model=args.model, state_dim=ds.states.shape[1], head_hidden=args.head_hidden, latent=args.head_hidden // 2,

@@ -42,14 +42,13 @@ class BCPolicy(Policy):
 
     def _input(self, obs) -> torch.Tensor:
         if self.model.cfg.images:
-            from policies.bc.data import image_tensor
+            from policies.bc.data import camera_input
 
-            x = image_tensor(obs["rgb"], obs["depth"])
-            if self.model.cfg.uses_hand_camera:
-                if "hand_rgb" not in obs:
-                    raise ValueError("this image policy sees the eye-in-hand camera: run it in an env made with hand_camera=True")
-                x = torch.cat([x, image_tensor(obs["hand_rgb"], obs["hand_depth"])], dim=0)
-            return x
+            if not self.model.cfg.uses_hand_camera:
+                return camera_input(obs["rgb"], obs["depth"])
+            if "hand_rgb" not in obs:
+                raise ValueError("this image policy sees the eye-in-hand camera: run it in an env made with hand_camera=True")
+            return camera_input(obs["rgb"], obs["depth"], obs["hand_rgb"], obs["hand_depth"])
         from policies.bc.env import kind_index, policy_state
 
         return policy_state(obs["state"], kind_index(obs["target_kind"]))

@@ -21,6 +21,32 @@ class BCDataError(RuntimeError):
     """A converted episode that is missing, unreadable or not in the BC format (named in the message)."""
 
 
+def _images_of(path: str, t, hand: bool) -> dict:
+    """The camera frames of an open episode's ``traj`` group: ``rgb``, ``depth`` (and ``hand_rgb``, ``hand_depth``)."""
+    if "rgb" not in t:
+        raise BCDataError(f"{path}: converted without images (--images)")
+    d = dict(rgb=t["rgb"][()], depth=t["depth"][()])
+    if hand:
+        if "hand_rgb" not in t:
+            raise BCDataError(f"{path}: no hand-camera images; add them with "
+                              f"python -m policies.bc.add_hand_camera --data <its folder>")
+        d.update(hand_rgb=t["hand_rgb"][()], hand_depth=t["hand_depth"][()])
+        if len(d["hand_rgb"]) != len(d["rgb"]):
+            raise BCDataError(f"{path}: {len(d['hand_rgb'])} hand-camera frames but {len(d['rgb'])} scene frames")
+    return d
+
+
+def read_bc_images(path: str, hand: bool = False) -> dict:
+    """Only the camera frames of a converted episode (``read_bc_episode``'s image entries)."""
+    try:
+        with h5py.File(path, "r") as f:
+            return _images_of(path, f["traj"], hand)
+    except BCDataError:
+        raise
+    except (OSError, KeyError, ValueError) as e:
+        raise BCDataError(f"{path}: cannot read converted episode ({type(e).__name__}: {e})") from e
+
+
 def read_bc_episode(path: str, load_images: bool = True, hand: bool = False) -> dict:
     """A converted episode as a dict; ``load_images`` reads the scene camera's frames, and ``hand`` with it the
     eye-in-hand camera's (``hand_rgb``, ``hand_depth``)."""
@@ -32,16 +58,7 @@ def read_bc_episode(path: str, load_images: bool = True, hand: bool = False) -> 
             d = dict(attrs=dict(f.attrs), actions=t["actions"][()], expert_actions=t["expert_actions"][()], obs=t["obs"][()], is_obj_at_goal=t["is_obj_at_goal"][()],
                      success_steps=t["success"][()])
             if load_images:
-                if "rgb" not in t:
-                    raise BCDataError(f"{path}: converted without images (--images)")
-                d.update(rgb=t["rgb"][()], depth=t["depth"][()])
-                if hand:
-                    if "hand_rgb" not in t:
-                        raise BCDataError(f"{path}: no hand-camera images; add them with "
-                                          f"python -m policies.bc.add_hand_camera --data <its folder>")
-                    d.update(hand_rgb=t["hand_rgb"][()], hand_depth=t["hand_depth"][()])
-                    if len(d["hand_rgb"]) != len(d["rgb"]):
-                        raise BCDataError(f"{path}: {len(d['hand_rgb'])} hand-camera frames but {len(d['rgb'])} scene frames")
+                d.update(_images_of(path, t, hand))
     except BCDataError:
         raise
     except (OSError, KeyError, ValueError) as e:
@@ -89,6 +106,15 @@ def image_tensor(rgb: np.ndarray, depth_mm: np.ndarray) -> torch.Tensor:
     return torch.cat([x, d], dim=-3)
 
 
+def camera_input(rgb, depth, hand_rgb=None, hand_depth=None) -> torch.Tensor:
+    """An image model's input from its cameras' frames: ``image_tensor`` of the scene camera, followed on the
+    channel axis by the eye-in-hand camera's when given ((..., 4 or 8, H, W))."""
+    x = image_tensor(rgb, depth)
+    if hand_rgb is not None:
+        x = torch.cat([x, image_tensor(hand_rgb, hand_depth)], dim=-3)
+    return x
+
+
 def random_shift(x: torch.Tensor, pixels: int, gen: torch.Generator | None = None) -> torch.Tensor:
     """Shift each sample's images by up to ``pixels`` in x and y (edge pixels repeated), the same shift for
     every frame of a window: DrQ's / robomimic's random-crop augmentation. ``x`` is (n, C, H, W) or
@@ -123,7 +149,7 @@ class BCDataset(torch.utils.data.Dataset):
             if indices is not None and e["episode_index"] not in indices:
                 continue
             if images:
-                e = read_bc_episode(p, load_images=True, hand=hand)
+                e.update(read_bc_images(p, hand=hand))
             eps.append(e)
             if max_episodes is not None and len(eps) >= max_episodes:
                 break
@@ -167,10 +193,9 @@ class BCDataset(torch.utils.data.Dataset):
 
     def _obs(self, rows: torch.Tensor) -> torch.Tensor:
         if self.images:
-            x = image_tensor(self.rgb[rows].numpy(), self.depth[rows].numpy())
             if self.hand:
-                x = torch.cat([x, image_tensor(self.hand_rgb[rows].numpy(), self.hand_depth[rows].numpy())], dim=1)
-            return x
+                return camera_input(self.rgb[rows].numpy(), self.depth[rows].numpy(), self.hand_rgb[rows].numpy(), self.hand_depth[rows].numpy())
+            return camera_input(self.rgb[rows].numpy(), self.depth[rows].numpy())
         return self.states[rows]
 
     def image_sample(self, every: int) -> torch.Tensor:
