@@ -5,6 +5,7 @@
     python -m policies.train_predictive --data runs/data/random800 --out runs/train/finetune --init runs/train/babbling/last.pt
     python -m policies.train_predictive --data runs/data/random800 --out runs/train/lastw --init predictive --last-weight 10
     python -m policies.train_predictive --data runs/data/random800 --out runs/train/cvae --model cvae
+    python -m policies.train_predictive --data runs/data/random800 --out runs/train/transport --init predictive --transport True
     python -m policies.train_predictive ... --resume    # continue from OUT/last.pt
 
 Every ``--val-every`` steps: validation PSNR/SSIM of prior rollouts (last frame, and the sequence
@@ -30,6 +31,7 @@ from policies.predictive.config import PRESETS, PredictiveConfig
 from policies.predictive.cvae import CVAE
 from policies.predictive.metrics import psnr, ssim
 from policies.predictive.model import SVGPredictor
+from policies.predictive.networks import CompositingDecoder
 
 
 @dataclass
@@ -49,6 +51,9 @@ class Args:
     self_feed: bool | None = None
     """train the predictor on its own previous predictions, as it rolls out at test time (default: the
     config's, off: teacher forcing)"""
+    transport: bool | None = None
+    """give the decoder I_0 moved with the grasp as a third source (``PredictiveConfig.transport``; default:
+    the config's, off). With ``--init`` of a model without it, the model is grown (``grow_state_dict``)"""
     seed: int = 0
     resume: bool = False
     """continue from OUT/last.pt (an error when there is none)"""
@@ -151,7 +156,7 @@ def train(args: Args) -> dict:
     val_ids = val_ids[: args.val_examples] or train_ids[: min(8, len(train_ids))]
     cfg = PRESETS[args.config]
     overrides = {k: v for k, v in (("batch_size", args.batch_size), ("lr", args.lr), ("last_weight", args.last_weight),
-                                                 ("self_feed", args.self_feed)) if v is not None}
+                                                 ("self_feed", args.self_feed), ("transport", args.transport)) if v is not None}
     cfg = replace(cfg, **overrides)
     last = os.path.join(args.out, "last.pt")
     if args.auto_resume and os.path.exists(last):
@@ -174,9 +179,15 @@ def train(args: Args) -> dict:
         opt.load_state_dict(state["optimizer"])
     elif args.init:
         init = load_checkpoint(args.init)
-        if init["kind"] != model.kind or PredictiveConfig.from_dict(init["config"]).architecture() != cfg.architecture():
+        init_cfg = PredictiveConfig.from_dict(init["config"])
+        sd = init["state_dict"]
+        if init_cfg.architecture() == replace(cfg, transport=False).architecture() and cfg.transport and not init_cfg.transport:
+            sd = CompositingDecoder.grow_state_dict(sd, model.state_dict())
+        elif init["kind"] != model.kind or init_cfg.architecture() != cfg.architecture():
             raise SystemExit(f"error: --init {args.init} is a {init['kind']} with another architecture; use --config matching it")
-        model.load_state_dict(init["state_dict"])
+        if init["kind"] != model.kind:
+            raise SystemExit(f"error: --init {args.init} is a {init['kind']}, not a {model.kind}")
+        model.load_state_dict(sd)
     log_path = os.path.join(args.out, "log.csv")
     fields = ["step", "train_loss", "train_mse", "train_kl", "val_psnr_last", "val_ssim_last", "val_psnr_seq", "seconds", "seq_per_s"]
     if not args.resume or not os.path.exists(log_path):

@@ -48,10 +48,14 @@ def test_gripper_states_accumulate_the_actions():
     torch.testing.assert_close(s[0, 2], torch.tensor([0.4, 0.1, 0.3, 0.0, 1.0]))
 
 
-def test_batched_rollout_equals_one_by_one_under_fixed_noise():
+@pytest.mark.parametrize("transport", [False, True])
+def test_batched_rollout_equals_one_by_one_under_fixed_noise(transport):
+    from dataclasses import replace
+
     torch.manual_seed(0)
-    m = SVGPredictor(CFG).eval()
+    m = SVGPredictor(replace(CFG, transport=transport)).eval()
     frames, s0, a = _batch(B=4)
+    a[..., 4] = (a[..., 4] > 0.5).float()
     noise = m.sample_noise(4, a.shape[1], torch.Generator().manual_seed(3))
     batched = m.rollout(frames[:, 0], s0, a, noise=noise)
     for i in range(4):
@@ -79,15 +83,18 @@ def tiny_dataset(tmp_path_factory):
     return str(out)
 
 
-@pytest.mark.parametrize("kind", ["svg", "cvae"])
-def test_a_few_dozen_training_steps_lower_the_loss(tiny_dataset, kind):
+@pytest.mark.parametrize("kind,transport", [("svg", False), ("cvae", False), ("svg", True), ("cvae", True)])
+def test_a_few_dozen_training_steps_lower_the_loss(tiny_dataset, kind, transport):
+    from dataclasses import replace
+
     from demos.torch_dataset import KeyframeDataset
     from policies.train_predictive import batch_of
 
     torch.manual_seed(0)
     ds = KeyframeDataset(tiny_dataset)
     b = batch_of(ds, list(range(len(ds))))
-    m = SVGPredictor(CFG) if kind == "svg" else CVAE(CFG)
+    cfg = replace(CFG, transport=transport)
+    m = SVGPredictor(cfg) if kind == "svg" else CVAE(cfg)
     opt = torch.optim.Adam(m.parameters(), lr=2e-3)
 
     def loss():
@@ -221,3 +228,88 @@ def test_self_feed_trains_on_the_models_own_previous_prediction(self_feed):
     out["loss"].backward()  # the self-fed graph reaches back through the predictions
     assert all(p.grad is not None for p in m.predictor.parameters())
     assert replace(CFG, self_feed=True).architecture() == CFG.architecture()  # a training setting: --init works
+
+
+def _blob_image(uv, size=64):
+    img = torch.zeros(1, 3, size, size)
+    u, v = int(uv[0]), int(uv[1])
+    img[0, 0, v - 1:v + 2, u - 1:u + 2] = 1.0
+    return img
+
+
+def _pixel(cam, xy_base):
+    from hl_tasks import geometry as G
+
+    return cam.world_to_pixel(np.array([*(np.asarray(xy_base) + G.ROBOT_BASE_XYZ[:2]), G.TABLE_Z]))[0]
+
+
+def test_transport_moves_the_grasped_pixels_rigidly_with_the_gripper():
+    from hl_tasks import geometry as G
+    from policies.predictive.transport import Transport
+
+    cam = G.CameraGeometry.scene_camera(64)
+    tr = Transport(64)
+    src = torch.tensor([[0.45, 0.05, 0.0]])
+    dst = torch.tensor([[0.55, -0.08, np.pi / 2]])  # moved and turned a quarter turn about the gripper
+    img = _blob_image(_pixel(cam, [0.45 + 0.06, 0.05]))  # a mark 6 cm along +x from the grasp point
+    warped, window = tr(img, src, dst, torch.tensor([True]))
+    ys, xs = torch.nonzero(warped[0, 0] > 0.5, as_tuple=True)
+    got = np.array([xs.float().mean() + 0.5, ys.float().mean() + 0.5])
+    want = _pixel(cam, [0.55, -0.08 + 0.06])  # +x turned by +90 deg about z is +y
+    assert np.abs(got - want).max() < 1.0, (got, want)
+    peak = np.unravel_index(int(window[0, 0].argmax()), (64, 64))
+    assert np.abs(np.array(peak[::-1]) + 0.5 - _pixel(cam, [0.55, -0.08])).max() <= 1.0
+    same, none = tr(img, src, src, torch.tensor([False]))
+    torch.testing.assert_close(same, img, atol=1e-5, rtol=0)  # no motion: the image itself
+    assert none.abs().max() == 0  # and no window before a grasp
+
+
+def test_grasp_poses_follow_the_gripper_while_closed_and_stay_where_it_opened():
+    from policies.predictive.transport import grasp_poses
+
+    s0 = torch.tensor([[0.3, 0.0, 0.3, 0.0, 0.0]])
+    a = torch.zeros(1, 5, 5)
+    a[0, 0, 0] = 0.1  # move (open)
+    a[0, 1, 4] = 1.0  # close there
+    a[0, 2, :2] = torch.tensor([0.05, 0.02])
+    a[0, 2, 3] = 0.4
+    a[0, 2, 4] = 1.0  # carry and turn
+    a[0, 4, 1] = 0.1  # (open at step 3) then move away
+    src, dst, held = grasp_poses(s0, a)
+    assert held[0].tolist() == [False, True, True, True, True]
+    torch.testing.assert_close(src[0, 1:], torch.tensor([[0.4, 0.0, 0.0]]).expand(4, -1))
+    torch.testing.assert_close(dst[0, 2], torch.tensor([0.45, 0.02, 0.4]))
+    torch.testing.assert_close(dst[0, 4], torch.tensor([0.45, 0.02, 0.4]))  # released: the object stays
+    torch.testing.assert_close(src[0, 0], dst[0, 0])
+
+
+def test_a_model_grown_with_transport_starts_as_the_model_it_came_from(tiny_dataset, tmp_path):
+    from dataclasses import replace
+
+    from policies.predictive.networks import CompositingDecoder
+
+    torch.manual_seed(0)
+    old = SVGPredictor(CFG).eval()
+    new = SVGPredictor(replace(CFG, transport=True)).eval()
+    new.load_state_dict(CompositingDecoder.grow_state_dict(old.state_dict(), new.state_dict()))
+    frames, _, a = _batch(B=2)
+    s0 = torch.tensor([[0.5, 0.0, 0.1, 0.0, 0.0], [0.45, 0.05, 0.1, 0.3, 0.0]])  # over the workspace
+    a[..., :4] = (a[..., :4] - 0.5) * 0.05
+    a[..., 4] = (torch.arange(a.shape[1]) >= 2).float()  # a grasp at step 2: the transport is active
+    noise = old.sample_noise(2, a.shape[1], torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        new.decoder.out.bias.view(5, 4)[4] = -50.0  # the transported source switched off
+        torch.testing.assert_close(new.rollout(frames[:, 0], s0, a, noise=noise), old.rollout(frames[:, 0], s0, a, noise=noise))
+        new.decoder.out.bias.view(5, 4)[4] = 5.0  # and on: the prediction changes
+        assert not torch.allclose(new.rollout(frames[:, 0], s0, a, noise=noise), old.rollout(frames[:, 0], s0, a, noise=noise), atol=1e-3)
+    with pytest.raises(ValueError, match="transported image"):
+        new.decoder(*new.encoder(frames[:, 0]), frames[:, 0])
+    # the CLI grows a checkpoint without transport when --transport True starts from it
+    init = tmp_path / "init.pt"
+    save_checkpoint(str(init), old, step=0)
+    r = subprocess.run([sys.executable, "-m", "policies.train_predictive", "--data", tiny_dataset, "--config", "tiny", "--val-every", "2",
+                        "--quiet", "--threads", "1", "--steps", "2", "--out", str(tmp_path / "grown"), "--init", str(init), "--transport", "True"],
+                       capture_output=True, text=True, env=ENV, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    grown, _ = load_model(str(tmp_path / "grown" / "last.pt"))
+    assert grown.cfg.transport and grown.decoder.out.out_channels == 20

@@ -26,6 +26,10 @@ class PredictiveConfig:
     xy_scale: float = float(G.WORKSPACE_HALF_EXTENT[0])
     delta_scale: float = 0.05
     """low-level displacements are fed divided by this (metres, radians)"""
+    transport: bool = False
+    """a third compositing source for the decoder: I_0 with the grasped object's pixels moved rigidly with the
+    gripper since it closed, and a window around where they are now (``policies.predictive.transport``);
+    off = the study's architecture"""
     beta: float = 1.0
     """weight of KL(posterior || prior) against the squared error summed over pixels and frames (SVG-LP's
     1e-4 is against the error averaged over pixels: 1e-4 x 64 x 64 x 3 is about 1; far smaller, the KL is
@@ -51,6 +55,7 @@ class PredictiveConfig:
         if "xy_center" in d:
             d["xy_center"] = tuple(d["xy_center"])
         d.setdefault("self_feed", False)
+        d.setdefault("transport", False)
         return cls(**d)
 
     def architecture(self) -> dict:

@@ -1,5 +1,6 @@
 """CVAE baseline: (I_0, high-level action) -> the last frame I_T, with the predictor's encoder and
-compositing decoder; z ~ N(0, I) at test time."""
+compositing decoder; z ~ N(0, I) at test time. With ``cfg.transport`` its decoder gets the same third
+source as the predictor's: I_0 with the pick's pixels moved to the place."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from torch import nn
 
 from policies.predictive.config import PredictiveConfig
 from policies.predictive.networks import CompositingDecoder, Encoder, coords, kl_gaussians, tile
+from policies.predictive.transport import Transport
 
 HIGH_COND_DIM = 8 + 2  # pick and place (x, y, sin, cos) normalised, coordinates
 
@@ -29,7 +31,8 @@ class CVAE(nn.Module):
         self.cfg = cfg
         C, Z, F, A = cfg.enc_channels[-1], cfg.z_channels, cfg.feat_size, HIGH_COND_DIM
         self.encoder = Encoder(cfg.enc_channels)
-        self.decoder = CompositingDecoder(cfg.enc_channels, C)
+        self.decoder = CompositingDecoder(cfg.enc_channels, C, transport=cfg.transport)
+        self.transport = Transport(cfg.image_size) if cfg.transport else None
         self.posterior = nn.Sequential(nn.Conv2d(2 * C + A, cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2), nn.Conv2d(cfg.hidden, 2 * Z, 3, 1, 1))
         self.fuse = nn.Sequential(nn.Conv2d(C + Z + A, 2 * cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2),
                                   nn.Conv2d(2 * cfg.hidden, 2 * cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2),
@@ -40,8 +43,16 @@ class CVAE(nn.Module):
         v = normalize_high_action(self.cfg, a_high)
         return torch.cat([tile(v, self.F), coords(v.shape[0], self.F, v)], 1)
 
-    def _decode(self, f0, h0, skips, z, c):
-        return self.decoder(self.fuse(torch.cat([h0, z, c], 1)), skips, f0)
+    def _moved(self, f0, a_high):
+        """I_0 with the pick's pixels moved to the place (and the window there), or Nones."""
+        if self.transport is None:
+            return None, None
+        src = a_high[:, 0:3]
+        dst = torch.cat([a_high[:, 3:5], a_high[:, 2:3] + _wrap_half_pi(a_high[:, 5:6] - a_high[:, 2:3])], 1)
+        return self.transport(f0, src, dst, torch.ones_like(a_high[:, 0], dtype=torch.bool))
+
+    def _decode(self, f0, h0, skips, z, c, a_high):
+        return self.decoder(self.fuse(torch.cat([h0, z, c], 1)), skips, f0, *self._moved(f0, a_high))
 
     def forward(self, frames: torch.Tensor, a_high: torch.Tensor, **_) -> dict:
         f0, fT = frames[:, 0], frames[:, -1]
@@ -51,7 +62,7 @@ class CVAE(nn.Module):
         mu, lv = self.posterior(torch.cat([h0, hT, c], 1)).chunk(2, 1)
         lv = lv.clamp(-10, 10)
         z = mu + torch.randn_like(mu) * (0.5 * lv).exp()
-        x = self._decode(f0, h0, skips, z, c)
+        x = self._decode(f0, h0, skips, z, c, a_high)
         mse = ((x - fT) ** 2).flatten(1).sum(1)
         kl = kl_gaussians(mu, lv, torch.zeros_like(mu), torch.zeros_like(lv))
         loss = (mse + self.cfg.beta * kl).mean()
@@ -64,4 +75,9 @@ class CVAE(nn.Module):
         h0, skips = self.encoder(frame0)
         if noise is None:
             noise = torch.randn(B, self.cfg.z_channels, self.F, self.F, generator=generator, device=frame0.device)
-        return self._decode(frame0, h0, skips, noise, self._cond(a_high))
+        return self._decode(frame0, h0, skips, noise, self._cond(a_high), a_high)
+
+
+def _wrap_half_pi(a: torch.Tensor) -> torch.Tensor:
+    """Angles to [-pi/2, pi/2) (a two-finger grasp is symmetric under a half turn), as ``hl_tasks.geometry``."""
+    return torch.remainder(a + torch.pi / 2, torch.pi) - torch.pi / 2

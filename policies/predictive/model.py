@@ -8,7 +8,8 @@ the map):
 * posterior ``q(z_t | I_0..t, a_0..t-1)``: ConvLSTM over [h_t, c_{t-1}]
 * learned prior ``p(z_t | I_0..t-1, a_0..t-1)``: ConvLSTM over [h_{t-1}, c_{t-1}]
 * predictor: ConvLSTM over [h_{t-1}, z_t, c_{t-1}] -> g_t, and I_t = Dec(g_t, skips of I_0) composited
-  over I_0 (``CompositingDecoder``)
+  over I_0 (``CompositingDecoder``); with ``cfg.transport`` also over I_0 moved by the grasp
+  (``policies.predictive.transport``)
 
 Loss: per-frame squared error summed over pixels and predicted frames (the last frame weighted by
 ``cfg.last_weight``, 1 by default), plus beta times KL(posterior || prior). Training is teacher-forced (the
@@ -24,6 +25,7 @@ from torch import nn
 
 from policies.predictive.config import PredictiveConfig
 from policies.predictive.networks import CompositingDecoder, ConvLSTM, Encoder, GaussianConvLSTM, coords, kl_gaussians, tile
+from policies.predictive.transport import Transport, grasp_poses
 
 
 def gripper_states(s0: torch.Tensor, a_low: torch.Tensor) -> torch.Tensor:
@@ -53,7 +55,8 @@ class SVGPredictor(nn.Module):
         self.cfg = cfg
         C, H, Z, F = cfg.enc_channels[-1], cfg.hidden, cfg.z_channels, cfg.feat_size
         self.encoder = Encoder(cfg.enc_channels)
-        self.decoder = CompositingDecoder(cfg.enc_channels, C)
+        self.decoder = CompositingDecoder(cfg.enc_channels, C, transport=cfg.transport)
+        self.transport = Transport(cfg.image_size) if cfg.transport else None
         self.predictor = ConvLSTM(C + Z + COND_DIM, H, C, layers=2)
         Hz = max(8, H // 2)  # the latent networks are smaller than the predictor, as in SVG-LP
         self.posterior = GaussianConvLSTM(C + COND_DIM, Hz, Z)
@@ -63,6 +66,14 @@ class SVGPredictor(nn.Module):
     def _cond(self, a_t, s_t):
         v = normalize_conditioning(self.cfg, a_t, s_t)
         return torch.cat([tile(v, self.F), coords(v.shape[0], self.F, v)], 1)
+
+    def _transported(self, frame0: torch.Tensor, s0: torch.Tensor, a_low: torch.Tensor):
+        """Per frame t = 1..T: (I_0 moved with the grasp, window), or Nones without ``cfg.transport``."""
+        T = a_low.shape[1]
+        if self.transport is None:
+            return [(None, None)] * T
+        src, dst, held = grasp_poses(s0, a_low)
+        return [self.transport(frame0, src[:, t], dst[:, t], held[:, t]) for t in range(T)]
 
     def forward(self, frames: torch.Tensor, s0: torch.Tensor, a_low: torch.Tensor) -> dict:
         """Teacher-forced pass over a batch of sequences; returns the loss terms and the reconstructions."""
@@ -75,13 +86,14 @@ class SVGPredictor(nn.Module):
         sp = sq = sg = None
         mse, wmse, kl, preds = 0.0, 0.0, 0.0, []
         h_prev = feats[:, 0]
+        moved = self._transported(frames[:, 0], s0, a_low)
         for t in range(1, T + 1):
             c = self._cond(a_low[:, t - 1], states[:, t - 1])
             mu_q, lv_q, sq = self.posterior(torch.cat([feats[:, t], c], 1), sq)
             mu_p, lv_p, sp = self.prior(torch.cat([h_prev, c], 1), sp)
             z = mu_q + torch.randn_like(mu_q) * (0.5 * lv_q).exp()
             g, sg = self.predictor(torch.cat([h_prev, z, c], 1), sg)
-            x = self.decoder(g, skips, frames[:, 0])
+            x = self.decoder(g, skips, frames[:, 0], *moved[t - 1])
             preds.append(x)
             if t < T:  # the next step's input: the true frame (teacher forcing) or this prediction (cfg.self_feed)
                 h_prev = self.encoder(x)[0] if self.cfg.self_feed else feats[:, t]
@@ -113,12 +125,13 @@ class SVGPredictor(nn.Module):
         out = [frame0]
         sp = sg = None
         x = frame0
+        moved = self._transported(frame0, s0, a_low)
         for t in range(1, T + 1):
             c = self._cond(a_low[:, t - 1], states[:, t - 1])
             mu_p, lv_p, sp = self.prior(torch.cat([h, c], 1), sp)
             z = mu_p + noise[:, t - 1] * (0.5 * lv_p).exp()
             g, sg = self.predictor(torch.cat([h, z, c], 1), sg)
-            x = self.decoder(g, skips, frame0)
+            x = self.decoder(g, skips, frame0, *moved[t - 1])
             if not last_only:
                 out.append(x)
             if t < T:

@@ -79,25 +79,66 @@ class CompositingDecoder(nn.Module):
     the capacity goes to the arm and the moved objects (the compositing of Finn et al. 2016). The last
     level is predicted at half resolution and unfolded by a pixel shuffle (no convolution runs at full
     resolution). The mask's bias starts at -3 (m ~ 0.05): an untrained model predicts "nothing moves".
+
+    With ``transport=True`` there is a third source, the background moved by the action
+    (``policies.predictive.transport``): the last level also sees it and its window, and the three
+    sources are mixed by a softmax over (drawn, background, transported) with the background's logit
+    fixed at 0, which is the two-source sigmoid when the transported logit is very negative. The log of the
+    window is added to the transported logit, so the moved copy of I_0 is used only around the grasp's
+    new place (elsewhere it would draw a shifted ghost of the whole scene) and never before a grasp.
     """
 
-    def __init__(self, channels: tuple[int, ...], c_in: int):
+    TRANSPORT_INPUTS = 4  # transported rgb + window, at half resolution
+
+    def __init__(self, channels: tuple[int, ...], c_in: int, transport: bool = False):
         super().__init__()
         rev = tuple(reversed(channels))
+        self.transport = transport
         self.inp = nn.Conv2d(c_in, rev[0], 3, 1, 1)
         self.ups = nn.ModuleList(_Up(rev[i] * 2, rev[i + 1]) for i in range(len(rev) - 1))
-        self.out = nn.Conv2d(rev[-1] * 2, 4 * 4, 3, 1, 1)  # 4 channels (rgb, mask) x 2x2 pixels
+        extra = self.TRANSPORT_INPUTS if transport else 0
+        outs = 5 if transport else 4  # rgb, mask (, transported mask)
+        self.out = nn.Conv2d(rev[-1] * 2 + extra, outs * 4, 3, 1, 1)  # x 2x2 pixels
         with torch.no_grad():
-            self.out.bias.view(4, 4)[3] = -3.0
+            self.out.bias.view(outs, 4)[3] = -3.0
+            if transport:
+                self.out.bias.view(outs, 4)[4] = -3.0
 
-    def forward(self, h: torch.Tensor, skips: list[torch.Tensor], background: torch.Tensor) -> torch.Tensor:
+    def forward(self, h: torch.Tensor, skips: list[torch.Tensor], background: torch.Tensor,
+                transported: torch.Tensor | None = None, window: torch.Tensor | None = None) -> torch.Tensor:
         x = self.inp(h)
         rs = list(reversed(skips))
         for up, s in zip(self.ups, rs):
             x = up(torch.cat([x, s], dim=1))
-        o = nn.functional.pixel_shuffle(self.out(torch.cat([x, rs[-1]], dim=1)), 2)
-        m = torch.sigmoid(o[:, 3:])
-        return m * torch.sigmoid(o[:, :3]) + (1 - m) * background
+        parts = [x, rs[-1]]
+        if self.transport:
+            if transported is None or window is None:
+                raise ValueError("a transport decoder needs the transported image and its window")
+            parts.append(nn.functional.avg_pool2d(torch.cat([transported, window], 1), 2))
+        o = nn.functional.pixel_shuffle(self.out(torch.cat(parts, dim=1)), 2)
+        if not self.transport:
+            m = torch.sigmoid(o[:, 3:])
+            return m * torch.sigmoid(o[:, :3]) + (1 - m) * background
+        # the window is a prior on where the transported source may be used: log(window) is added to its logit
+        w = torch.softmax(torch.cat([o[:, 3:4], torch.zeros_like(o[:, 3:4]), o[:, 4:5] + torch.log(window + 1e-6)], 1), 1)
+        return w[:, :1] * torch.sigmoid(o[:, :3]) + w[:, 1:2] * background + w[:, 2:3] * transported
+
+    @staticmethod
+    def grow_state_dict(old: dict, new: dict, prefix: str = "decoder.") -> dict:
+        """Weights of a two-source decoder placed into a transport decoder's (``new``, freshly initialised):
+        the old output channels see the new inputs with zero weights and the transported mask starts with
+        zero weights and its initial bias, so the grown model first predicts what the old one did, but
+        for a small share of the transported image."""
+        out = dict(old)
+        w_old, b_old = old[prefix + "out.weight"], old[prefix + "out.bias"]
+        w, b = new[prefix + "out.weight"].clone(), new[prefix + "out.bias"].clone()
+        n_out, n_in = w_old.shape[:2]
+        w[:n_out].zero_()
+        w[:n_out, :n_in] = w_old
+        w[n_out:].zero_()
+        b[:n_out] = b_old
+        out[prefix + "out.weight"], out[prefix + "out.bias"] = w, b
+        return out
 
 
 class ConvLSTMCell(nn.Module):

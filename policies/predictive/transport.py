@@ -1,0 +1,96 @@
+"""Action-driven transport of I_0: the picked object moves with the gripper (a spatial transformer).
+
+A pick-and-place moves the pixels of the grasped object rigidly with the gripper. The models' optional
+third compositing source (``PredictiveConfig.transport``) is ``I_0`` warped by the rigid motion the
+gripper made since it closed: translated by the gripper's displacement on the table and rotated by its
+change of yaw about it, as the scene camera (``hl_tasks.geometry``) sees the table plane. It comes with
+a window, a Gaussian around the place the transported grasp point is now. The network still decides
+where to use it (its mask), so a grasp that misses can leave the object where it was; the transform
+itself has no parameters (in the spirit of the spatial-transformer predictor of Finn et al. 2016, with
+the transform given by the action instead of learned).
+
+Poses are ``(x, y, theta)`` in the robot's base frame, as in the decomposer. With several grasps in a
+sequence (babbling), the transport follows the latest one, from ``I_0``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from hl_tasks import geometry as G
+
+WINDOW_SIGMA_M = 0.04
+"""standard deviation of the window around the transported grasp point (metres on the table)"""
+
+
+def table_to_normalized(image_size: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, b)`` with ``n = A @ xy_base + b``: a table point's image position in grid_sample's normalised
+    coordinates (``align_corners=False``: -1 and 1 are the image's edges). Exact for the top-down scene
+    camera, whose image plane is parallel to the table."""
+    cam = G.CameraGeometry.scene_camera(image_size)
+    pts = np.array([[0.0, 0.0], [0.1, 0.0], [0.0, 0.1]])
+    world = np.concatenate([pts + G.ROBOT_BASE_XYZ[:2], np.full((3, 1), G.TABLE_Z)], 1)
+    uv, _ = cam.world_to_pixel(world)
+    n = uv / np.array([cam.width, cam.height]) * 2 - 1
+    A = np.stack([(n[1] - n[0]) / 0.1, (n[2] - n[0]) / 0.1], 1)
+    b = n[0] - A @ pts[0]
+    return A, b
+
+
+def grasp_poses(s0: torch.Tensor, a_low: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """For frames 1..T: the pose of the latest grasp ``src`` (B, T, 3), the pose the grasped object has
+    now ``dst`` (B, T, 3) (the gripper's while closed, then frozen where it opened), and whether any grasp
+    happened yet ``held`` (B, T) (before the first, ``src = dst``)."""
+    pose = s0[:, None, :4] + torch.cumsum(a_low[..., :4], 1)  # keyframe after each step
+    xyt = torch.cat([pose[..., :2], pose[..., 3:4]], -1)
+    closed = a_low[..., 4] > 0.5
+    src = xyt[:, 0].clone()
+    dst = xyt[:, 0].clone()
+    held = torch.zeros_like(closed[:, 0])
+    was_closed = s0[:, 4] > 0.5
+    srcs, dsts, helds = [], [], []
+    for t in range(a_low.shape[1]):
+        c = closed[:, t]
+        new = c & ~was_closed
+        src = torch.where(new[:, None], xyt[:, t], src)
+        dst = torch.where(c[:, None], xyt[:, t], dst)
+        held = held | c
+        was_closed = c
+        srcs.append(torch.where(held[:, None], src, xyt[:, t]))
+        dsts.append(torch.where(held[:, None], dst, xyt[:, t]))
+        helds.append(held)
+    return torch.stack(srcs, 1), torch.stack(dsts, 1), torch.stack(helds, 1)
+
+
+class Transport(torch.nn.Module):
+    """``(image, src, dst, held) -> (warped image, window)``: ``image`` (B, 3, H, W) with the content at
+    ``src`` moved rigidly to ``dst`` (B, 3 poses); the window (B, 1, H, W) is a Gaussian at ``dst``,
+    zero where ``held`` is false."""
+
+    def __init__(self, image_size: int):
+        super().__init__()
+        A, b = table_to_normalized(image_size)
+        self.register_buffer("A", torch.tensor(A, dtype=torch.float32), persistent=False)
+        self.register_buffer("b", torch.tensor(b, dtype=torch.float32), persistent=False)
+        self.size = image_size
+        r = (torch.arange(image_size, dtype=torch.float32) + 0.5) / image_size * 2 - 1
+        yy, xx = torch.meshgrid(r, r, indexing="ij")
+        self.register_buffer("grid", torch.stack([xx, yy], -1), persistent=False)  # (H, W, 2)
+        self.sigma_n = float(WINDOW_SIGMA_M * np.abs(np.linalg.det(A)) ** 0.5)
+
+    def forward(self, image, src, dst, held):
+        A, b = self.A.to(image.dtype), self.b.to(image.dtype)
+        d = dst[:, 2] - src[:, 2]
+        c, s = torch.cos(-d), torch.sin(-d)
+        R = torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)  # (B, 2, 2) rotation by -d
+        M = A @ R @ torch.linalg.inv(A)  # output normalised coords -> input normalised coords
+        off = -(M @ b) - (A @ R @ dst[:, :2, None])[..., 0] + src[:, :2] @ A.T + b
+        theta = torch.cat([M, off[..., None]], -1)
+        grid = F.affine_grid(theta, list(image.shape), align_corners=False)
+        warped = F.grid_sample(image, grid, mode="bilinear", padding_mode="border", align_corners=False)
+        centre = dst[:, :2] @ A.T + b  # (B, 2)
+        r2 = ((self.grid.to(image.dtype)[None] - centre[:, None, None]) ** 2).sum(-1)
+        window = torch.exp(-0.5 * r2 / self.sigma_n ** 2) * held.to(image.dtype)[:, None, None]
+        return warped, window[:, None]
