@@ -1,6 +1,6 @@
 """Speed of the predictive model on the CPU, beside an SVG-LP reference of about the same size.
 
-    python benchmarks/predictive_speed.py [--config small] [--threads 2] [--json FILE]
+    python benchmarks/predictive_speed.py [--config small] [--transport True] [--threads 2] [--json FILE]
 
 Measures training sequences per second (21 frames, batch 16, forward + backward + Adam step) and the
 time of one batched prior rollout of 200 candidates x 20 frames, for
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import nn
@@ -130,6 +130,8 @@ def rollout_seconds(fn, n=200, T=20):
 @dataclass
 class Args:
     config: str = "small"
+    transport: bool = False
+    """measure our model with the transport source (``PredictiveConfig.transport``, the shipped model's)"""
     threads: int = 2
     json: str = ""
 
@@ -137,7 +139,7 @@ class Args:
 def main(args: Args) -> dict:
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    ours = SVGPredictor(PRESETS[args.config])
+    ours = SVGPredictor(replace(PRESETS[args.config], transport=args.transport))
     ref = SVGLPReference()
     ours_train = train_speed(lambda m, f, s, a: m(f, s, a)["loss"], ours)
     ref_train = train_speed(lambda m, f, s, a: m(f, torch.cat([a, s[:, None].expand(-1, a.shape[1], -1)], -1)), ref)
@@ -145,7 +147,7 @@ def main(args: Args) -> dict:
     ref.eval()
     ours_roll = rollout_seconds(lambda f, s, a: ours.rollout(f, s, a))
     ref_roll = rollout_seconds(lambda f, s, a: ref.rollout(f, torch.cat([a, s[:, None].expand(-1, a.shape[1], -1)], -1)))
-    out = dict(threads=args.threads, config=args.config, ours_params=params(ours), reference_params=params(ref),
+    out = dict(threads=args.threads, config=args.config, transport=args.transport, ours_params=params(ours), reference_params=params(ref),
                ours_train_seq_per_s=ours_train, reference_train_seq_per_s=ref_train, train_ratio=ours_train / ref_train,
                ours_rollout_200x20_s=ours_roll, reference_rollout_200x20_s=ref_roll, rollout_ratio=ours_roll / ref_roll)
     print(f"parameters: ours {out['ours_params']:,}, SVG-LP reference {out['reference_params']:,}")

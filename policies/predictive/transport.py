@@ -76,8 +76,7 @@ class Transport(torch.nn.Module):
         self.register_buffer("b", torch.tensor(b, dtype=torch.float32), persistent=False)
         self.size = image_size
         r = (torch.arange(image_size, dtype=torch.float32) + 0.5) / image_size * 2 - 1
-        yy, xx = torch.meshgrid(r, r, indexing="ij")
-        self.register_buffer("grid", torch.stack([xx, yy], -1), persistent=False)  # (H, W, 2)
+        self.register_buffer("r", r, persistent=False)  # pixel centres, normalised
         self.sigma_n = float(WINDOW_SIGMA_M * np.abs(np.linalg.det(A)) ** 0.5)
 
     def forward(self, image, src, dst, held):
@@ -91,6 +90,7 @@ class Transport(torch.nn.Module):
         grid = F.affine_grid(theta, list(image.shape), align_corners=False)
         warped = F.grid_sample(image, grid, mode="bilinear", padding_mode="border", align_corners=False)
         centre = dst[:, :2] @ A.T + b  # (B, 2)
-        r2 = ((self.grid.to(image.dtype)[None] - centre[:, None, None]) ** 2).sum(-1)
-        window = torch.exp(-0.5 * r2 / self.sigma_n ** 2) * held.to(image.dtype)[:, None, None]
-        return warped, window[:, None]
+        r = self.r.to(image.dtype)
+        gx = torch.exp(-0.5 * ((r[None] - centre[:, :1]) / self.sigma_n) ** 2) * held.to(image.dtype)[:, None]
+        gy = torch.exp(-0.5 * ((r[None] - centre[:, 1:]) / self.sigma_n) ** 2)
+        return warped, (gy[:, :, None] * gx[:, None, :])[:, None]  # separable Gaussian
