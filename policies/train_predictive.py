@@ -6,6 +6,7 @@
     python -m policies.train_predictive --data runs/data/random800 --out runs/train/lastw --init predictive --last-weight 10
     python -m policies.train_predictive --data runs/data/random800 --out runs/train/cvae --model cvae
     python -m policies.train_predictive --data runs/data/random800 --out runs/train/transport --init predictive --transport True
+    python -m policies.train_predictive --data runs/data/random800 --out runs/train/cvae_flips --model cvae --flips lr+ud
     python -m policies.train_predictive ... --resume    # continue from OUT/last.pt
 
 Every ``--val-every`` steps: validation PSNR/SSIM of prior rollouts (last frame, and the sequence
@@ -27,6 +28,7 @@ import torch
 import tyro
 
 from policies.predictive.checkpoint import load_checkpoint, save_checkpoint
+from policies.predictive.augment import flip_batch
 from policies.predictive.config import PRESETS, PredictiveConfig
 from policies.predictive.cvae import CVAE
 from policies.predictive.metrics import psnr, ssim
@@ -54,6 +56,9 @@ class Args:
     transport: bool | None = None
     """give the decoder I_0 moved with the grasp as a third source (``PredictiveConfig.transport``; default:
     the config's, off). With ``--init`` of a model without it, the model is grown (``grow_state_dict``)"""
+    flips: Literal["none", "lr", "lr+ud"] = "none"
+    """mirror augmentation (``policies.predictive.augment``): each example flipped left-right (and, for the
+    CVAE only, up-down) with probability 1/2, its actions mirrored with it"""
     seed: int = 0
     resume: bool = False
     """continue from OUT/last.pt (an error when there is none)"""
@@ -149,6 +154,10 @@ def train(args: Args) -> dict:
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     os.makedirs(args.out, exist_ok=True)
+    flips = [] if args.flips == "none" else args.flips.split("+")
+    if args.model == "svg" and "ud" in flips:
+        raise SystemExit("error: --flips lr+ud is for the CVAE: the predictor draws the arm, whose up-down mirror image "
+                         "would come from the top of the view; use --flips lr")
     ds = KeyframeDataset(args.data)
     train_ids, val_ids, _ = split_indices(ds)
     if not train_ids:
@@ -203,6 +212,8 @@ def train(args: Args) -> dict:
     while step < args.steps:
         ids = rng.choice(train_ids, size=cfg.batch_size, replace=len(train_ids) < cfg.batch_size).tolist()
         b = batch_of(ds, ids)
+        for fl in flips:
+            b = flip_batch(b, fl, torch.from_numpy(rng.random(len(ids)) < 0.5))
         if model.kind == "svg":
             out = model(b["frames"], b["s0"], b["a_low"])
         else:

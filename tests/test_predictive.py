@@ -313,3 +313,57 @@ def test_a_model_grown_with_transport_starts_as_the_model_it_came_from(tiny_data
     assert r.returncode == 0, r.stderr[-2000:]
     grown, _ = load_model(str(tmp_path / "grown" / "last.pt"))
     assert grown.cfg.transport and grown.decoder.out.out_channels == 20
+
+
+@pytest.mark.parametrize("flip", ["lr", "ud"])
+def test_mirror_augmentation_flips_the_image_and_the_actions_together(flip):
+    from hl_tasks import geometry as G
+    from policies.predictive.augment import flip_batch, mirror_in_base
+    from policies.predictive.cvae import CVAE
+    from policies.predictive.transport import Transport, grasp_poses
+
+    cam = G.CameraGeometry.scene_camera(64)
+    M, p = mirror_in_base(flip, 64)
+    q = np.array([0.42, 0.07])
+    # a table point's pixel, flipped, is the pixel of its mirror image
+    uv = _pixel(cam, q)
+    want = _pixel(cam, p + M @ (q - p))
+    flipped = np.array([64 - uv[0], uv[1]]) if flip == "lr" else np.array([uv[0], 64 - uv[1]])
+    assert np.abs(flipped - want).max() < 1e-6
+    # the transport of the mirrored example is the mirror image of the transport (equivariance)
+    frames, _, a = _batch(B=2, T=6)
+    s0 = torch.tensor([[0.45, 0.02, 0.1, 0.2, 0.0], [0.5, -0.05, 0.1, -0.4, 0.0]])
+    a[..., :4] = (a[..., :4] - 0.5) * 0.06
+    a[..., 4] = (torch.arange(6) >= 2).float()
+    a_high = torch.tensor([[0.45, 0.02, 0.3, 0.55, -0.1, 1.2], [0.5, -0.05, -0.6, 0.4, 0.1, 0.1]])
+    b = dict(frames=frames, s0=s0, a_low=a, a_high=a_high)
+    fb = flip_batch(b, flip, torch.tensor([True, False]))
+    torch.testing.assert_close(fb["frames"][1], frames[1])  # unmasked examples are untouched
+    torch.testing.assert_close(fb["a_high"][1], a_high[1])
+    dim = -1 if flip == "lr" else -2
+    tr = Transport(64)
+    src, dst, held = grasp_poses(s0, a)
+    fsrc, fdst, fheld = grasp_poses(fb["s0"], fb["a_low"])
+    for t in (1, 5):
+        w, win = tr(frames[:1, 0], src[:1, t], dst[:1, t], held[:1, t])
+        fw, fwin = tr(fb["frames"][:1, 0], fsrc[:1, t], fdst[:1, t], fheld[:1, t])
+        inner = (slice(None), slice(None), slice(4, 60), slice(4, 60))  # away from the border padding
+        torch.testing.assert_close(fw[inner], torch.flip(w, dims=[dim])[inner], atol=2e-3, rtol=0)
+        torch.testing.assert_close(fwin, torch.flip(win, dims=[dim]), atol=1e-4, rtol=0)
+    cv = CVAE(replace_cfg(transport=True))
+    w, _ = cv._moved(frames[:1, 0], a_high[:1])
+    fw, _ = cv._moved(fb["frames"][:1, 0], fb["a_high"][:1])
+    torch.testing.assert_close(fw[inner], torch.flip(w, dims=[dim])[inner], atol=2e-3, rtol=0)
+
+
+def replace_cfg(**kw):
+    from dataclasses import replace
+
+    return replace(CFG, **kw)
+
+
+def test_the_predictor_refuses_the_up_down_flip(tiny_dataset, tmp_path):
+    from policies.train_predictive import Args, train
+
+    with pytest.raises(SystemExit, match="lr\\+ud is for the CVAE"):
+        train(Args(data=[tiny_dataset], out=str(tmp_path / "x"), config="tiny", steps=1, flips="lr+ud", quiet=True))
