@@ -113,3 +113,56 @@ def test_unknown_policy_lists_the_registered_ones(tmp_path):
     r = subprocess.run([sys.executable, "-m", "policies.evaluate", "--policy", "nope", "--env", "HLRelocate-v1", "--out", str(tmp_path / "x")],
                        capture_output=True, text=True, env=ENV, timeout=300)
     assert r.returncode != 0 and "visual_planner" in r.stderr and "oracle" in r.stderr
+
+
+def _synthetic_depth(cam, blocks):
+    """A flat table seen by ``cam`` with boxes ``(centre xy base, half extents, yaw, height)`` on it."""
+    from hl_tasks import geometry as G
+
+    depth = np.full((cam.height, cam.width), G.SCENE_CAMERA_EYE[2] - G.TABLE_Z)
+    jj, ii = np.meshgrid(np.arange(cam.height), np.arange(cam.width), indexing="ij")
+    table = cam.pixel_to_table(np.stack([ii + 0.5, jj + 0.5], -1))
+    xy = G.world_to_base(table)[..., :2]
+    for c, half, yaw, h in blocks:
+        d = xy - np.asarray(c)
+        u = d[..., 0] * np.cos(yaw) + d[..., 1] * np.sin(yaw)
+        v = -d[..., 0] * np.sin(yaw) + d[..., 1] * np.cos(yaw)
+        if half[1] is None:  # a disc of radius half[0]
+            inside = u ** 2 + v ** 2 <= half[0] ** 2
+        else:
+            inside = (np.abs(u) <= half[0]) & (np.abs(v) <= half[1])
+        depth[inside] -= h
+    return depth
+
+
+def test_snapped_picks_straddle_the_graspable_objects():
+    from hl_tasks import geometry as G
+    from policies.planning.samplers import PickPlaceSampler, ProposalConfig
+
+    cam = G.CameraGeometry.scene_camera(64)
+    sponge = ((0.45, 0.08), (0.05, 0.0325), 0.5, 0.035)
+    ball = ((0.6, -0.1), (0.03, None), 0.0, 0.06)
+    tray = ((0.4, -0.1), (0.08, 0.07), 0.0, 0.03)  # wider than the gripper opens: left alone
+    depth = _synthetic_depth(cam, [sponge, ball, tray])
+    rgb = np.zeros((64, 64, 3), np.uint8)
+    s = PickPlaceSampler(rgb, depth, None, cam, ProposalConfig(snap_picks=True))
+    rng = np.random.default_rng(0)
+    x = np.zeros((4, 6))
+    x[:, :2] = [[0.47, 0.07], [0.43, 0.095], [0.61, -0.09], [0.42, -0.08]]
+    x[:, 2] = 1.4
+    x[:, 5] = 1.4 + 0.3
+    y = s.parts.snap(x, rng)
+    axis = np.array([np.cos(0.5), np.sin(0.5)])
+    for r in (0, 1):  # onto the sponge's long axis, yaw along it (across the 6.5 cm side), the turn kept
+        off = y[r, :2] - np.array(sponge[0])
+        assert abs(off @ np.array([-axis[1], axis[0]])) < 0.006, off
+        assert abs(G.wrap_half_pi(y[r, 2] - 0.5)) < 0.2 and abs(y[r, 5] - y[r, 2] - 0.3) < 1e-9
+    assert np.linalg.norm(y[2, :2] - np.array(ball[0])) < 0.006 and y[2, 2] == 1.4  # the ball: its centre, any yaw
+    np.testing.assert_array_equal(y[3], x[3])  # the tray is too wide to hold
+    plain = PickPlaceSampler(rgb, depth, None, cam, ProposalConfig())
+    assert plain.parts is None
+    drawn = s.sample(50, rng)  # every draw that lands on the sponge is on its axis
+    on = s.parts.label_at(drawn[:, :2]) == s.parts.label_at(np.array([sponge[0]]))[0]
+    assert on.any()
+    off = drawn[on, :2] - np.array(sponge[0])
+    assert np.abs(off @ np.array([-axis[1], axis[0]])).max() < 0.006

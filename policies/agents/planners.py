@@ -10,6 +10,7 @@ from dataclasses import replace
 from policies.planning.cem import CEMConfig
 from policies.planning.high_level import HighLevelVisualPlanner, VisualPlannerConfig
 from policies.planning.predictors import LearnedPredictor, Observation, PerfectPredictor
+from policies.planning.samplers import ProposalConfig
 from policies.registry import Decision, Policy, register
 
 
@@ -23,10 +24,15 @@ def _cem_config(options: dict, base: CEMConfig) -> CEMConfig:
     return replace(base, **{k: t(options[k]) for k, t in keys.items() if k in options})
 
 
+def _proposal_config(options: dict, base: ProposalConfig) -> ProposalConfig:
+    return replace(base, snap_picks=bool(int(options.get("snap", 0))))
+
+
 @register("visual_planner")
 class VisualPlannerPolicy(Policy):
     """Options: ``ckpt`` (default: the shipped ``predictive``), CEM sizes (``samples``, ``elites``,
-    ``max_iters``, ...), ``proposal`` (1: image-informed first draw, 0: workspace Gaussian only)."""
+    ``max_iters``, ...), ``proposal`` (1: image-informed first draw, 0: workspace Gaussian only), ``snap``
+    (1: picks moved onto the graspable objects' grasp lines, ``ProposalConfig.snap_picks``; default 0)."""
 
     plans = True
 
@@ -36,7 +42,8 @@ class VisualPlannerPolicy(Policy):
 
         self.model, _ = load_model(options.get("ckpt", "predictive"))
         base = VisualPlannerConfig()
-        self.cfg = replace(base, cem=_cem_config(options, base.cem), use_proposal=bool(int(options.get("proposal", 1))))
+        self.cfg = replace(base, cem=_cem_config(options, base.cem), use_proposal=bool(int(options.get("proposal", 1))),
+                           proposal=_proposal_config(options, base.proposal))
         self.planner = HighLevelVisualPlanner(LearnedPredictor(self.model, seed=int(options.get("model_seed", 0))), self.cfg)
 
     def act(self, obs, env) -> Decision:
@@ -71,12 +78,13 @@ class VisualMPCPolicy(Policy):
 class ProposalRandomPolicy(Policy):
     """The visual planner's first CEM draw with no model: one pick-and-place from the image-informed
     proposal, uniformly at random. It measures how much of the planner's success the proposal alone
-    explains (the model's contribution is the difference)."""
+    explains (the model's contribution is the difference). Option ``snap`` as for ``visual_planner``."""
 
     def act(self, obs, env) -> Decision:
         from policies.planning.samplers import PickPlaceSampler
 
-        s = PickPlaceSampler(obs["rgb"], obs["depth"], obs["goal_rgb"], obs["camera"], goal_depth_m=obs.get("goal_depth"))
+        s = PickPlaceSampler(obs["rgb"], obs["depth"], obs["goal_rgb"], obs["camera"], _proposal_config(self.options, ProposalConfig()),
+                             goal_depth_m=obs.get("goal_depth"))
         return Decision(s.sample(1, self.rng)[0])
 
 

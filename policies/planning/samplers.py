@@ -12,7 +12,11 @@ a pick has to land on an object, across its narrow side, to do anything:
   no goal depth, where the goal's colour differs);
 * a fraction ``uniform_fraction`` of picks and places from the whole workspace.
 
-From the first refit on it is a plain CEM Gaussian.
+From the first refit on it is a plain CEM Gaussian. With ``snap_picks`` every drawn pick that lands on
+an object the gripper can span is moved onto that object's grasp line (its centre for a round one, its
+major axis otherwise) with its yaw across the narrow side: a two-finger top grasp of a sponge 6.5 cm wide
+in an 8 cm gripper has under a centimetre of play, finer than a 64x64 image resolves, so the model
+chooses the object and the place and the depth image says how to hold it.
 """
 
 from __future__ import annotations
@@ -54,6 +58,13 @@ class ProposalConfig:
     """the first draw's place yaw: pick yaw + N(0, this)"""
     min_std: tuple[float, float, float] = (0.004, 0.004, 0.05)
     """floor of the refitted standard deviation (xy m, xy m, yaw rad) for pick and place"""
+    snap_picks: bool = False
+    """move every drawn pick on a graspable object onto its grasp line, yaw across it (first draw and refits)"""
+    round_ratio: float = 0.8
+    """an object whose pixel spread along its minor axis is at least this fraction of the major one is round
+    (the sponge, 6.5 x 10 cm, is 0.65): picks snap to its centre and keep their yaw"""
+    snap_yaw_std: float = 0.05
+    """noise (rad) on a snapped pick's yaw"""
 
 
 def _pixels_to_base(cam: G.CameraGeometry, ij: np.ndarray) -> np.ndarray:
@@ -85,6 +96,8 @@ class PickPlaceSampler(GaussianSampler):
         self.place_pts, self.place_w = self._pool(cam, arrives.astype(np.float64))
         if self.pick_pts is not None:
             self.pick_pts, self.pick_yaw = self._medial(self.pick_pts, self._pool(cam, obj.astype(np.float64))[0])
+        self.cam = cam
+        self.parts = GraspableParts(obj, cam, cfg) if cfg.snap_picks else None
 
     @staticmethod
     def _pool(cam, w):
@@ -126,6 +139,10 @@ class PickPlaceSampler(GaussianSampler):
         return np.clip(out, lo, hi), src
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        x = self._draw(n, rng)
+        return x if self.parts is None else self._bound(self.parts.snap(x, rng))
+
+    def _draw(self, n: int, rng: np.random.Generator) -> np.ndarray:
         if not self.first:
             return super().sample(n, rng)
         x = np.empty((n, 6))
@@ -141,3 +158,50 @@ class PickPlaceSampler(GaussianSampler):
     def refit(self, elites: np.ndarray) -> None:
         self.first = False
         super().refit(elites)
+
+
+class GraspableParts:
+    """The objects of a depth image (connected pixels above the table) that a two-finger top grasp can
+    span, each with its centre, major axis and whether it is round; ``snap`` moves picks onto them."""
+
+    def __init__(self, obj_mask: np.ndarray, cam: G.CameraGeometry, cfg: ProposalConfig):
+        from scipy import ndimage
+
+        self.cam, self.cfg = cam, cfg
+        self.labels, n = ndimage.label(obj_mask)
+        self.parts: dict[int, tuple[np.ndarray, np.ndarray, float, bool]] = {}
+        for k in range(1, n + 1):
+            ij = np.argwhere(self.labels == k)
+            if len(ij) < 3:
+                continue
+            pts = _pixels_to_base(cam, ij)
+            m = pts.mean(0)
+            evals, evecs = np.linalg.eigh(np.cov((pts - m).T))
+            width = float(np.sqrt(12.0 * max(evals[0], 0.0)))  # a uniform strip of width w has variance w^2 / 12
+            if width > G.GRIPPER_MAX_WIDTH:
+                continue  # too wide to hold across (a bowl): picks there stay as drawn
+            v = evecs[:, -1]
+            round_ = evals[0] >= cfg.round_ratio ** 2 * evals[1]
+            self.parts[k] = (m, v, float(G.wrap_half_pi(np.arctan2(v[1], v[0]))), bool(round_))
+
+    def label_at(self, xy_base: np.ndarray) -> np.ndarray:
+        world = np.concatenate([xy_base + G.ROBOT_BASE_XYZ[:2], np.full((len(xy_base), 1), G.TABLE_Z)], 1)
+        uv, _ = self.cam.world_to_pixel(world)
+        j = np.clip(np.floor(uv[:, 0]).astype(int), 0, self.labels.shape[1] - 1)
+        i = np.clip(np.floor(uv[:, 1]).astype(int), 0, self.labels.shape[0] - 1)
+        return self.labels[i, j]
+
+    def snap(self, x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        x = x.copy()
+        for r, k in enumerate(self.label_at(x[:, :2])):
+            if k not in self.parts:
+                continue
+            m, v, yaw, round_ = self.parts[k]
+            turn = x[r, 5] - x[r, 2]  # keep the place yaw's turn relative to the pick
+            if round_:
+                x[r, :2] = m
+            else:
+                x[r, :2] = m + np.dot(x[r, :2] - m, v) * v
+                x[r, 2] = yaw + rng.normal(0.0, self.cfg.snap_yaw_std)
+                x[r, 5] = x[r, 2] + turn
+        return x
