@@ -96,7 +96,6 @@ class PickPlaceSampler(GaussianSampler):
         self.place_pts, self.place_w = self._pool(cam, arrives.astype(np.float64))
         if self.pick_pts is not None:
             self.pick_pts, self.pick_yaw = self._medial(self.pick_pts, self._pool(cam, obj.astype(np.float64))[0])
-        self.cam = cam
         self.parts = GraspableParts(obj, cam, cfg) if cfg.snap_picks else None
 
     @staticmethod

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from policies.predictive.transport import table_to_normalized
+from policies.predictive.transport import table_to_normalized, wrap_half_pi
 
 FLIPS = {"lr": -1, "ud": -2}
 """name -> the image dimension it reverses: ``lr`` mirrors image columns, ``ud`` image rows"""
@@ -31,10 +31,6 @@ def mirror_in_base(flip: str, image_size: int) -> tuple[np.ndarray, np.ndarray]:
 def _mirror_yaw(theta: torch.Tensor, M: torch.Tensor) -> torch.Tensor:
     c, s = torch.cos(theta), torch.sin(theta)
     return torch.atan2(M[1, 0] * c + M[1, 1] * s, M[0, 0] * c + M[0, 1] * s)
-
-
-def _wrap_half_pi(a: torch.Tensor) -> torch.Tensor:
-    return torch.remainder(a + torch.pi / 2, torch.pi) - torch.pi / 2
 
 
 def flip_batch(batch: dict, flip: str, mask: torch.Tensor) -> dict:
@@ -65,6 +61,6 @@ def flip_batch(batch: dict, flip: str, mask: torch.Tensor) -> dict:
         for o in (0, 3):
             h[:, o:o + 2] = p + (h[:, o:o + 2] - p) @ M.T
             h[:, o + 2] = _mirror_yaw(h[:, o + 2], M)
-        h[:, 2] = _wrap_half_pi(h[:, 2])  # the pick yaw's convention
+        h[:, 2] = wrap_half_pi(h[:, 2])  # the pick yaw's convention
         out["a_high"] = pick(h, batch["a_high"])
     return out

@@ -9,7 +9,7 @@ from torch import nn
 
 from policies.predictive.config import PredictiveConfig
 from policies.predictive.networks import CompositingDecoder, Encoder, coords, kl_gaussians, tile
-from policies.predictive.transport import Transport
+from policies.predictive.transport import Transport, wrap_half_pi
 
 HIGH_COND_DIM = 8 + 2  # pick and place (x, y, sin, cos) normalised, coordinates
 
@@ -48,7 +48,7 @@ class CVAE(nn.Module):
         if self.transport is None:
             return None, None
         src = a_high[:, 0:3]
-        dst = torch.cat([a_high[:, 3:5], a_high[:, 2:3] + _wrap_half_pi(a_high[:, 5:6] - a_high[:, 2:3])], 1)
+        dst = torch.cat([a_high[:, 3:5], a_high[:, 2:3] + wrap_half_pi(a_high[:, 5:6] - a_high[:, 2:3])], 1)
         return self.transport(f0, src, dst, torch.ones_like(a_high[:, 0], dtype=torch.bool))
 
     def _decode(self, f0, h0, skips, z, c, a_high):
@@ -76,8 +76,3 @@ class CVAE(nn.Module):
         if noise is None:
             noise = torch.randn(B, self.cfg.z_channels, self.F, self.F, generator=generator, device=frame0.device)
         return self._decode(frame0, h0, skips, noise, self._cond(a_high), a_high)
-
-
-def _wrap_half_pi(a: torch.Tensor) -> torch.Tensor:
-    """Angles to [-pi/2, pi/2) (a two-finger grasp is symmetric under a half turn), as ``hl_tasks.geometry``."""
-    return torch.remainder(a + torch.pi / 2, torch.pi) - torch.pi / 2

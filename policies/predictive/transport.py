@@ -39,6 +39,12 @@ def table_to_normalized(image_size: int) -> tuple[np.ndarray, np.ndarray]:
     return A, b
 
 
+def wrap_half_pi(a: torch.Tensor) -> torch.Tensor:
+    """Angles to [-pi/2, pi/2) (a two-finger grasp is symmetric under a half turn): the torch form of
+    ``hl_tasks.geometry.wrap_half_pi``."""
+    return torch.remainder(a + torch.pi / 2, torch.pi) - torch.pi / 2
+
+
 def grasp_poses(s0: torch.Tensor, a_low: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """For frames 1..T: the pose of the latest grasp ``src`` (B, T, 3), the pose the grasped object has
     now ``dst`` (B, T, 3) (the gripper's while closed, then frozen where it opened), and whether any grasp
