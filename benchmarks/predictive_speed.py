@@ -1,6 +1,6 @@
 """Speed of the predictive model on the CPU, beside an SVG-LP reference of about the same size.
 
-    python benchmarks/predictive_speed.py [--config small] [--transport True] [--threads 2] [--json FILE]
+    python benchmarks/predictive_speed.py [--config small] [--transport] [--threads 2] [--json FILE]
 
 Measures training sequences per second (21 frames, batch 16, forward + backward + Adam step) and the
 time of one batched prior rollout of 200 candidates x 20 frames, for
@@ -22,6 +22,7 @@ import json
 import time
 from dataclasses import dataclass, replace
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -133,26 +134,40 @@ class Args:
     transport: bool = False
     """measure our model with the transport source (``PredictiveConfig.transport``, the shipped model's)"""
     threads: int = 2
+    repeats: int = 3
+    """measurements of each figure, ours and the reference interleaved; the medians are reported (a shared
+    virtual machine's timings vary by tens of percent from one run to the next)"""
     json: str = ""
 
 
 def main(args: Args) -> dict:
+    if args.repeats < 1:
+        raise SystemExit("error: --repeats must be at least 1")
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     ours = SVGPredictor(replace(PRESETS[args.config], transport=args.transport))
     ref = SVGLPReference()
-    ours_train = train_speed(lambda m, f, s, a: m(f, s, a)["loss"], ours)
-    ref_train = train_speed(lambda m, f, s, a: m(f, torch.cat([a, s[:, None].expand(-1, a.shape[1], -1)], -1)), ref)
-    ours.eval()
-    ref.eval()
-    ours_roll = rollout_seconds(lambda f, s, a: ours.rollout(f, s, a))
-    ref_roll = rollout_seconds(lambda f, s, a: ref.rollout(f, torch.cat([a, s[:, None].expand(-1, a.shape[1], -1)], -1)))
-    out = dict(threads=args.threads, config=args.config, transport=args.transport, ours_params=params(ours), reference_params=params(ref),
-               ours_train_seq_per_s=ours_train, reference_train_seq_per_s=ref_train, train_ratio=ours_train / ref_train,
-               ours_rollout_200x20_s=ours_roll, reference_rollout_200x20_s=ref_roll, rollout_ratio=ours_roll / ref_roll)
+    ref_step = lambda m, f, s, a: m(f, torch.cat([a, s[:, None].expand(-1, a.shape[1], -1)], -1))  # noqa: E731
+    runs = {k: [] for k in ("ours_train", "ref_train", "ours_roll", "ref_roll")}
+    for _ in range(args.repeats):
+        ours.train()
+        ref.train()
+        runs["ours_train"].append(train_speed(lambda m, f, s, a: m(f, s, a)["loss"], ours))
+        runs["ref_train"].append(train_speed(ref_step, ref))
+        ours.eval()
+        ref.eval()
+        runs["ours_roll"].append(rollout_seconds(lambda f, s, a: ours.rollout(f, s, a)))
+        runs["ref_roll"].append(rollout_seconds(lambda f, s, a: ref.rollout(f, torch.cat([a, s[:, None].expand(-1, a.shape[1], -1)], -1))))
+    med = {k: float(np.median(v)) for k, v in runs.items()}
+    ours_train, ref_train, ours_roll, ref_roll = med["ours_train"], med["ref_train"], med["ours_roll"], med["ref_roll"]
+    out = dict(threads=args.threads, config=args.config, transport=args.transport, repeats=args.repeats, ours_params=params(ours),
+               reference_params=params(ref), ours_train_seq_per_s=ours_train, reference_train_seq_per_s=ref_train,
+               train_ratio=ours_train / ref_train, ours_rollout_200x20_s=ours_roll, reference_rollout_200x20_s=ref_roll,
+               rollout_ratio=ours_roll / ref_roll, all_runs=runs)
     print(f"parameters: ours {out['ours_params']:,}, SVG-LP reference {out['reference_params']:,}")
-    print(f"training (batch 16, 21 frames): ours {ours_train:.1f} seq/s, reference {ref_train:.1f} seq/s, ratio {out['train_ratio']:.2f}")
-    print(f"rollout 200 x 20 frames: ours {ours_roll:.2f} s, reference {ref_roll:.2f} s, ratio {out['rollout_ratio']:.2f}")
+    print(f"training (batch 16, 21 frames; median of {args.repeats}): ours {ours_train:.1f} seq/s, reference {ref_train:.1f} seq/s, "
+          f"ratio {out['train_ratio']:.2f}")
+    print(f"rollout 200 x 20 frames (median of {args.repeats}): ours {ours_roll:.2f} s, reference {ref_roll:.2f} s, ratio {out['rollout_ratio']:.2f}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=2)

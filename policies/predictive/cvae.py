@@ -49,7 +49,8 @@ class CVAE(nn.Module):
             return None, None
         src = a_high[:, 0:3]
         dst = torch.cat([a_high[:, 3:5], a_high[:, 2:3] + wrap_half_pi(a_high[:, 5:6] - a_high[:, 2:3])], 1)
-        return self.transport(f0, src, dst, torch.ones_like(a_high[:, 0], dtype=torch.bool))
+        with torch.no_grad():  # no parameters and data inputs: nothing to differentiate
+            return self.transport(f0, src, dst, torch.ones_like(a_high[:, 0], dtype=torch.bool))
 
     def _decode(self, f0, h0, skips, z, c, a_high):
         return self.decoder(self.fuse(torch.cat([h0, z, c], 1)), skips, f0, *self._moved(f0, a_high))

@@ -72,8 +72,9 @@ class SVGPredictor(nn.Module):
         T = a_low.shape[1]
         if self.transport is None:
             return [(None, None)] * T
-        src, dst, held = grasp_poses(s0, a_low)
-        return [self.transport(frame0, src[:, t], dst[:, t], held[:, t]) for t in range(T)]
+        with torch.no_grad():  # no parameters and data inputs: nothing to differentiate
+            src, dst, held = grasp_poses(s0, a_low)
+            return [self.transport(frame0, src[:, t], dst[:, t], held[:, t]) for t in range(T)]
 
     def forward(self, frames: torch.Tensor, s0: torch.Tensor, a_low: torch.Tensor) -> dict:
         """Teacher-forced pass over a batch of sequences; returns the loss terms and the reconstructions."""
