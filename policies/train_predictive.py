@@ -190,13 +190,12 @@ def train(args: Args) -> dict:
         init = load_checkpoint(args.init)
         init_cfg = PredictiveConfig.from_dict(init["config"])
         sd = init["state_dict"]
-        if init_cfg.architecture() == replace(cfg, transport=False).architecture() and cfg.transport and not init_cfg.transport:
-            sd = CompositingDecoder.grow_state_dict(sd, model.state_dict())
-        elif init["kind"] != model.kind or init_cfg.architecture() != cfg.architecture():
+        grow = cfg.transport and not init_cfg.transport  # a model without the transport source, grown
+        if init["kind"] != model.kind or replace(init_cfg, transport=cfg.transport).architecture() != cfg.architecture():
             raise SystemExit(f"error: --init {args.init} is a {init['kind']} with another architecture; use --config matching it")
-        if init["kind"] != model.kind:
-            raise SystemExit(f"error: --init {args.init} is a {init['kind']}, not a {model.kind}")
-        model.load_state_dict(sd)
+        if not grow and init_cfg.transport != cfg.transport:
+            raise SystemExit(f"error: --init {args.init} has the transport source; train with --transport True")
+        model.load_state_dict(CompositingDecoder.grow_state_dict(sd, model.state_dict()) if grow else sd)
     log_path = os.path.join(args.out, "log.csv")
     fields = ["step", "train_loss", "train_mse", "train_kl", "val_psnr_last", "val_ssim_last", "val_psnr_seq", "seconds", "seq_per_s"]
     if not args.resume or not os.path.exists(log_path):

@@ -184,7 +184,8 @@ class GraspableParts:
             self.parts[k] = (m, v, float(G.wrap_half_pi(np.arctan2(v[1], v[0]))), bool(round_))
 
     def label_at(self, xy_base: np.ndarray) -> np.ndarray:
-        world = np.concatenate([xy_base + G.ROBOT_BASE_XYZ[:2], np.full((len(xy_base), 1), G.TABLE_Z)], 1)
+        world = G.base_to_world(np.concatenate([xy_base, np.zeros((len(xy_base), 1))], 1))
+        world[:, 2] = G.TABLE_Z
         uv, _ = self.cam.world_to_pixel(world)
         j = np.clip(np.floor(uv[:, 0]).astype(int), 0, self.labels.shape[1] - 1)
         i = np.clip(np.floor(uv[:, 1]).astype(int), 0, self.labels.shape[0] - 1)

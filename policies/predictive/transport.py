@@ -31,7 +31,8 @@ def table_to_normalized(image_size: int) -> tuple[np.ndarray, np.ndarray]:
     camera, whose image plane is parallel to the table."""
     cam = G.CameraGeometry.scene_camera(image_size)
     pts = np.array([[0.0, 0.0], [0.1, 0.0], [0.0, 0.1]])
-    world = np.concatenate([pts + G.ROBOT_BASE_XYZ[:2], np.full((3, 1), G.TABLE_Z)], 1)
+    world = G.base_to_world(np.concatenate([pts, np.zeros((3, 1))], 1))
+    world[:, 2] = G.TABLE_Z
     uv, _ = cam.world_to_pixel(world)
     n = uv / np.array([cam.width, cam.height]) * 2 - 1
     A = np.stack([(n[1] - n[0]) / 0.1, (n[2] - n[0]) / 0.1], 1)
