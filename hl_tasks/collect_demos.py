@@ -54,6 +54,9 @@ class Args:
     """low-level steps per example (T + 1 frames)"""
     pick_object_prob: float = 0.8
     """random policy: probability that a pick is on an object"""
+    place_in_bowl_prob: float = 0.0
+    """random policy: probability that an episode with a bowl and another object in the scene puts that
+    object in the bowl (``RandomPickPlaceConfig.place_in_bowl_prob``; 0: every place uniform)"""
     quiet: bool = False
     """no progress bar"""
 
@@ -83,6 +86,9 @@ def check_args(args: Args) -> str:
         raise CollectError(f"--T must be at least {MIN_T}, got {args.T}")
     if args.seed < 0:
         raise CollectError(f"--seed must be non-negative, got {args.seed}")
+    for name in ("pick_object_prob", "place_in_bowl_prob"):
+        if not 0.0 <= getattr(args, name) <= 1.0:
+            raise CollectError(f"--{name.replace('_', '-')} must be a probability in [0, 1], got {getattr(args, name)}")
     out = args.out or os.path.join("runs", "demos", f"{args.env}-{args.policy}")
     try:
         os.makedirs(os.path.join(out, EPISODES_DIR), exist_ok=True)
@@ -95,7 +101,9 @@ def check_args(args: Args) -> str:
     return out
 
 
-MANIFEST_KEYS = ("env", "policy", "seed", "image_size", "T", "pick_object_prob")
+MANIFEST_KEYS = ("env", "policy", "seed", "image_size", "T", "pick_object_prob", "place_in_bowl_prob")
+MANIFEST_DEFAULTS = {"place_in_bowl_prob": 0.0}
+"""values of keys added after a manifest was written (older collections used these)"""
 
 
 def scan_existing(out: str, args: Args, log=print) -> set[int]:
@@ -112,7 +120,8 @@ def scan_existing(out: str, args: Args, log=print) -> set[int]:
             f"{out} already holds {len(paths)} episode(s); pass --resume to continue that collection, or choose another --out"
         )
     if manifest:
-        diff = {k: (manifest["args"].get(k), getattr(args, k)) for k in MANIFEST_KEYS if manifest["args"].get(k) != getattr(args, k)}
+        was = {k: manifest["args"].get(k, MANIFEST_DEFAULTS.get(k)) for k in MANIFEST_KEYS}
+        diff = {k: (was[k], getattr(args, k)) for k in MANIFEST_KEYS if was[k] != getattr(args, k)}
         if diff:
             raise CollectError(f"--resume with other settings than {out}/{MANIFEST_JSON}: " + ", ".join(
                 f"{k}: was {a!r}, now {b!r}" for k, (a, b) in diff.items()))
@@ -144,7 +153,8 @@ def _worker(args_dict: dict, out: str, indices: list[int], queue) -> None:
         from hl_tasks.collection import CollectConfig, EpisodeCollector
 
         args = Args(**args_dict)
-        col = EpisodeCollector(CollectConfig(args.env, args.policy, args.image_size, args.T, args.pick_object_prob))
+        col = EpisodeCollector(CollectConfig(args.env, args.policy, args.image_size, args.T, args.pick_object_prob,
+                                            args.place_in_bowl_prob))
         for i in indices:
             rec = col.collect(i, args.seed + i)
             write_episode(out, rec)

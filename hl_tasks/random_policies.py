@@ -28,12 +28,22 @@ class RandomPickPlaceConfig:
     """std (rad) of the noise added to an object's grasp yaw"""
     place_margin: float = 0.04
     """places are drawn this far (m) inside the workspace border"""
+    place_in_bowl_prob: float = 0.0
+    """probability that an episode whose scene holds a bowl and another object picks one of the other
+    objects and places it in the bowl (the bowl's centre plus ``place_in_bowl_jitter``); uniform
+    placements put an object in a bowl about once in a hundred episodes, too rarely to learn from"""
+    place_in_bowl_jitter: float = 0.015
+    """std (m) of the noise added to the bowl's centre for a place in the bowl"""
 
 
 def random_pick_place(env, rng: np.random.RandomState, cfg: RandomPickPlaceConfig = RandomPickPlaceConfig()) -> HighLevelAction:
     u = env.unwrapped
     lo, hi = G.WORKSPACE_LOW_BASE, G.WORKSPACE_HIGH_BASE
     kinds = u.active_kinds()
+    bowls = [k for k in kinds if k in BOWL_KINDS]
+    others = [k for k in kinds if k not in BOWL_KINDS]
+    if cfg.place_in_bowl_prob > 0 and bowls and others and rng.rand() < cfg.place_in_bowl_prob:
+        return _place_in_bowl(u, rng, cfg, others[int(rng.randint(len(others)))], bowls[int(rng.randint(len(bowls)))])
     if kinds and rng.rand() < cfg.pick_object_prob:
         kind = kinds[int(rng.randint(len(kinds)))]
         if kind in BOWL_KINDS:  # grasp the wall at a random point, across it
@@ -63,6 +73,17 @@ def random_pick_place(env, rng: np.random.RandomState, cfg: RandomPickPlaceConfi
     place_xy = rng.uniform(lo + cfg.place_margin, hi - cfg.place_margin)
     place_yaw = pick_yaw + rng.uniform(-np.pi / 2, np.pi / 2)
     return HighLevelAction(float(pick_xy[0]), float(pick_xy[1]), float(pick_yaw), float(place_xy[0]), float(place_xy[1]), float(place_yaw))
+
+
+def _place_in_bowl(u, rng: np.random.RandomState, cfg: RandomPickPlaceConfig, kind: str, bowl: str) -> HighLevelAction:
+    """Pick ``kind`` (its grasp point and yaw with the usual jitter) and place it near ``bowl``'s centre."""
+    pick_xy, yaw = grasp_of(u, kind)
+    pick_xy = np.clip(pick_xy + rng.normal(0, cfg.pick_jitter, 2), G.WORKSPACE_LOW_BASE, G.WORKSPACE_HIGH_BASE)
+    pick_yaw = float(yaw + rng.normal(0, cfg.yaw_jitter))
+    centre = G.world_to_base(np.r_[u.objects[bowl].pose.p[0, :2].cpu().numpy(), 0.0])[:2]
+    place_xy = np.clip(centre + rng.normal(0, cfg.place_in_bowl_jitter, 2), G.WORKSPACE_LOW_BASE, G.WORKSPACE_HIGH_BASE)
+    place_yaw = pick_yaw + rng.uniform(-np.pi / 2, np.pi / 2)
+    return HighLevelAction(float(pick_xy[0]), float(pick_xy[1]), pick_yaw, float(place_xy[0]), float(place_xy[1]), float(place_yaw))
 
 
 @dataclass(frozen=True)

@@ -185,3 +185,41 @@ def test_bad_inputs_are_clear_errors_and_lose_nothing(tmp_path):
     assert list((out / "episodes" / "corrupt").iterdir())  # the bad file was moved aside, not deleted
     with h5py.File(victim) as f:
         assert f.attrs["episode_index"] == 1
+
+
+def test_random_place_in_bowl_puts_another_object_in_the_bowl():
+    from hl_tasks import geometry as G
+    from hl_tasks.objects import BOWL_KINDS, OBJECT_SPECS
+    from hl_tasks.random_policies import RandomPickPlaceConfig, random_pick_place
+    from hl_tasks.wrappers import HighLevelActionWrapper
+
+    def base_xy(actor):
+        return G.world_to_base(np.r_[actor.pose.p[0, :2].cpu().numpy(), 0.0])[:2]
+
+    env = HighLevelActionWrapper(make_env("HLPickPlaceRandom-v1"))
+    cfg = RandomPickPlaceConfig(place_in_bowl_prob=1.0)
+    inner = OBJECT_SPECS["round_bowl"].inner_half_extent[0]
+    landed, tried = [], 0
+    try:
+        for seed in range(60):  # scenes with the round bowl and another object, until two held grasps
+            env.reset(seed=seed)
+            u = env.env.unwrapped
+            kinds = u.active_kinds()
+            if "round_bowl" not in kinds or len(kinds) < 2:
+                continue
+            tried += 1
+            a = random_pick_place(env.env, np.random.RandomState(seed), cfg)
+            bowl = base_xy(u.objects["round_bowl"])
+            assert np.linalg.norm(a.place_xy - bowl) < 0.05
+            near = {k: np.linalg.norm(a.pick_xy - base_xy(u.objects[k])) for k in kinds}
+            picked = min(near, key=near.get)
+            assert picked not in BOWL_KINDS and near[picked] < 0.05
+            res = env.step(a)[-1]["execution"]
+            if res.ok:  # a held object is released over the bowl and rests inside it
+                landed.append(float(np.linalg.norm(base_xy(u.objects[picked]) - base_xy(u.objects["round_bowl"]))))
+            if len(landed) == 2:
+                break
+    finally:
+        env.close()
+    assert len(landed) == 2, f"only {len(landed)} held grasps in {tried} scenes"
+    assert max(landed) < inner, landed
