@@ -54,6 +54,8 @@ class Args:
     """low-level steps per example (T + 1 frames)"""
     pick_object_prob: float = 0.8
     """random policy: probability that a pick is on an object"""
+    pick_jitter: float = 0.01
+    """random policy: std (m) of the noise added to an object's grasp point (``RandomPickPlaceConfig.pick_jitter``)"""
     place_in_bowl_prob: float = 0.0
     """random policy: probability that an episode with a bowl and another object in the scene puts that
     object in the bowl (``RandomPickPlaceConfig.place_in_bowl_prob``; 0: every place uniform)"""
@@ -86,6 +88,8 @@ def check_args(args: Args) -> str:
         raise CollectError(f"--T must be at least {MIN_T}, got {args.T}")
     if args.seed < 0:
         raise CollectError(f"--seed must be non-negative, got {args.seed}")
+    if not 0.0 <= args.pick_jitter <= 0.05:
+        raise CollectError(f"--pick-jitter must be in [0, 0.05] m, got {args.pick_jitter}")
     for name in ("pick_object_prob", "place_in_bowl_prob"):
         if not 0.0 <= getattr(args, name) <= 1.0:
             raise CollectError(f"--{name.replace('_', '-')} must be a probability in [0, 1], got {getattr(args, name)}")
@@ -101,8 +105,8 @@ def check_args(args: Args) -> str:
     return out
 
 
-MANIFEST_KEYS = ("env", "policy", "seed", "image_size", "T", "pick_object_prob", "place_in_bowl_prob")
-MANIFEST_DEFAULTS = {"place_in_bowl_prob": 0.0}
+MANIFEST_KEYS = ("env", "policy", "seed", "image_size", "T", "pick_object_prob", "pick_jitter", "place_in_bowl_prob")
+MANIFEST_DEFAULTS = {"pick_jitter": 0.01, "place_in_bowl_prob": 0.0}
 """values of keys added after a manifest was written (older collections used these)"""
 
 
@@ -154,7 +158,7 @@ def _worker(args_dict: dict, out: str, indices: list[int], queue) -> None:
 
         args = Args(**args_dict)
         col = EpisodeCollector(CollectConfig(args.env, args.policy, args.image_size, args.T, args.pick_object_prob,
-                                            args.place_in_bowl_prob))
+                                            args.pick_jitter, args.place_in_bowl_prob))
         for i in indices:
             rec = col.collect(i, args.seed + i)
             write_episode(out, rec)

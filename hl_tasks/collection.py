@@ -33,6 +33,7 @@ class CollectConfig:
     image_size: int = G.DEFAULT_IMAGE_SIZE
     T: int = 20
     pick_object_prob: float = 0.8
+    pick_jitter: float = 0.01
     place_in_bowl_prob: float = 0.0
     view_camera_size: int | None = None
     """also create the high-resolution view camera (teleop)"""
@@ -121,7 +122,8 @@ class EpisodeCollector:
                 first = self.executor.render()
                 if action is None:
                     action = oracle_action(env) if cfg.policy == "oracle" else random_pick_place(
-                        env, rng, RandomPickPlaceConfig(pick_object_prob=cfg.pick_object_prob, place_in_bowl_prob=cfg.place_in_bowl_prob))
+                        env, rng, RandomPickPlaceConfig(
+                        pick_object_prob=cfg.pick_object_prob, pick_jitter=cfg.pick_jitter, place_in_bowl_prob=cfg.place_in_bowl_prob))
                 plan = plan_pick_place(action, first[1], cam, self.hl_cfg)
                 res = self.executor.execute_decomposition(plan.decomposition, first_frame=first)
                 dec = plan.decomposition

@@ -156,6 +156,8 @@ def test_bad_inputs_are_clear_errors_and_lose_nothing(tmp_path):
     assert r.returncode == 1 and "unknown env id 'NoSuchTask-v9'" in r.stderr
     r = _run("hl_tasks.collect_demos", "--num-episodes", "0", "--out", str(tmp_path / "x"))
     assert r.returncode == 1 and "--num-episodes must be at least 1" in r.stderr
+    r = _run("hl_tasks.collect_demos", "--policy", "random", "--place-in-bowl-prob", "1.5", "--out", str(tmp_path / "x"))
+    assert r.returncode == 1 and "--place-in-bowl-prob must be a probability in [0, 1], got 1.5" in r.stderr
     blocker = tmp_path / "a_file"
     blocker.write_text("not a folder")
     r = _run("hl_tasks.collect_demos", "--out", str(blocker / "sub"))
@@ -223,3 +225,19 @@ def test_random_place_in_bowl_puts_another_object_in_the_bowl():
         env.close()
     assert len(landed) == 2, f"only {len(landed)} held grasps in {tried} scenes"
     assert max(landed) < inner, landed
+
+
+def test_resume_checks_the_settings_and_reads_older_manifests_with_their_defaults(tmp_path):
+    import json
+
+    from hl_tasks.collect_demos import Args, CollectError, scan_existing
+
+    out = tmp_path / "ds"
+    (out / "episodes").mkdir(parents=True)
+    old = dict(env="HLPickPlaceRandom-v1", policy="random", seed=0, image_size=64, T=20, pick_object_prob=0.8)
+    (out / "manifest.json").write_text(json.dumps({"args": old}))  # written before pick_jitter / place_in_bowl_prob existed
+    args = Args(env="HLPickPlaceRandom-v1", policy="random", out=str(out), resume=True)
+    assert scan_existing(str(out), args, log=lambda *_: None) == set()
+    args.place_in_bowl_prob = 1.0
+    with pytest.raises(CollectError, match=r"place_in_bowl_prob: was 0.0, now 1.0"):
+        scan_existing(str(out), args, log=lambda *_: None)
