@@ -53,6 +53,9 @@ class Args:
     self_feed: bool | None = None
     """train the predictor on its own previous predictions, as it rolls out at test time (default: the
     config's, off: teacher forcing)"""
+    change_weight: float | None = None
+    """extra loss weight of the target pixels that differ from I_0 (``PredictiveConfig.change_weight``;
+    default: the config's, 0)"""
     transport: bool | None = None
     """give the decoder I_0 moved with the grasp as a third source (``PredictiveConfig.transport``; default:
     the config's, off). With ``--init`` of a model without it, the model is grown (``grow_state_dict``)"""
@@ -165,7 +168,8 @@ def train(args: Args) -> dict:
     val_ids = val_ids[: args.val_examples] or train_ids[: min(8, len(train_ids))]
     cfg = PRESETS[args.config]
     overrides = {k: v for k, v in (("batch_size", args.batch_size), ("lr", args.lr), ("last_weight", args.last_weight),
-                                                 ("self_feed", args.self_feed), ("transport", args.transport)) if v is not None}
+                                                 ("self_feed", args.self_feed), ("transport", args.transport),
+                                                 ("change_weight", args.change_weight)) if v is not None}
     cfg = replace(cfg, **overrides)
     last = os.path.join(args.out, "last.pt")
     if args.auto_resume and os.path.exists(last):

@@ -207,6 +207,34 @@ def test_last_weight_adds_the_last_frames_error_and_keeps_the_architecture(tiny_
     assert r.returncode != 0 and "last_weight" in r.stderr
 
 
+@pytest.mark.parametrize("kind", ["svg", "cvae"])
+def test_change_weight_adds_the_error_of_the_pixels_that_differ_from_the_first_frame(tiny_dataset, kind):
+    from dataclasses import replace
+
+    from demos.torch_dataset import KeyframeDataset
+    from policies.predictive.networks import CHANGE_THRESHOLD
+    from policies.train_predictive import batch_of
+
+    ds = KeyframeDataset(tiny_dataset)
+    b = batch_of(ds, list(range(len(ds))))
+    m = (SVGPredictor if kind == "svg" else CVAE)(CFG)
+    m.train()
+    args = (b["frames"], b["s0"], b["a_low"]) if kind == "svg" else (b["frames"], b["a_high"])
+    torch.manual_seed(0)
+    plain = m(*args)
+    m.cfg = replace(CFG, change_weight=3.0)
+    torch.manual_seed(0)  # the same posterior draws: only the loss weighting differs
+    weighted = m(*args)
+    f = b["frames"]
+    targets = f[:, 1:] if kind == "svg" else f[:, -1:]
+    changed = ((targets - f[:, :1]).abs().mean(2, keepdim=True) > CHANGE_THRESHOLD).float()
+    assert 0 < changed.mean() < 0.5  # the tiny dataset's pick-and-places move something, not everything
+    extra = (3.0 * changed * (plain["preds"] - targets) ** 2).flatten(1).sum(1).mean()
+    torch.testing.assert_close(weighted["loss"], plain["loss"] + extra, rtol=1e-4, atol=1e-3)
+    torch.testing.assert_close(weighted["mse"], plain["mse"])  # the logged error stays the plain average
+    assert replace(CFG, change_weight=3.0).architecture() == CFG.architecture()
+
+
 @pytest.mark.parametrize("self_feed", [False, True])
 def test_self_feed_trains_on_the_models_own_previous_prediction(self_feed):
     from dataclasses import replace

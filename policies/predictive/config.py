@@ -42,6 +42,11 @@ class PredictiveConfig:
     as the rollout does at test time, instead of the true previous frame (teacher forcing, the study's
     training); the posterior still sees the true frames. The last frame of a test rollout is predicted from
     19 predicted frames, a state teacher-forced training never visits (predictor only)"""
+    change_weight: float = 0.0
+    """extra weight of the pixels that differ from I_0 in the target frame (``networks.weighted_sq_error``:
+    each pixel's squared error times 1 + change_weight where the target's mean absolute RGB difference from
+    I_0 exceeds ``CHANGE_THRESHOLD``). A moved object covers a few dozen of the 4,096 pixels: with the
+    plain sum the loss hardly cares whether it is drawn (0 = the study's loss)"""
     lr: float = 5e-4
     batch_size: int = 16
 
@@ -56,6 +61,7 @@ class PredictiveConfig:
             d["xy_center"] = tuple(d["xy_center"])
         d.setdefault("self_feed", False)
         d.setdefault("transport", False)
+        d.setdefault("change_weight", 0.0)
         return cls(**d)
 
     def architecture(self) -> dict:
@@ -70,7 +76,7 @@ class PredictiveConfig:
         return self.image_size // (2 ** len(self.enc_channels))
 
 
-TRAINING_FIELDS = ("beta", "last_weight", "self_feed", "lr", "batch_size")
+TRAINING_FIELDS = ("beta", "last_weight", "self_feed", "change_weight", "lr", "batch_size")
 
 PRESETS = {
     "tiny": PredictiveConfig(enc_channels=(8, 16, 16), hidden=16, z_channels=2, batch_size=4),

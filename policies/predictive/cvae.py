@@ -8,7 +8,7 @@ import torch
 from torch import nn
 
 from policies.predictive.config import PredictiveConfig
-from policies.predictive.networks import CompositingDecoder, Encoder, coords, kl_gaussians, tile
+from policies.predictive.networks import CompositingDecoder, Encoder, coords, kl_gaussians, tile, weighted_sq_error
 from policies.predictive.transport import Transport, wrap_half_pi
 
 HIGH_COND_DIM = 8 + 2  # pick and place (x, y, sin, cos) normalised, coordinates
@@ -65,8 +65,9 @@ class CVAE(nn.Module):
         z = mu + torch.randn_like(mu) * (0.5 * lv).exp()
         x = self._decode(f0, h0, skips, z, c, a_high)
         mse = ((x - fT) ** 2).flatten(1).sum(1)
+        wmse = weighted_sq_error(x, fT, f0, self.cfg.change_weight) if self.cfg.change_weight else mse
         kl = kl_gaussians(mu, lv, torch.zeros_like(mu), torch.zeros_like(lv))
-        loss = (mse + self.cfg.beta * kl).mean()
+        loss = (wmse + self.cfg.beta * kl).mean()
         return dict(loss=loss, mse=mse.mean() / fT[0].numel(), kl=kl.mean(), preds=x[:, None])
 
     @torch.no_grad()

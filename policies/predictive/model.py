@@ -24,7 +24,8 @@ import torch
 from torch import nn
 
 from policies.predictive.config import PredictiveConfig
-from policies.predictive.networks import CompositingDecoder, ConvLSTM, Encoder, GaussianConvLSTM, coords, kl_gaussians, tile
+from policies.predictive.networks import (CompositingDecoder, ConvLSTM, Encoder, GaussianConvLSTM, coords, kl_gaussians, tile,
+                                         weighted_sq_error)
 from policies.predictive.transport import Transport, grasp_poses
 
 
@@ -100,6 +101,8 @@ class SVGPredictor(nn.Module):
                 h_prev = self.encoder(x)[0] if self.cfg.self_feed else feats[:, t]
             err = ((x - frames[:, t]) ** 2).flatten(1).sum(1)
             mse = mse + err
+            if self.cfg.change_weight:
+                err = weighted_sq_error(x, frames[:, t], frames[:, 0], self.cfg.change_weight)
             wmse = wmse + (self.cfg.last_weight if t == T else 1.0) * err
             kl = kl + kl_gaussians(mu_q, lv_q, mu_p, lv_p)
         loss = (wmse + self.cfg.beta * kl).mean()

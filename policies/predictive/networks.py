@@ -189,6 +189,19 @@ class GaussianConvLSTM(ConvLSTM):
         return mu, logvar.clamp(-10, 10), state
 
 
+CHANGE_THRESHOLD = 0.1
+"""mean absolute RGB difference (0..1) from I_0 that marks a target pixel as changed"""
+
+
+def weighted_sq_error(x: torch.Tensor, target: torch.Tensor, f0: torch.Tensor, change_weight: float) -> torch.Tensor:
+    """(B,) squared error summed over pixels, each changed pixel of ``target`` (against ``f0``) weighted 1 + change_weight."""
+    err = (x - target) ** 2
+    if change_weight:
+        changed = ((target - f0).abs().mean(1, keepdim=True) > CHANGE_THRESHOLD).to(err.dtype)
+        err = err * (1.0 + change_weight * changed)
+    return err.flatten(1).sum(1)
+
+
 def kl_gaussians(mu_q, logvar_q, mu_p, logvar_p) -> torch.Tensor:
     """KL(q || p) of diagonal Gaussians, summed over all but the batch dimension: (B,)."""
     kl = 0.5 * (logvar_p - logvar_q + (logvar_q.exp() + (mu_q - mu_p) ** 2) / logvar_p.exp() - 1)
