@@ -59,6 +59,10 @@ class Args:
     transport: bool | None = None
     """give the decoder I_0 moved with the grasp as a third source (``PredictiveConfig.transport``; default:
     the config's, off). With ``--init`` of a model without it, the model is grown (``grow_state_dict``)"""
+    transport_mask: bool | None = None
+    """with the transport source: move only the transported pixels that do not look like the table
+    (``PredictiveConfig.transport_mask``; default: the config's, off). ``--init`` of a model without it is allowed
+    (no parameters change)"""
     flips: Literal["none", "lr", "lr+ud"] = "none"
     """mirror augmentation (``policies.predictive.augment``): each example flipped left-right (and, for the
     CVAE only, up-down) with probability 1/2, its actions mirrored with it"""
@@ -169,7 +173,8 @@ def train(args: Args) -> dict:
     cfg = PRESETS[args.config]
     overrides = {k: v for k, v in (("batch_size", args.batch_size), ("lr", args.lr), ("last_weight", args.last_weight),
                                                  ("self_feed", args.self_feed), ("transport", args.transport),
-                                                 ("change_weight", args.change_weight)) if v is not None}
+                                                 ("change_weight", args.change_weight),
+                                                 ("transport_mask", args.transport_mask)) if v is not None}
     cfg = replace(cfg, **overrides)
     last = os.path.join(args.out, "last.pt")
     if args.auto_resume and os.path.exists(last):
@@ -195,7 +200,7 @@ def train(args: Args) -> dict:
         init_cfg = PredictiveConfig.from_dict(init["config"])
         sd = init["state_dict"]
         grow = cfg.transport and not init_cfg.transport  # a model without the transport source, grown
-        if init["kind"] != model.kind or replace(init_cfg, transport=cfg.transport).architecture() != cfg.architecture():
+        if init["kind"] != model.kind or replace(init_cfg, transport=cfg.transport, transport_mask=cfg.transport_mask).architecture() != cfg.architecture():
             raise SystemExit(f"error: --init {args.init} is a {init['kind']} with another architecture; use --config matching it")
         if not grow and init_cfg.transport != cfg.transport:
             raise SystemExit(f"error: --init {args.init} has the transport source; train with --transport True")

@@ -292,6 +292,27 @@ def test_transport_moves_the_grasped_pixels_rigidly_with_the_gripper():
     assert none.abs().max() == 0  # and no window before a grasp
 
 
+def test_the_masked_transport_window_moves_the_object_and_not_the_table_around_it():
+    from hl_tasks import geometry as G
+    from policies.predictive.transport import Transport
+
+    cam = G.CameraGeometry.scene_camera(64)
+    img = torch.full((1, 3, 64, 64), 0.65)  # table grey
+    u, v = (int(c) for c in _pixel(cam, [0.45, 0.05]))
+    img[0, :, v - 2:v + 3, u - 2:u + 3] = torch.tensor([0.95, 0.95, 0.95])[:, None, None]  # a 5x5 white object
+    src, dst = torch.tensor([[0.45, 0.05, 0.0]]), torch.tensor([[0.55, -0.08, 0.0]])
+    warped, plain = Transport(64)(img, src, dst, torch.tensor([True]))
+    warped_m, masked = Transport(64, mask_objects=True)(img, src, dst, torch.tensor([True]))
+    torch.testing.assert_close(warped_m, warped)  # the same image moved; only the window differs
+    obj = (warped[0].mean(0) > 0.8)
+    assert obj.sum() == 25
+    near = torch.nn.functional.max_pool2d(obj[None, None].float(), 5, 1, 2)[0, 0].bool()  # its blurred edge + a margin
+    ring = (plain[0, 0] > 0.3) & ~near
+    assert ring.sum() > 20  # the plain Gaussian covers table pixels around the object ...
+    assert masked[0, 0][ring].max() == 0  # ... the masked one none of them
+    torch.testing.assert_close(masked[0, 0][obj], plain[0, 0][obj])  # and keeps the object's pixels
+
+
 def test_grasp_poses_follow_the_gripper_while_closed_and_stay_where_it_opened():
     from policies.predictive.transport import grasp_poses
 

@@ -30,6 +30,9 @@ class PredictiveConfig:
     """a third compositing source for the decoder: I_0 with the grasped object's pixels moved rigidly with the
     gripper since it closed, and a window around where they are now (``policies.predictive.transport``);
     off = the study's architecture"""
+    transport_mask: bool = False
+    """with ``transport``: the window also masks out the transported pixels that look like the table, so only
+    the grasped object is moved (``Transport(mask_objects=True)``); no parameters"""
     beta: float = 1.0
     """weight of KL(posterior || prior) against the squared error summed over pixels and frames (SVG-LP's
     1e-4 is against the error averaged over pixels: 1e-4 x 64 x 64 x 3 is about 1; far smaller, the KL is
@@ -62,6 +65,7 @@ class PredictiveConfig:
         d.setdefault("self_feed", False)
         d.setdefault("transport", False)
         d.setdefault("change_weight", 0.0)
+        d.setdefault("transport_mask", False)
         return cls(**d)
 
     def architecture(self) -> dict:

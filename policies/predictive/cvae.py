@@ -32,7 +32,7 @@ class CVAE(nn.Module):
         C, Z, F, A = cfg.enc_channels[-1], cfg.z_channels, cfg.feat_size, HIGH_COND_DIM
         self.encoder = Encoder(cfg.enc_channels)
         self.decoder = CompositingDecoder(cfg.enc_channels, C, transport=cfg.transport)
-        self.transport = Transport(cfg.image_size) if cfg.transport else None
+        self.transport = Transport(cfg.image_size, cfg.transport_mask) if cfg.transport else None
         self.posterior = nn.Sequential(nn.Conv2d(2 * C + A, cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2), nn.Conv2d(cfg.hidden, 2 * Z, 3, 1, 1))
         self.fuse = nn.Sequential(nn.Conv2d(C + Z + A, 2 * cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2),
                                   nn.Conv2d(2 * cfg.hidden, 2 * cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2),

@@ -57,7 +57,7 @@ class SVGPredictor(nn.Module):
         C, H, Z, F = cfg.enc_channels[-1], cfg.hidden, cfg.z_channels, cfg.feat_size
         self.encoder = Encoder(cfg.enc_channels)
         self.decoder = CompositingDecoder(cfg.enc_channels, C, transport=cfg.transport)
-        self.transport = Transport(cfg.image_size) if cfg.transport else None
+        self.transport = Transport(cfg.image_size, cfg.transport_mask) if cfg.transport else None
         self.predictor = ConvLSTM(C + Z + COND_DIM, H, C, layers=2)
         Hz = max(8, H // 2)  # the latent networks are smaller than the predictor, as in SVG-LP
         self.posterior = GaussianConvLSTM(C + COND_DIM, Hz, Z)

@@ -23,6 +23,9 @@ from hl_tasks import geometry as G
 
 WINDOW_SIGMA_M = 0.04
 """standard deviation of the window around the transported grasp point (metres on the table)"""
+OBJECT_DIFF = (0.04, 0.10)
+"""with ``mask_objects``: a transported pixel whose mean absolute RGB difference (0..1) from the table's colour
+is below the first value is table (weight 0), above the second an object (weight 1), linear between"""
 
 
 def table_to_normalized(image_size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -74,10 +77,14 @@ def grasp_poses(s0: torch.Tensor, a_low: torch.Tensor) -> tuple[torch.Tensor, to
 class Transport(torch.nn.Module):
     """``(image, src, dst, held) -> (warped image, window)``: ``image`` (B, 3, H, W) with the content at
     ``src`` moved rigidly to ``dst`` (B, 3 poses); the window (B, 1, H, W) is a Gaussian at ``dst``,
-    zero where ``held`` is false."""
+    zero where ``held`` is false. With ``mask_objects`` the window is also zero on the transported pixels
+    that look like the table (its colour: the image's median, the table fills most of the view), so only
+    the grasped object moves, not the table around it (a Gaussian alone pastes the pick's surroundings
+    over the place: over a bowl, table grey)."""
 
-    def __init__(self, image_size: int):
+    def __init__(self, image_size: int, mask_objects: bool = False):
         super().__init__()
+        self.mask_objects = mask_objects
         A, b = table_to_normalized(image_size)
         self.register_buffer("A", torch.tensor(A, dtype=torch.float32), persistent=False)
         self.register_buffer("b", torch.tensor(b, dtype=torch.float32), persistent=False)
@@ -100,4 +107,10 @@ class Transport(torch.nn.Module):
         r = self.r.to(image.dtype)
         gx = torch.exp(-0.5 * ((r[None] - centre[:, :1]) / self.sigma_n) ** 2) * held.to(image.dtype)[:, None]
         gy = torch.exp(-0.5 * ((r[None] - centre[:, 1:]) / self.sigma_n) ** 2)
-        return warped, (gy[:, :, None] * gx[:, None, :])[:, None]  # separable Gaussian
+        window = (gy[:, :, None] * gx[:, None, :])[:, None]  # separable Gaussian
+        if self.mask_objects:
+            table = image.flatten(2).median(-1).values[..., None, None]  # (B, 3, 1, 1)
+            lo, hi = OBJECT_DIFF
+            obj = ((warped - table).abs().mean(1, keepdim=True) - lo).div(hi - lo).clamp(0, 1)
+            window = window * F.max_pool2d(obj, 3, stride=1, padding=1)  # one pixel of margin around the object
+        return warped, window
