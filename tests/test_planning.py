@@ -166,3 +166,10 @@ def test_snapped_picks_straddle_the_graspable_objects():
     assert on.any()
     off = drawn[on, :2] - np.array(sponge[0])
     assert np.abs(off @ np.array([-axis[1], axis[0]])).max() < 0.006
+    # a pick 1.5 cm beside the ball's edge stays as drawn, unless the margin reaches it
+    beside = np.zeros((1, 6))
+    beside[0, :2] = [0.6 + 0.03 + 0.015, -0.1]
+    np.testing.assert_array_equal(s.parts.snap(beside, rng), beside)
+    wide = PickPlaceSampler(rgb, depth, None, cam, ProposalConfig(snap_picks=True, snap_margin=0.02))
+    assert np.linalg.norm(wide.parts.snap(beside, rng)[0, :2] - np.array(ball[0])) < 0.006
+    np.testing.assert_array_equal(wide.parts.snap(x[3:4], rng), x[3:4])  # the tray still too wide

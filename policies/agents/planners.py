@@ -25,14 +25,15 @@ def _cem_config(options: dict, base: CEMConfig) -> CEMConfig:
 
 
 def _proposal_config(options: dict, base: ProposalConfig) -> ProposalConfig:
-    return replace(base, snap_picks=bool(int(options.get("snap", 0))))
+    return replace(base, snap_picks=bool(int(options.get("snap", 0))), snap_margin=float(options.get("snap_margin", 0.0)))
 
 
 @register("visual_planner")
 class VisualPlannerPolicy(Policy):
     """Options: ``ckpt`` (default: the shipped ``predictive``), CEM sizes (``samples``, ``elites``,
     ``max_iters``, ...), ``proposal`` (1: image-informed first draw, 0: workspace Gaussian only), ``snap``
-    (1: picks moved onto the graspable objects' grasp lines, ``ProposalConfig.snap_picks``; default 0)."""
+    (1: picks moved onto the graspable objects' grasp lines, ``ProposalConfig.snap_picks``; default 0), ``snap_margin``
+    (m: picks that far beside such an object snap to it too, ``ProposalConfig.snap_margin``; default 0)."""
 
     plans = True
 

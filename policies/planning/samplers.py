@@ -65,6 +65,8 @@ class ProposalConfig:
     (the sponge, 6.5 x 10 cm, is 0.65): picks snap to its centre and keep their yaw"""
     snap_yaw_std: float = 0.05
     """noise (rad) on a snapped pick's yaw"""
+    snap_margin: float = 0.0
+    """picks up to this far (m) outside a graspable object's pixels snap to it too (0: only picks on it)"""
 
 
 def _pixels_to_base(cam: G.CameraGeometry, ij: np.ndarray) -> np.ndarray:
@@ -168,6 +170,12 @@ class GraspableParts:
 
         self.cam, self.cfg = cam, cfg
         self.labels, n = ndimage.label(obj_mask)
+        margin_px = cfg.snap_margin / cam.meters_per_pixel_at_table
+        if margin_px > 0 and n:  # background pixels within the margin take the label of the nearest object pixel
+            dist, (ii, jj) = ndimage.distance_transform_edt(self.labels == 0, return_indices=True)
+            self.near = np.where(dist <= margin_px, self.labels[ii, jj], 0)
+        else:
+            self.near = self.labels
         self.parts: dict[int, tuple[np.ndarray, np.ndarray, float, bool]] = {}
         for k in range(1, n + 1):
             ij = np.argwhere(self.labels == k)
@@ -189,7 +197,7 @@ class GraspableParts:
         uv, _ = self.cam.world_to_pixel(world)
         j = np.clip(np.floor(uv[:, 0]).astype(int), 0, self.labels.shape[1] - 1)
         i = np.clip(np.floor(uv[:, 1]).astype(int), 0, self.labels.shape[0] - 1)
-        return self.labels[i, j]
+        return self.near[i, j]
 
     def snap(self, x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         x = x.copy()
