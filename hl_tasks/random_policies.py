@@ -42,10 +42,12 @@ def random_pick_place(env, rng: np.random.RandomState, cfg: RandomPickPlaceConfi
     kinds = u.active_kinds()
     bowls = [k for k in kinds if k in BOWL_KINDS]
     others = [k for k in kinds if k not in BOWL_KINDS]
+    kind = into = None  # the object picked (None: a random point) and the bowl it is put in (None: a random place)
     if cfg.place_in_bowl_prob > 0 and bowls and others and rng.rand() < cfg.place_in_bowl_prob:
-        return _place_in_bowl(u, rng, cfg, others[int(rng.randint(len(others)))], bowls[int(rng.randint(len(bowls)))])
-    if kinds and rng.rand() < cfg.pick_object_prob:
+        kind, into = others[int(rng.randint(len(others)))], bowls[int(rng.randint(len(bowls)))]
+    elif kinds and rng.rand() < cfg.pick_object_prob:
         kind = kinds[int(rng.randint(len(kinds)))]
+    if kind is not None:
         if kind in BOWL_KINDS:  # grasp the wall at a random point, across it
             xy_w = u.objects[kind].pose.p[0, :2].cpu().numpy()
             bowl_yaw = float(quat_yaw(u.objects[kind].pose.q)[0])
@@ -70,20 +72,13 @@ def random_pick_place(env, rng: np.random.RandomState, cfg: RandomPickPlaceConfi
     else:
         pick_xy = rng.uniform(lo, hi)
         pick_yaw = rng.uniform(-np.pi / 2, np.pi / 2)
-    place_xy = rng.uniform(lo + cfg.place_margin, hi - cfg.place_margin)
+    if into is not None:
+        centre = G.world_to_base(np.r_[u.objects[into].pose.p[0, :2].cpu().numpy(), 0.0])[:2]
+        place_xy = np.clip(centre + rng.normal(0, cfg.place_in_bowl_jitter, 2), lo, hi)
+    else:
+        place_xy = rng.uniform(lo + cfg.place_margin, hi - cfg.place_margin)
     place_yaw = pick_yaw + rng.uniform(-np.pi / 2, np.pi / 2)
     return HighLevelAction(float(pick_xy[0]), float(pick_xy[1]), float(pick_yaw), float(place_xy[0]), float(place_xy[1]), float(place_yaw))
-
-
-def _place_in_bowl(u, rng: np.random.RandomState, cfg: RandomPickPlaceConfig, kind: str, bowl: str) -> HighLevelAction:
-    """Pick ``kind`` (its grasp point and yaw with the usual jitter) and place it near ``bowl``'s centre."""
-    pick_xy, yaw = grasp_of(u, kind)
-    pick_xy = np.clip(pick_xy + rng.normal(0, cfg.pick_jitter, 2), G.WORKSPACE_LOW_BASE, G.WORKSPACE_HIGH_BASE)
-    pick_yaw = float(yaw + rng.normal(0, cfg.yaw_jitter))
-    centre = G.world_to_base(np.r_[u.objects[bowl].pose.p[0, :2].cpu().numpy(), 0.0])[:2]
-    place_xy = np.clip(centre + rng.normal(0, cfg.place_in_bowl_jitter, 2), G.WORKSPACE_LOW_BASE, G.WORKSPACE_HIGH_BASE)
-    place_yaw = pick_yaw + rng.uniform(-np.pi / 2, np.pi / 2)
-    return HighLevelAction(float(pick_xy[0]), float(pick_xy[1]), pick_yaw, float(place_xy[0]), float(place_xy[1]), float(place_yaw))
 
 
 @dataclass(frozen=True)
