@@ -88,7 +88,7 @@ def test_visual_planner_and_visual_mpc_run_in_the_harness(tmp_path):
 
     ck = tmp_path / "tiny.pt"
     save_checkpoint(str(ck), SVGPredictor(PRESETS["tiny"]))
-    for policy, opts, extra in (("visual_planner", ["samples=16", "elites=4"], ["--max-steps", "1"]),
+    for policy, opts, extra in (("visual_planner", ["samples=16", "elites=4", "cost=l1_tol", "tolerance=0.05"], ["--max-steps", "1"]),
                                 ("visual_mpc", ["samples=8", "elites=2", "horizon=3"], ["--max-low-level-steps", "2"])):
         out = tmp_path / policy
         cmd = [sys.executable, "-m", "policies.evaluate", "--policy", policy, "--env", "HLRelocate-v1", "--episodes", "2",
@@ -173,3 +173,28 @@ def test_snapped_picks_straddle_the_graspable_objects():
     wide = PickPlaceSampler(rgb, depth, None, cam, ProposalConfig(snap_picks=True, snap_margin=0.02))
     assert np.linalg.norm(wide.parts.snap(beside, rng)[0, :2] - np.array(ball[0])) < 0.006
     np.testing.assert_array_equal(wide.parts.snap(x[3:4], rng), x[3:4])  # the tray still too wide
+
+
+def test_tolerant_l1_ignores_a_blurred_background_but_not_a_misplaced_object():
+    import torch
+
+    from policies.planning.costs import make_cost
+
+    table = torch.full((3, 16, 16), 0.6)
+    goal = table.clone()
+    goal[:, 2:4, 2:4] = 1.0  # the ball at its goal
+    current = table.clone()
+    current[:, 10:12, 10:12] = 1.0  # the ball where it starts
+    right = goal + 0.04 * torch.sign(torch.randn(3, 16, 16, generator=torch.Generator().manual_seed(0)))  # right, slightly off everywhere
+    frames = torch.stack([current, right])
+    l1 = make_cost("l1")(frames, goal)
+    tol = make_cost("l1_tol", 0.05)(frames, goal)
+    assert l1[0] < l1[1]  # plain l1 prefers "nothing moved" to a slightly blurred success
+    assert tol[1] == 0.0 and tol[0] > 0.0  # the dead zone prefers the success
+    assert torch.allclose(make_cost("l1_tol", 0.0)(frames, goal), l1)
+    with pytest.raises(ValueError, match="takes no tolerance"):
+        make_cost("l2", 0.1)
+    with pytest.raises(ValueError, match="unknown cost 'l3'"):
+        make_cost("l3")
+    with pytest.raises(ValueError, match=r"in \[0, 1\)"):
+        make_cost("l1_tol", 1.5)

@@ -28,12 +28,21 @@ def _proposal_config(options: dict, base: ProposalConfig) -> ProposalConfig:
     return replace(base, snap_picks=bool(int(options.get("snap", 0))), snap_margin=float(options.get("snap_margin", 0.0)))
 
 
+def _planner_config(options: dict, base: VisualPlannerConfig) -> VisualPlannerConfig:
+    tol = options.get("tolerance")
+    return replace(base, cem=_cem_config(options, base.cem), use_proposal=bool(int(options.get("proposal", 1))),
+                   proposal=_proposal_config(options, base.proposal), cost=options.get("cost", base.cost),
+                   cost_tolerance=None if tol is None else float(tol))
+
+
 @register("visual_planner")
 class VisualPlannerPolicy(Policy):
     """Options: ``ckpt`` (default: the shipped ``predictive``), CEM sizes (``samples``, ``elites``,
     ``max_iters``, ...), ``proposal`` (1: image-informed first draw, 0: workspace Gaussian only), ``snap``
     (1: picks moved onto the graspable objects' grasp lines, ``ProposalConfig.snap_picks``; default 0), ``snap_margin``
-    (m: picks that far beside such an object snap to it too, ``ProposalConfig.snap_margin``; default 0)."""
+    (m: picks that far beside such an object snap to it too, ``ProposalConfig.snap_margin``; default 0), ``cost``
+    (``l1``, ``l2`` or ``l1_tol``, ``VisualPlannerConfig.cost``; default ``l1``) and ``tolerance`` (the dead zone
+    of ``l1_tol``)."""
 
     plans = True
 
@@ -42,9 +51,7 @@ class VisualPlannerPolicy(Policy):
         from policies.predictive.checkpoint import load_model
 
         self.model, _ = load_model(options.get("ckpt", "predictive"))
-        base = VisualPlannerConfig()
-        self.cfg = replace(base, cem=_cem_config(options, base.cem), use_proposal=bool(int(options.get("proposal", 1))),
-                           proposal=_proposal_config(options, base.proposal))
+        self.cfg = _planner_config(options, VisualPlannerConfig())
         self.planner = HighLevelVisualPlanner(LearnedPredictor(self.model, seed=int(options.get("model_seed", 0))), self.cfg)
 
     def act(self, obs, env) -> Decision:

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Callable
+
 import torch
+
+CostFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
 def l1_cost(pred: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
@@ -14,4 +18,28 @@ def l2_cost(pred: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
     return ((pred - goal[None]) ** 2).flatten(1).mean(1)
 
 
-COSTS = {"l1": l1_cost, "l2": l2_cost}
+def l1_tolerant_cost(pred: torch.Tensor, goal: torch.Tensor, tolerance: float = 0.05) -> torch.Tensor:
+    """l1 with a per-pixel dead zone: each pixel's mean absolute RGB difference less ``tolerance``
+    (clamped at 0), averaged over the image. A predicted frame's static background is never exact (a
+    blur of a few hundredths on every pixel); summed over 4,096 pixels that outweighs an 8-pixel ball in
+    the wrong place, so plain l1 can rank "nothing moved" above the right pick-and-place. The dead zone
+    ignores those small deviations and keeps the large ones, where an object is or is not."""
+    err = (pred - goal[None]).abs().mean(1)
+    return (err - tolerance).clamp(min=0.0).flatten(1).mean(1)
+
+
+COSTS = {"l1": l1_cost, "l2": l2_cost, "l1_tol": l1_tolerant_cost}
+
+
+def make_cost(name: str, tolerance: float | None = None) -> CostFn:
+    """The cost ``name`` (a key of ``COSTS``); ``tolerance`` sets the dead zone of ``l1_tol`` (None: its
+    default) and is refused by the others."""
+    if name not in COSTS:
+        raise ValueError(f"unknown cost {name!r}; expected one of {sorted(COSTS)}")
+    if tolerance is None:
+        return COSTS[name]
+    if name != "l1_tol":
+        raise ValueError(f"cost {name!r} takes no tolerance (only 'l1_tol' does); got tolerance={tolerance}")
+    if not 0.0 <= tolerance < 1.0:
+        raise ValueError(f"cost tolerance must be in [0, 1) (a mean absolute RGB difference in 0..1), got {tolerance}")
+    return lambda pred, goal: l1_tolerant_cost(pred, goal, tolerance)

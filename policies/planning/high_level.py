@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from policies.planning.cem import CEMConfig, CEMResult, cem
-from policies.planning.costs import COSTS
+from policies.planning.costs import make_cost
 from policies.planning.predictors import Observation, to_tensor
 from policies.planning.samplers import PickPlaceSampler, ProposalConfig
 
@@ -26,6 +26,9 @@ class VisualPlannerConfig:
     use_proposal: bool = True
     """first CEM draw from the image-informed proposal (False: the workspace-wide Gaussian only)"""
     cost: str = "l1"
+    """a key of ``policies.planning.costs.COSTS``: ``l1``, ``l2`` or ``l1_tol`` (l1 with a per-pixel dead zone)"""
+    cost_tolerance: float | None = None
+    """the dead zone of ``l1_tol`` (mean absolute RGB difference, 0..1; None: its default, 0.05)"""
 
 
 @dataclass
@@ -43,10 +46,8 @@ class PlanOutcome:
 
 class HighLevelVisualPlanner:
     def __init__(self, predictor, cfg: VisualPlannerConfig = VisualPlannerConfig()):
-        if cfg.cost not in COSTS:
-            raise ValueError(f"unknown cost {cfg.cost!r}; expected one of {sorted(COSTS)}")
         self.predictor, self.cfg = predictor, cfg
-        self.cost_fn = COSTS[cfg.cost]
+        self.cost_fn = make_cost(cfg.cost, cfg.cost_tolerance)
 
     def plan(self, obs: Observation, goal_rgb: np.ndarray, rng: np.random.Generator, goal_depth_m: np.ndarray | None = None) -> PlanOutcome:
         t0 = time.perf_counter()
@@ -71,9 +72,9 @@ class HighLevelVisualPlanner:
                            predicted=frame, cem=res, candidates=count[0])
 
 
-def current_cost(obs_rgb: np.ndarray, goal_rgb: np.ndarray, cost: str = "l1") -> float:
+def current_cost(obs_rgb: np.ndarray, goal_rgb: np.ndarray, cost: str = "l1", tolerance: float | None = None) -> float:
     """The cost of doing nothing (the current image against the goal)."""
-    return float(COSTS[cost](to_tensor(obs_rgb)[None], to_tensor(goal_rgb))[0])
+    return float(make_cost(cost, tolerance)(to_tensor(obs_rgb)[None], to_tensor(goal_rgb))[0])
 
 
 __all__ = ["HighLevelVisualPlanner", "VisualPlannerConfig", "PlanOutcome", "current_cost"]
