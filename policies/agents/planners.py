@@ -62,7 +62,8 @@ class VisualPlannerPolicy(Policy):
 
 @register("visual_mpc")
 class VisualMPCPolicy(Policy):
-    """Options: ``ckpt`` (default: the shipped ``babbling`` model), ``horizon`` (10), CEM sizes."""
+    """Options: ``ckpt`` (default: the shipped ``babbling`` model), ``horizon`` (10), CEM sizes, ``cost`` and
+    ``tolerance`` as for ``visual_planner``."""
 
     kind = "low_level"
     plans = True
@@ -74,7 +75,9 @@ class VisualMPCPolicy(Policy):
 
         model, _ = load_model(options.get("ckpt", "babbling"))
         base = VisualMPCConfig()
-        cfg = replace(base, horizon=int(options.get("horizon", base.horizon)), cem=_cem_config(options, base.cem))
+        tol = options.get("tolerance")
+        cfg = replace(base, horizon=int(options.get("horizon", base.horizon)), cem=_cem_config(options, base.cem),
+                      cost=options.get("cost", base.cost), cost_tolerance=None if tol is None else float(tol))
         self.mpc = LowLevelVisualMPC(model, cfg, seed=int(options.get("model_seed", 0)))
 
     def act(self, obs, env) -> Decision:

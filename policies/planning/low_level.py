@@ -12,7 +12,7 @@ import torch
 
 from hl_tasks.random_policies import BabblingConfig
 from policies.planning.cem import CEMConfig, GaussianSampler, cem
-from policies.planning.costs import COSTS
+from policies.planning.costs import make_cost
 from policies.planning.predictors import to_tensor
 
 
@@ -21,6 +21,9 @@ class VisualMPCConfig:
     horizon: int = 10
     cem: CEMConfig = field(default_factory=lambda: CEMConfig(samples=100, elites=10, max_iters=3, patience=1, min_improvement=0.01))
     cost: str = "l1"
+    """as ``VisualPlannerConfig.cost``: ``l1``, ``l2`` or ``l1_tol``"""
+    cost_tolerance: float | None = None
+    """the dead zone of ``l1_tol`` (None: its default)"""
     init_std_fraction: float = 0.5
     """initial standard deviation as a fraction of the largest babbling step"""
 
@@ -35,7 +38,7 @@ class LowLevelVisualMPC:
         if model.kind != "svg":
             raise ValueError("visual MPC needs a sequence model (kind 'svg'), not a CVAE")
         self.model, self.cfg = model.eval(), cfg
-        self.cost_fn = COSTS[cfg.cost]
+        self.cost_fn = make_cost(cfg.cost, cfg.cost_tolerance)
         self.generator = torch.Generator().manual_seed(seed)
 
     def sampler(self, gripper: float) -> GaussianSampler:
