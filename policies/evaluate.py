@@ -140,6 +140,7 @@ def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
     steps = iterations = 0
     plan_s = []
     picks = []
+    actions, costs = [], []
     reason, success, info = "max_steps", False, {}
     while True:
         obs["camera"] = wenv.camera()
@@ -150,6 +151,9 @@ def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
             break
         plan_s.append(d.plan_seconds)
         iterations += d.iterations
+        actions.append([round(float(v), 5) for v in np.asarray(d.action).ravel()])
+        cost = d.info.get("cost") if d.info else None
+        costs.append(None if cost is None else float(cost))
         before = obs["rgb"]
         obs, _, terminated, truncated, info = wenv.step(d.action) if d.pick_z is None else wenv.step(d.action, pick_z=d.pick_z)
         steps += 1
@@ -177,7 +181,7 @@ def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
                plan_seconds=float(np.sum(plan_s)), avg_plan_seconds=float(np.mean(plan_s)) if plan_s else 0.0,
                failure_reason=reason, picks=len(picks), picks_held=sum(p != "missed" for p in picks),
                picks_target=sum(p == "target" for p in picks), pick_outcomes=picks,
-               last_status=getattr(info.get("execution"), "status", None))
+               last_status=getattr(info.get("execution"), "status", None), actions=actions, costs=costs)
     return rec, rows, frames
 
 

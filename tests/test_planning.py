@@ -101,6 +101,9 @@ def test_visual_planner_and_visual_mpc_run_in_the_harness(tmp_path):
         assert s["episodes"] == 2 and s["seeds"] == [5, 6] and s["avg_cem_iterations"] >= 1
         lines = (out / "episodes.jsonl").read_text().strip().splitlines()
         assert len(lines) == 2 and {"seed", "success", "steps", "iterations", "seconds", "failure_reason"} <= set(json.loads(lines[0]))
+        rec = json.loads(lines[0])  # every decision's action (and its predicted cost) is recorded, for tracing failures
+        assert len(rec["actions"]) == len(rec["costs"]) == rec["steps"] >= 1
+        assert {len(a) for a in rec["actions"]} == {6 if policy == "visual_planner" else 5} and all(c >= 0 for c in rec["costs"])
         assert (out / "strips" / "seed_0005.png").exists() and (out / "summary.md").exists()
         # resume: nothing left to run, the same summary; without --resume the folder is refused
         r = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, env=ENV, timeout=300)
