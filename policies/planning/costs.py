@@ -21,8 +21,8 @@ def l2_cost(pred: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
 def l1_tolerant_cost(pred: torch.Tensor, goal: torch.Tensor, tolerance: float = 0.05) -> torch.Tensor:
     """l1 with a per-pixel dead zone: each pixel's mean absolute RGB difference less ``tolerance``
     (clamped at 0), averaged over the image. A predicted frame's static background is never exact (a
-    blur of a few hundredths on every pixel); summed over 4,096 pixels that outweighs an 8-pixel ball in
-    the wrong place, so plain l1 can rank "nothing moved" above the right pick-and-place. The dead zone
+    blur of a few hundredths on every pixel); summed over 4,096 pixels that can outweigh an 8-pixel ball
+    in the wrong place, so plain l1 can rank "nothing moved" above the right pick-and-place. The dead zone
     ignores those small deviations and keeps the large ones, where an object is or is not."""
     err = (pred - goal[None]).abs().mean(1)
     return (err - tolerance).clamp(min=0.0).flatten(1).mean(1)
