@@ -152,8 +152,7 @@ def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
         plan_s.append(d.plan_seconds)
         iterations += d.iterations
         actions.append([round(float(v), 5) for v in np.asarray(d.action).ravel()])
-        cost = d.info.get("cost") if d.info else None
-        costs.append(None if cost is None else float(cost))
+        costs.append(None if d.info.get("cost") is None else float(d.info["cost"]))
         before = obs["rgb"]
         obs, _, terminated, truncated, info = wenv.step(d.action) if d.pick_z is None else wenv.step(d.action, pick_z=d.pick_z)
         steps += 1

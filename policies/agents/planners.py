@@ -28,11 +28,15 @@ def _proposal_config(options: dict, base: ProposalConfig) -> ProposalConfig:
     return replace(base, snap_picks=bool(int(options.get("snap", 0))), snap_margin=float(options.get("snap_margin", 0.0)))
 
 
-def _planner_config(options: dict, base: VisualPlannerConfig) -> VisualPlannerConfig:
+def _cost_options(options: dict, base) -> dict:
+    """``cost`` and ``tolerance`` options as the config fields of either planner (``cost``, ``cost_tolerance``)."""
     tol = options.get("tolerance")
+    return dict(cost=options.get("cost", base.cost), cost_tolerance=None if tol is None else float(tol))
+
+
+def _planner_config(options: dict, base: VisualPlannerConfig) -> VisualPlannerConfig:
     return replace(base, cem=_cem_config(options, base.cem), use_proposal=bool(int(options.get("proposal", 1))),
-                   proposal=_proposal_config(options, base.proposal), cost=options.get("cost", base.cost),
-                   cost_tolerance=None if tol is None else float(tol))
+                   proposal=_proposal_config(options, base.proposal), **_cost_options(options, base))
 
 
 @register("visual_planner")
@@ -75,9 +79,8 @@ class VisualMPCPolicy(Policy):
 
         model, _ = load_model(options.get("ckpt", "babbling"))
         base = VisualMPCConfig()
-        tol = options.get("tolerance")
         cfg = replace(base, horizon=int(options.get("horizon", base.horizon)), cem=_cem_config(options, base.cem),
-                      cost=options.get("cost", base.cost), cost_tolerance=None if tol is None else float(tol))
+                      **_cost_options(options, base))
         self.mpc = LowLevelVisualMPC(model, cfg, seed=int(options.get("model_seed", 0)))
 
     def act(self, obs, env) -> Decision:

@@ -75,7 +75,8 @@ class SVGPredictor(nn.Module):
             return [(None, None)] * T
         with torch.no_grad():  # no parameters and data inputs: nothing to differentiate
             src, dst, held = grasp_poses(s0, a_low)
-            return [self.transport(frame0, src[:, t], dst[:, t], held[:, t]) for t in range(T)]
+            table = self.transport.table_colour(frame0) if self.transport.mask_objects else None  # once, not per frame
+            return [self.transport(frame0, src[:, t], dst[:, t], held[:, t], table) for t in range(T)]
 
     def forward(self, frames: torch.Tensor, s0: torch.Tensor, a_low: torch.Tensor) -> dict:
         """Teacher-forced pass over a batch of sequences; returns the loss terms and the reconstructions."""

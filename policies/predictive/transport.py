@@ -93,7 +93,14 @@ class Transport(torch.nn.Module):
         self.register_buffer("r", r, persistent=False)  # pixel centres, normalised
         self.sigma_n = float(WINDOW_SIGMA_M * np.abs(np.linalg.det(A)) ** 0.5)
 
-    def forward(self, image, src, dst, held):
+    @staticmethod
+    def table_colour(image: torch.Tensor) -> torch.Tensor:
+        """(B, 3, 1, 1) the table's colour in each image: its median (the table fills most of the view)."""
+        return image.flatten(2).median(-1).values[..., None, None]
+
+    def forward(self, image, src, dst, held, table: torch.Tensor | None = None):
+        """``table``: ``table_colour(image)`` where the caller transports the same image several times (with
+        ``mask_objects``; None: computed here)."""
         A, b = self.A.to(image.dtype), self.b.to(image.dtype)
         d = dst[:, 2] - src[:, 2]
         c, s = torch.cos(-d), torch.sin(-d)
@@ -109,7 +116,7 @@ class Transport(torch.nn.Module):
         gy = torch.exp(-0.5 * ((r[None] - centre[:, 1:]) / self.sigma_n) ** 2)
         window = (gy[:, :, None] * gx[:, None, :])[:, None]  # separable Gaussian
         if self.mask_objects:
-            table = image.flatten(2).median(-1).values[..., None, None]  # (B, 3, 1, 1)
+            table = self.table_colour(image) if table is None else table
             lo, hi = OBJECT_DIFF
             obj = ((warped - table).abs().mean(1, keepdim=True) - lo).div(hi - lo).clamp(0, 1)
             window = window * F.max_pool2d(obj, 3, stride=1, padding=1)  # one pixel of margin around the object
