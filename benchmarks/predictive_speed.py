@@ -1,9 +1,10 @@
 """Speed of the predictive model on the CPU, beside an SVG-LP reference of about the same size.
 
-    python benchmarks/predictive_speed.py [--config small] [--transport] [--transport-mask] [--threads 2] [--json FILE]
+    python benchmarks/predictive_speed.py [--config small] [--transport] [--transport-mask] [--self-feed] [--threads 2] [--json FILE]
 
 Measures training sequences per second (21 frames, batch 16, forward + backward + Adam step) and the
-time of one batched prior rollout of 200 candidates x 20 frames, for
+time of one batched prior rollout of 200 candidates x 20 frames (ours teacher-forced, as the study trains,
+unless ``--self-feed``: then step by step on its own predictions), for
 1. ``policies.predictive.SVGPredictor`` (convolutional-LSTM predictor, prior and posterior on the
    8x8 feature maps, actions and gripper states broadcast over the maps, the compositing decoder whose
    convolutions all run at half resolution or less), and
@@ -135,6 +136,9 @@ class Args:
     """measure our model with the transport source (``PredictiveConfig.transport``, the shipped model's)"""
     transport_mask: bool = False
     """with ``--transport``: its object-masked window too (``PredictiveConfig.transport_mask``, the shipped model's)"""
+    self_feed: bool = False
+    """measure our model's training with ``PredictiveConfig.self_feed`` (each prediction encoded back, step by step;
+    the shipped model's last fine-tuning stages) instead of teacher forcing"""
     threads: int = 2
     repeats: int = 3
     """measurements of each figure, ours and the reference interleaved; the medians are reported (a shared
@@ -149,7 +153,8 @@ def main(args: Args) -> dict:
     torch.manual_seed(0)
     if args.transport_mask and not args.transport:
         raise SystemExit("error: --transport-mask needs --transport (the mask is part of the transport source)")
-    ours = SVGPredictor(replace(PRESETS[args.config], transport=args.transport, transport_mask=args.transport_mask))
+    ours = SVGPredictor(replace(PRESETS[args.config], transport=args.transport, transport_mask=args.transport_mask,
+                                self_feed=args.self_feed))
     ref = SVGLPReference()
     ref_step = lambda m, f, s, a: m(f, torch.cat([a, s[:, None].expand(-1, a.shape[1], -1)], -1))  # noqa: E731
     runs = {k: [] for k in ("ours_train", "ref_train", "ours_roll", "ref_roll")}
@@ -164,7 +169,7 @@ def main(args: Args) -> dict:
         runs["ref_roll"].append(rollout_seconds(lambda f, s, a: ref.rollout(f, torch.cat([a, s[:, None].expand(-1, a.shape[1], -1)], -1))))
     med = {k: float(np.median(v)) for k, v in runs.items()}
     ours_train, ref_train, ours_roll, ref_roll = med["ours_train"], med["ref_train"], med["ours_roll"], med["ref_roll"]
-    out = dict(threads=args.threads, config=args.config, transport=args.transport, transport_mask=args.transport_mask, repeats=args.repeats, ours_params=params(ours),
+    out = dict(threads=args.threads, config=args.config, transport=args.transport, transport_mask=args.transport_mask, self_feed=args.self_feed, repeats=args.repeats, ours_params=params(ours),
                reference_params=params(ref), ours_train_seq_per_s=ours_train, reference_train_seq_per_s=ref_train,
                train_ratio=ours_train / ref_train, ours_rollout_200x20_s=ours_roll, reference_rollout_200x20_s=ref_roll,
                rollout_ratio=ours_roll / ref_roll, all_runs=runs)

@@ -63,6 +63,50 @@ def test_batched_rollout_equals_one_by_one_under_fixed_noise(transport):
         torch.testing.assert_close(one[0], batched[i], atol=1e-5, rtol=1e-4)
 
 
+@pytest.mark.parametrize("transport,mask,change_weight", [(False, False, 0.0), (True, True, 0.0), (True, False, 5.0)])
+def test_the_teacher_forced_pass_over_whole_sequences_equals_stepping_through_them(transport, mask, change_weight):
+    """The default training pass (recurrent networks layer by layer, decoder once over all frames) gives the
+    loss, predictions and gradients of the step-by-step pass, under the same seed."""
+    from dataclasses import replace
+
+    torch.manual_seed(0)
+    m = SVGPredictor(replace(CFG, transport=transport, transport_mask=mask, change_weight=change_weight, last_weight=3.0))
+    frames, s0, a = _batch(B=3, T=5)
+    a = a * 0.05
+    a[..., 4] = (torch.arange(5) > 1).float()
+    outs = []
+    for stepwise in (True, False):
+        m.zero_grad()
+        torch.manual_seed(1)
+        out = m(frames, s0, a, stepwise=stepwise)
+        out["loss"].backward()
+        outs.append((out, [p.grad.clone() for p in m.parameters()]))
+    (o1, g1), (o2, g2) = outs
+    torch.testing.assert_close(o2["loss"], o1["loss"], rtol=1e-5, atol=1e-3)
+    torch.testing.assert_close(o2["preds"], o1["preds"], rtol=0, atol=1e-5)
+    assert torch.isfinite(o1["loss"]) and o1["kl"] > 0
+    v1, v2 = torch.cat([g.flatten() for g in g1]), torch.cat([g.flatten() for g in g2])
+    torch.testing.assert_close(v2, v1, rtol=0, atol=1e-4 * float(v1.abs().max()))  # float sums in another order
+
+
+def test_the_decoders_shared_context_equals_decoding_each_frame_with_its_own_skips():
+    from policies.predictive.networks import CompositingDecoder
+
+    torch.manual_seed(0)
+    m = SVGPredictor(CFG)
+    for transport in (False, True):
+        dec = CompositingDecoder(CFG.enc_channels, CFG.enc_channels[-1], transport=transport)
+        f0 = torch.rand(2, 3, 64, 64)
+        _, skips = m.encoder(f0)
+        g = torch.randn(6, CFG.enc_channels[-1], 8, 8)  # three frames decoded from each of the two context frames
+        rep = lambda x: x.repeat_interleave(3, 0)  # noqa: E731
+        extra = (torch.rand(6, 3, 64, 64), torch.rand(6, 1, 64, 64)) if transport else ()
+        want = dec(g, [rep(s) for s in skips], rep(f0), *extra)
+        got = dec(g, None, rep(f0), *extra, context=dec.context(skips))
+        torch.testing.assert_close(got, want, rtol=0, atol=1e-5)
+        assert not torch.allclose(got[0], got[3], atol=1e-3)  # the two context frames differ
+
+
 def test_metrics():
     x = torch.rand(2, 3, 64, 64)
     assert torch.all(psnr(x, x) > 90) and torch.allclose(ssim(x, x), torch.ones(2), atol=1e-4)
@@ -245,7 +289,7 @@ def test_self_feed_trains_on_the_models_own_previous_prediction(self_feed):
     frames, s0, a = _batch(B=2, T=4)
     seen = []
     m.predictor.register_forward_pre_hook(lambda mod, inp: seen.append(inp[0][:, : cfg.enc_channels[-1]].detach()))
-    out = m(frames, s0, a)
+    out = m(frames, s0, a, stepwise=True)  # step by step (self-fed passes always are), so the hook sees each step
     assert len(seen) == 4 and torch.isfinite(out["loss"])
     with torch.no_grad():
         own = m.encoder(out["preds"][:, 0])[0]  # the encoding of the step-1 prediction

@@ -69,45 +69,84 @@ class SVGPredictor(nn.Module):
         return torch.cat([tile(v, self.F), coords(v.shape[0], self.F, v)], 1)
 
     def _transported(self, frame0: torch.Tensor, s0: torch.Tensor, a_low: torch.Tensor):
-        """Per frame t = 1..T: (I_0 moved with the grasp, window), or Nones without ``cfg.transport``."""
-        T = a_low.shape[1]
+        """I_0 moved with the grasp and its window for frames t = 1..T, (B, T, 3, H, W) and (B, T, 1, H, W), all
+        T warps in one batch; None without ``cfg.transport``."""
         if self.transport is None:
-            return [(None, None)] * T
+            return None
+        B, T = a_low.shape[:2]
         with torch.no_grad():  # no parameters and data inputs: nothing to differentiate
             src, dst, held = grasp_poses(s0, a_low)
-            table = self.transport.table_colour(frame0) if self.transport.mask_objects else None  # once, not per frame
-            return [self.transport(frame0, src[:, t], dst[:, t], held[:, t], table) for t in range(T)]
+            rep = lambda x: x[:, None].expand(-1, T, *x.shape[1:]).flatten(0, 1)  # noqa: E731 (B, ...) -> (B*T, ...)
+            table = rep(self.transport.table_colour(frame0)) if self.transport.mask_objects else None  # once, not per frame
+            warped, window = self.transport(rep(frame0), src.flatten(0, 1), dst.flatten(0, 1), held.flatten(0, 1), table)
+            return warped.unflatten(0, (B, T)), window.unflatten(0, (B, T))
 
-    def forward(self, frames: torch.Tensor, s0: torch.Tensor, a_low: torch.Tensor) -> dict:
-        """Teacher-forced pass over a batch of sequences; returns the loss terms and the reconstructions."""
+    @staticmethod
+    def _at(moved, t: int) -> tuple:
+        """The decoder's transport inputs of frame t + 1 (an index into ``_transported``'s output), or none."""
+        return () if moved is None else (moved[0][:, t], moved[1][:, t])
+
+    def forward(self, frames: torch.Tensor, s0: torch.Tensor, a_low: torch.Tensor, stepwise: bool = False) -> dict:
+        """A training pass over a batch of sequences; returns the loss terms and the reconstructions.
+
+        Teacher-forced (the default), every network's inputs are known in advance: the posterior, the prior
+        and the predictor run over the whole sequence layer by layer (``ConvLSTM.forward_sequence``) and the
+        decoder, the transport and the loss run once over all B x T frames. That gives the same numbers as
+        stepping through the sequence (``stepwise=True``) in fewer and larger operations. With
+        ``cfg.self_feed`` each prediction is encoded back for the next step, so the pass is step by step."""
         B, K = frames.shape[:2]
         T = K - 1
         states = gripper_states(s0, a_low)
         hs, sk = self.encoder(frames.flatten(0, 1))
         feats = hs.unflatten(0, (B, K))
         skips = [s.unflatten(0, (B, K))[:, 0] for s in sk]
+        f0 = frames[:, 0]
+        moved = self._transported(f0, s0, a_low)
+        # the posterior's noise, one draw per step in step order: (B, T, Z, F, F)
+        noise = torch.randn(T, B, self.cfg.z_channels, self.F, self.F, dtype=frames.dtype, device=frames.device).transpose(0, 1)
+        if stepwise or self.cfg.self_feed:
+            preds, kl = self._stepwise(feats, skips, f0, moved, a_low, states, noise)
+        else:
+            c = self._cond(a_low.flatten(0, 1), states.flatten(0, 1)).unflatten(0, (B, T))
+            mu_q, lv_q = self.posterior.forward_sequence(torch.cat([feats[:, 1:], c], 2))
+            mu_p, lv_p = self.prior.forward_sequence(torch.cat([feats[:, :-1], c], 2))
+            z = mu_q + noise * (0.5 * lv_q).exp()
+            g = self.predictor.forward_sequence(torch.cat([feats[:, :-1], z, c], 2))
+            kl = kl_gaussians(mu_q, lv_q, mu_p, lv_p)  # summed over the steps too
+            extra = [m.flatten(0, 1) for m in moved] if moved is not None else []
+            background = f0[:, None].expand(-1, T, -1, -1, -1).flatten(0, 1)
+            preds = self.decoder(g.flatten(0, 1), None, background, *extra, context=self.decoder.context(skips)).unflatten(0, (B, T))
+        target = frames[:, 1:]
+        err = ((preds - target) ** 2).flatten(2).sum(2)  # (B, T)
+        mse = err.sum(1)
+        if self.cfg.change_weight:
+            err = weighted_sq_error(preds.flatten(0, 1), target.flatten(0, 1), f0[:, None].expand_as(target).flatten(0, 1),
+                                    self.cfg.change_weight).view(B, T)
+        w = torch.ones(T, dtype=err.dtype, device=err.device)
+        w[-1] = self.cfg.last_weight
+        loss = ((err * w).sum(1) + self.cfg.beta * kl).mean()
+        return dict(loss=loss, mse=mse.mean() / (T * frames[0, 0].numel()), kl=kl.mean(), preds=preds)
+
+    def _stepwise(self, feats, skips, f0, moved, a_low, states, noise):
+        """The training pass one step at a time: the predictions (B, T, 3, H, W) and the KL summed over steps (B,)."""
+        T = a_low.shape[1]
+        feats = feats.unbind(1)  # one unbind: its backward is one stack, not K zero-filled copies
+        ctx = self.decoder.context(skips)  # I_0's share of the decoder, once for all T frames
         sp = sq = sg = None
-        mse, wmse, kl, preds = 0.0, 0.0, 0.0, []
-        h_prev = feats[:, 0]
-        moved = self._transported(frames[:, 0], s0, a_low)
+        kl, preds = 0.0, []
+        h_prev = feats[0]
         for t in range(1, T + 1):
             c = self._cond(a_low[:, t - 1], states[:, t - 1])
-            mu_q, lv_q, sq = self.posterior(torch.cat([feats[:, t], c], 1), sq)
+            mu_q, lv_q, sq = self.posterior(torch.cat([feats[t], c], 1), sq)
             mu_p, lv_p, sp = self.prior(torch.cat([h_prev, c], 1), sp)
-            z = mu_q + torch.randn_like(mu_q) * (0.5 * lv_q).exp()
+            z = mu_q + noise[:, t - 1] * (0.5 * lv_q).exp()
             g, sg = self.predictor(torch.cat([h_prev, z, c], 1), sg)
-            x = self.decoder(g, skips, frames[:, 0], *moved[t - 1])
-            preds.append(x)
-            if t < T:  # the next step's input: the true frame (teacher forcing) or this prediction (cfg.self_feed)
-                h_prev = self.encoder(x)[0] if self.cfg.self_feed else feats[:, t]
-            err = ((x - frames[:, t]) ** 2).flatten(1).sum(1)
-            mse = mse + err
-            if self.cfg.change_weight:
-                err = weighted_sq_error(x, frames[:, t], frames[:, 0], self.cfg.change_weight)
-            wmse = wmse + (self.cfg.last_weight if t == T else 1.0) * err
             kl = kl + kl_gaussians(mu_q, lv_q, mu_p, lv_p)
-        loss = (wmse + self.cfg.beta * kl).mean()
-        return dict(loss=loss, mse=mse.mean() / (T * frames[0, 0].numel()), kl=kl.mean(), preds=torch.stack(preds, 1))
+            x = self.decoder(g, None, f0, *self._at(moved, t - 1), context=ctx)
+            preds.append(x)
+            # the next step's input: the true frame (teacher forcing) or this prediction (cfg.self_feed)
+            h_prev = self.encoder(x)[0] if self.cfg.self_feed and t < T else feats[t]
+        return torch.stack(preds, 1), kl
 
     def sample_noise(self, batch: int, T: int, generator: torch.Generator | None = None, device=None) -> torch.Tensor:
         """Standard-normal noise (B, T, Z, F, F) for ``rollout`` (one draw per sample and step)."""
@@ -131,12 +170,13 @@ class SVGPredictor(nn.Module):
         sp = sg = None
         x = frame0
         moved = self._transported(frame0, s0, a_low)
+        ctx = self.decoder.context(skips)  # I_0's share of the decoder, once for all T frames
         for t in range(1, T + 1):
             c = self._cond(a_low[:, t - 1], states[:, t - 1])
             mu_p, lv_p, sp = self.prior(torch.cat([h, c], 1), sp)
             z = mu_p + noise[:, t - 1] * (0.5 * lv_p).exp()
             g, sg = self.predictor(torch.cat([h, z, c], 1), sg)
-            x = self.decoder(g, skips, frame0, *moved[t - 1])
+            x = self.decoder(g, None, frame0, *self._at(moved, t - 1), context=ctx)
             if not last_only:
                 out.append(x)
             if t < T:

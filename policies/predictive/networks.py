@@ -104,24 +104,50 @@ class CompositingDecoder(nn.Module):
             if transport:
                 self.out.bias.view(outs, 4)[4] = -3.0
 
-    def forward(self, h: torch.Tensor, skips: list[torch.Tensor], background: torch.Tensor,
-                transported: torch.Tensor | None = None, window: torch.Tensor | None = None) -> torch.Tensor:
+    def context(self, skips: list[torch.Tensor]) -> list[torch.Tensor]:
+        """The context frame's share of every level: each level convolves [x, skip] (and the last also the
+        transported inputs), which is the sum of a convolution over x and one over the skip, and the skip's
+        is the same for every frame decoded from one context frame. Computed once here, it serves all of
+        them (``forward(..., context=)``): the same numbers for a fraction of the work."""
+        convs = [up.conv[0] for up in self.ups] + [self.out]  # each level's input: [x, skip (, transported)], x as wide as skip
+        return [nn.functional.conv2d(s, c.weight[:, s.shape[1]:2 * s.shape[1]], None, padding=1) for c, s in zip(convs, reversed(skips))]
+
+    @staticmethod
+    def _plus(y: torch.Tensor, ctx: torch.Tensor) -> torch.Tensor:
+        """y (B * r, ...) + ctx (B, ...): each context map added to the r frames decoded from it (batch-major)."""
+        if y.shape[0] == ctx.shape[0]:
+            return y + ctx
+        return (y.unflatten(0, (ctx.shape[0], -1)) + ctx[:, None]).flatten(0, 1)
+
+    def forward(self, h: torch.Tensor, skips: list[torch.Tensor] | None, background: torch.Tensor,
+                transported: torch.Tensor | None = None, window: torch.Tensor | None = None,
+                context: list[torch.Tensor] | None = None) -> torch.Tensor:
+        """``h`` (N, C, h, w) -> image (N, 3, H, W). ``skips``: the context frame's encoder maps, or instead its
+        ``context(skips)``, which may have a batch B that divides N (then frames b*r .. b*r + r - 1 of ``h``
+        are decoded from context frame b); ``background`` and the transport inputs have the batch N."""
+        if context is None:
+            context = self.context(skips)
         x = self.inp(h)
-        rs = list(reversed(skips))
-        for up, s in zip(self.ups, rs):
-            x = up(torch.cat([x, s], dim=1))
-        parts = [x, rs[-1]]
+        for up, ctx in zip(self.ups, context):
+            conv, rest = up.conv[0], up.conv[1:]
+            x = up.up(rest(self._plus(nn.functional.conv2d(x, conv.weight[:, :x.shape[1]], conv.bias, padding=1), ctx)))
+        n = x.shape[1]
+        o = self._plus(nn.functional.conv2d(x, self.out.weight[:, :n], self.out.bias, padding=1), context[-1])
         if self.transport:
             if transported is None or window is None:
                 raise ValueError("a transport decoder needs the transported image and its window")
-            parts.append(nn.functional.avg_pool2d(torch.cat([transported, window], 1), 2))
-        o = nn.functional.pixel_shuffle(self.out(torch.cat(parts, dim=1)), 2)
+            t = nn.functional.avg_pool2d(torch.cat([transported, window], 1), 2)
+            o = o + nn.functional.conv2d(t, self.out.weight[:, -self.TRANSPORT_INPUTS:], None, padding=1)
+        o = nn.functional.pixel_shuffle(o, 2)
         if not self.transport:
-            m = torch.sigmoid(o[:, 3:])
-            return m * torch.sigmoid(o[:, :3]) + (1 - m) * background
+            rgb, m = o.split([3, 1], 1)  # one split, not two slices: its backward is one op
+            m = torch.sigmoid(m)
+            return m * torch.sigmoid(rgb) + (1 - m) * background
+        rgb, m_drawn, m_moved = o.split([3, 1, 1], 1)
         # the window is a prior on where the transported source may be used: log(window) is added to its logit
-        w = torch.softmax(torch.cat([o[:, 3:4], torch.zeros_like(o[:, 3:4]), o[:, 4:5] + torch.log(window + 1e-6)], 1), 1)
-        return w[:, :1] * torch.sigmoid(o[:, :3]) + w[:, 1:2] * background + w[:, 2:3] * transported
+        w = torch.softmax(torch.cat([m_drawn, torch.zeros_like(m_drawn), m_moved + torch.log(window + 1e-6)], 1), 1)
+        w_drawn, w_bg, w_moved = w.split(1, 1)
+        return w_drawn * torch.sigmoid(rgb) + w_bg * background + w_moved * transported
 
     @staticmethod
     def grow_state_dict(old: dict, new: dict, prefix: str = "decoder.") -> dict:
@@ -152,10 +178,29 @@ class ConvLSTMCell(nn.Module):
             z = x.new_zeros(x.shape[0], self.c_hidden, x.shape[2], x.shape[3])
             state = (z, z)
         h, c = state
-        i, f, o, g = self.conv(torch.cat([x, h], dim=1)).chunk(4, dim=1)
+        return self._gates(self.conv(torch.cat([x, h], dim=1)), c)
+
+    @staticmethod
+    def _gates(z: torch.Tensor, c: torch.Tensor):
+        i, f, o, g = z.chunk(4, dim=1)
         c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
         h = torch.sigmoid(o) * torch.tanh(c)
         return h, (h, c)
+
+    def forward_sequence(self, xs: torch.Tensor) -> torch.Tensor:
+        """(B, T, C, H, W) inputs known in advance -> hidden maps (B, T, c_hidden, H, W) from a zero state: the same
+        numbers as ``forward`` step by step. The convolution over [x, h] is the sum of one over x, run once for
+        all T steps as one large batch, and one over h, the only part that must wait for the previous step."""
+        B, T, n = xs.shape[:3]
+        w = self.conv.weight
+        zx = nn.functional.conv2d(xs.flatten(0, 1), w[:, :n], self.conv.bias, padding=1).unflatten(0, (B, T))
+        c = xs.new_zeros(B, self.c_hidden, *xs.shape[3:])
+        outs = []
+        for t in range(T):  # at t = 0 the state is zero, and so is its convolution
+            z = zx[:, t] if t == 0 else zx[:, t] + nn.functional.conv2d(h, w[:, n:], None, padding=1)
+            h, (_, c) = self._gates(z, c)
+            outs.append(h)
+        return torch.stack(outs, 1)
 
 
 class ConvLSTM(nn.Module):
@@ -176,6 +221,15 @@ class ConvLSTM(nn.Module):
             new.append(s2)
         return self.head(h), new
 
+    def forward_sequence(self, xs: torch.Tensor) -> torch.Tensor:
+        """(B, T, C, H, W) inputs all known in advance (teacher forcing) -> outputs (B, T, c_out, H, W) from a zero
+        state, the same as ``forward`` step by step: layer by layer, each layer's input convolution batched over T."""
+        B, T = xs.shape[:2]
+        h = self.embed(xs.flatten(0, 1)).unflatten(0, (B, T))
+        for cell in self.cells:
+            h = cell.forward_sequence(h)
+        return self.head(h.flatten(0, 1)).unflatten(0, (B, T))
+
 
 class GaussianConvLSTM(ConvLSTM):
     """A ConvLSTM whose output is the mean and log-variance of a diagonal Gaussian map."""
@@ -187,6 +241,10 @@ class GaussianConvLSTM(ConvLSTM):
         out, state = super().forward(x, state)
         mu, logvar = out.chunk(2, dim=1)
         return mu, logvar.clamp(-10, 10), state
+
+    def forward_sequence(self, xs):
+        mu, logvar = super().forward_sequence(xs).chunk(2, dim=2)
+        return mu, logvar.clamp(-10, 10)
 
 
 CHANGE_THRESHOLD = 0.1
