@@ -172,10 +172,13 @@ def main(args: Args) -> dict:
     out = dict(threads=args.threads, config=args.config, transport=args.transport, transport_mask=args.transport_mask, self_feed=args.self_feed, repeats=args.repeats, ours_params=params(ours),
                reference_params=params(ref), ours_train_seq_per_s=ours_train, reference_train_seq_per_s=ref_train,
                train_ratio=ours_train / ref_train, ours_rollout_200x20_s=ours_roll, reference_rollout_200x20_s=ref_roll,
-               rollout_ratio=ours_roll / ref_roll, all_runs=runs)
+               rollout_ratio=ours_roll / ref_roll, all_runs=runs,
+               # the machine's speed drifts during a run: each repeat's ours / reference, measured back to back
+               train_ratio_paired=[o / r for o, r in zip(runs["ours_train"], runs["ref_train"])])
     print(f"parameters: ours {out['ours_params']:,}, SVG-LP reference {out['reference_params']:,}")
     print(f"training (batch 16, 21 frames; median of {args.repeats}): ours {ours_train:.1f} seq/s, reference {ref_train:.1f} seq/s, "
-          f"ratio {out['train_ratio']:.2f}")
+          f"ratio {out['train_ratio']:.2f} (per repeat: median {np.median(out['train_ratio_paired']):.2f}, "
+          f"range {min(out['train_ratio_paired']):.2f}-{max(out['train_ratio_paired']):.2f})")
     print(f"rollout 200 x 20 frames (median of {args.repeats}): ours {ours_roll:.2f} s, reference {ref_roll:.2f} s, ratio {out['rollout_ratio']:.2f}")
     if args.json:
         with open(args.json, "w") as f:
