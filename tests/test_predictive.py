@@ -107,6 +107,28 @@ def test_the_decoders_shared_context_equals_decoding_each_frame_with_its_own_ski
         assert not torch.allclose(got[0], got[3], atol=1e-3)  # the two context frames differ
 
 
+def test_grasp_conditioning_carries_the_grasp_and_a_grown_model_starts_as_the_one_it_came_from():
+    from dataclasses import replace
+
+    from policies.predictive.model import GRASP_DIM
+
+    torch.manual_seed(0)
+    old = SVGPredictor(replace(CFG, transport=True)).eval()
+    new = SVGPredictor(replace(CFG, transport=True, grasp_cond=True)).eval()
+    assert new.predictor.embed.weight.shape[1] == old.predictor.embed.weight.shape[1] + GRASP_DIM
+    new.load_state_dict(SVGPredictor.grow_grasp_cond(old.state_dict(), new.state_dict()))
+    frames, s0, a = _batch(B=2, T=6)
+    a = (a - 0.5) * 0.1
+    a[..., 4] = (torch.arange(6) > 1).float()  # closes at step 2, held to the end
+    noise = old.sample_noise(2, 6, torch.Generator().manual_seed(1))
+    torch.testing.assert_close(new.rollout(frames[:, 0], s0, a, noise=noise), old.rollout(frames[:, 0], s0, a, noise=noise), rtol=0, atol=1e-6)
+    c = new._conds(s0, a)[..., 0, 0]  # (B, T, D): the grasp channels are the last GRASP_DIM
+    g = c[..., -GRASP_DIM:]
+    assert (g[:, :2, -1] == 0).all() and (g[:, 2:, -1] == 1).all()  # held from the closing step on
+    torch.testing.assert_close(g[:, 3, :4], g[:, 5, :4])  # where it was picked stays put while it moves
+    assert not torch.allclose(g[:, 3, 4:8], g[:, 5, 4:8])  # where it is now follows the gripper
+
+
 def test_metrics():
     x = torch.rand(2, 3, 64, 64)
     assert torch.all(psnr(x, x) > 90) and torch.allclose(ssim(x, x), torch.ones(2), atol=1e-4)

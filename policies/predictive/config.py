@@ -33,6 +33,10 @@ class PredictiveConfig:
     transport_mask: bool = False
     """with ``transport``: the window also masks out the transported pixels that look like the table, so only
     the grasped object is moved (``Transport(mask_objects=True)``); no parameters"""
+    grasp_cond: bool = False
+    """the predictor's conditioning also holds the grasp's poses at every step (``model.normalize_grasp``: where the
+    held object was picked and where it is now, computed from s0 and the low-level actions like the transport),
+    the predictor's form of the pick and place that condition the CVAE; off = the study's conditioning"""
     beta: float = 1.0
     """weight of KL(posterior || prior) against the squared error summed over pixels and frames (SVG-LP's
     1e-4 is against the error averaged over pixels: 1e-4 x 64 x 64 x 3 is about 1; far smaller, the KL is
@@ -66,6 +70,7 @@ class PredictiveConfig:
         d.setdefault("transport", False)
         d.setdefault("change_weight", 0.0)
         d.setdefault("transport_mask", False)
+        d.setdefault("grasp_cond", False)
         return cls(**d)
 
     def architecture(self) -> dict:

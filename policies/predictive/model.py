@@ -46,6 +46,14 @@ def normalize_conditioning(cfg: PredictiveConfig, a: torch.Tensor, s: torch.Tens
 
 
 COND_DIM = 5 + 6 + 2  # action, normalised state (theta as sin/cos), coordinates
+GRASP_DIM = 4 + 4 + 1  # with cfg.grasp_cond: the latest grasp's pose and the held object's pose now (xy, sin/cos theta), held
+
+
+def normalize_grasp(cfg: PredictiveConfig, src: torch.Tensor, dst: torch.Tensor, held: torch.Tensor) -> torch.Tensor:
+    """``grasp_poses``' (..., 3) poses and (...) flag -> (..., GRASP_DIM) at network scale."""
+    c = torch.tensor(cfg.xy_center, dtype=src.dtype, device=src.device)
+    pose = lambda p: torch.cat([(p[..., :2] - c) / cfg.xy_scale, torch.sin(p[..., 2:3]), torch.cos(p[..., 2:3])], -1)  # noqa: E731
+    return torch.cat([pose(src), pose(dst), held[..., None].to(src.dtype)], -1)
 
 
 class SVGPredictor(nn.Module):
@@ -55,18 +63,27 @@ class SVGPredictor(nn.Module):
         super().__init__()
         self.cfg = cfg
         C, H, Z, F = cfg.enc_channels[-1], cfg.hidden, cfg.z_channels, cfg.feat_size
+        D = COND_DIM + (GRASP_DIM if cfg.grasp_cond else 0)  # the grasp channels come last (``grow_grasp_cond``)
         self.encoder = Encoder(cfg.enc_channels)
         self.decoder = CompositingDecoder(cfg.enc_channels, C, transport=cfg.transport)
         self.transport = Transport(cfg.image_size, cfg.transport_mask) if cfg.transport else None
-        self.predictor = ConvLSTM(C + Z + COND_DIM, H, C, layers=2)
+        self.predictor = ConvLSTM(C + Z + D, H, C, layers=2)
         Hz = max(8, H // 2)  # the latent networks are smaller than the predictor, as in SVG-LP
-        self.posterior = GaussianConvLSTM(C + COND_DIM, Hz, Z)
-        self.prior = GaussianConvLSTM(C + COND_DIM, Hz, Z)
+        self.posterior = GaussianConvLSTM(C + D, Hz, Z)
+        self.prior = GaussianConvLSTM(C + D, Hz, Z)
         self.F = F
 
-    def _cond(self, a_t, s_t):
-        v = normalize_conditioning(self.cfg, a_t, s_t)
-        return torch.cat([tile(v, self.F), coords(v.shape[0], self.F, v)], 1)
+    def _conds(self, s0: torch.Tensor, a_low: torch.Tensor) -> torch.Tensor:
+        """The conditioning maps of steps 1..T, (B, T, D, F, F): the low-level action and the gripper state before
+        it, broadcast, two coordinate channels, and with ``cfg.grasp_cond`` the grasp's poses (``grasp_poses``:
+        where the held object was picked and where it is now, the predictor's view of the CVAE's pick and place)."""
+        B, T = a_low.shape[:2]
+        v = normalize_conditioning(self.cfg, a_low, gripper_states(s0, a_low)).flatten(0, 1)
+        parts = [tile(v, self.F), coords(B * T, self.F, v)]
+        if self.cfg.grasp_cond:
+            with torch.no_grad():
+                parts.append(tile(normalize_grasp(self.cfg, *grasp_poses(s0, a_low)).flatten(0, 1), self.F))
+        return torch.cat(parts, 1).unflatten(0, (B, T))
 
     def _transported(self, frame0: torch.Tensor, s0: torch.Tensor, a_low: torch.Tensor):
         """I_0 moved with the grasp and its window for frames t = 1..T, (B, T, 3, H, W) and (B, T, 1, H, W), all
@@ -96,7 +113,7 @@ class SVGPredictor(nn.Module):
         ``cfg.self_feed`` each prediction is encoded back for the next step, so the pass is step by step."""
         B, K = frames.shape[:2]
         T = K - 1
-        states = gripper_states(s0, a_low)
+        conds = self._conds(s0, a_low)
         hs, sk = self.encoder(frames.flatten(0, 1))
         feats = hs.unflatten(0, (B, K))
         skips = [s.unflatten(0, (B, K))[:, 0] for s in sk]
@@ -105,9 +122,9 @@ class SVGPredictor(nn.Module):
         # the posterior's noise, one draw per step in step order: (B, T, Z, F, F)
         noise = torch.randn(T, B, self.cfg.z_channels, self.F, self.F, dtype=frames.dtype, device=frames.device).transpose(0, 1)
         if stepwise or self.cfg.self_feed:
-            preds, kl = self._stepwise(feats, skips, f0, moved, a_low, states, noise)
+            preds, kl = self._stepwise(feats, skips, f0, moved, conds, noise)
         else:
-            c = self._cond(a_low.flatten(0, 1), states.flatten(0, 1)).unflatten(0, (B, T))
+            c = conds
             mu_q, lv_q = self.posterior.forward_sequence(torch.cat([feats[:, 1:], c], 2))
             mu_p, lv_p = self.prior.forward_sequence(torch.cat([feats[:, :-1], c], 2))
             z = mu_q + noise * (0.5 * lv_q).exp()
@@ -127,16 +144,16 @@ class SVGPredictor(nn.Module):
         loss = ((err * w).sum(1) + self.cfg.beta * kl).mean()
         return dict(loss=loss, mse=mse.mean() / (T * frames[0, 0].numel()), kl=kl.mean(), preds=preds)
 
-    def _stepwise(self, feats, skips, f0, moved, a_low, states, noise):
+    def _stepwise(self, feats, skips, f0, moved, conds, noise):
         """The training pass one step at a time: the predictions (B, T, 3, H, W) and the KL summed over steps (B,)."""
-        T = a_low.shape[1]
+        T = conds.shape[1]
         feats = feats.unbind(1)  # one unbind: its backward is one stack, not K zero-filled copies
         ctx = self.decoder.context(skips)  # I_0's share of the decoder, once for all T frames
         sp = sq = sg = None
         kl, preds = 0.0, []
         h_prev = feats[0]
         for t in range(1, T + 1):
-            c = self._cond(a_low[:, t - 1], states[:, t - 1])
+            c = conds[:, t - 1]
             mu_q, lv_q, sq = self.posterior(torch.cat([feats[t], c], 1), sq)
             mu_p, lv_p, sp = self.prior(torch.cat([h_prev, c], 1), sp)
             z = mu_q + noise[:, t - 1] * (0.5 * lv_q).exp()
@@ -147,6 +164,18 @@ class SVGPredictor(nn.Module):
             # the next step's input: the true frame (teacher forcing) or this prediction (cfg.self_feed)
             h_prev = self.encoder(x)[0] if self.cfg.self_feed and t < T else feats[t]
         return torch.stack(preds, 1), kl
+
+    @staticmethod
+    def grow_grasp_cond(old: dict, new: dict) -> dict:
+        """Weights of a model without ``grasp_cond`` placed into one with it (``new``, freshly initialised): the
+        grasp channels, the last of every recurrent network's input, start with zero weights, so the grown model
+        first predicts exactly what the old one did."""
+        out = dict(old)
+        for k in ("posterior.embed.weight", "prior.embed.weight", "predictor.embed.weight"):
+            w = torch.zeros_like(new[k])
+            w[:, :old[k].shape[1]] = old[k]
+            out[k] = w
+        return out
 
     def sample_noise(self, batch: int, T: int, generator: torch.Generator | None = None, device=None) -> torch.Tensor:
         """Standard-normal noise (B, T, Z, F, F) for ``rollout`` (one draw per sample and step)."""
@@ -164,7 +193,7 @@ class SVGPredictor(nn.Module):
         B, T = a_low.shape[:2]
         if noise is None:
             noise = self.sample_noise(B, T, generator, frame0.device)
-        states = gripper_states(s0, a_low)
+        conds = self._conds(s0, a_low)
         h, skips = self.encoder(frame0)
         out = [frame0]
         sp = sg = None
@@ -172,7 +201,7 @@ class SVGPredictor(nn.Module):
         moved = self._transported(frame0, s0, a_low)
         ctx = self.decoder.context(skips)  # I_0's share of the decoder, once for all T frames
         for t in range(1, T + 1):
-            c = self._cond(a_low[:, t - 1], states[:, t - 1])
+            c = conds[:, t - 1]
             mu_p, lv_p, sp = self.prior(torch.cat([h, c], 1), sp)
             z = mu_p + noise[:, t - 1] * (0.5 * lv_p).exp()
             g, sg = self.predictor(torch.cat([h, z, c], 1), sg)
