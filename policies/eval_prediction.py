@@ -7,7 +7,8 @@ that predicts every frame to equal I_0 ("nothing moves"). The JSON holds the mea
 standard error over test examples of: the last frame (``psnr_last``, ``ssim_last``), the average over
 the predicted frames I_1..I_T (``psnr_seq``, ``ssim_seq``) and per stage (``per_stage``: approach,
 grasp, move, release, each over the frames of that stage). Every example is rolled out
-``--samples`` times with z from the learned prior; metrics average over the samples. The CVAE
+``--samples`` times with z from the learned prior (``--z-mean``: z at the prior's mean instead); metrics
+average over the samples. The CVAE
 predicts only the last frame, so its sequence and per-stage entries are null. LPIPS is not computed:
 it needs pretrained network weights, which cannot be downloaded here. Prediction strips (initial
 frame, ground-truth frames, predicted frames) are written as PNG next to the JSON.
@@ -39,6 +40,8 @@ class Args:
     """output JSON file"""
     samples: int = 1
     """rollouts per example"""
+    z_mean: bool = False
+    """z = the prior's mean (no noise; then one rollout per example suffices) instead of a draw from the prior"""
     max_examples: int = 0
     """0: every usable episode"""
     strips: int = 4
@@ -94,7 +97,7 @@ def evaluate(args: Args) -> dict:
         gt = b["frames"]
         acc = None
         for _ in range(args.samples):
-            pred = predict(model, b, g)
+            pred = predict(model, b, g, z_mean=args.z_mean)
             if pred.shape[1] == gt.shape[1]:
                 p = psnr(pred[:, 1:], gt[:, 1:])  # (B, T)
                 s = ssim(pred[:, 1:], gt[:, 1:])
@@ -120,7 +123,7 @@ def evaluate(args: Args) -> dict:
                 strips.append((gt[i], pred[i]))
     res = dict(
         ckpt=args.ckpt, kind=model.kind, config=model.cfg.to_dict() if model.cfg else None, step=int(ck.get("step", 0)), data=args.data,
-        examples=len(ids), split=args.split, samples=args.samples, seed=args.seed,
+        examples=len(ids), split=args.split, samples=args.samples, seed=args.seed, z="prior mean" if args.z_mean else "prior sample",
         psnr_last=_mean_se(per["psnr_last"]), ssim_last=_mean_se(per["ssim_last"]),
         psnr_seq=_mean_se(per["psnr_seq"]) if per["psnr_seq"] else None,
         ssim_seq=_mean_se(per["ssim_seq"]) if per["ssim_seq"] else None,

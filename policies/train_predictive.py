@@ -105,11 +105,17 @@ def batch_of(ds, ids) -> dict:
     return {k: torch.stack([it[k] for it in items]) for k in ("frames", "s0", "a_low", "a_high", "frame_stage")}
 
 
-def predict(model, b, generator=None):
-    """Predicted frames (B, T+1 or 1, 3, H, W) from I_0 and the actions, z from the prior."""
-    if model.kind in ("svg", "copy"):
-        return model.rollout(b["frames"][:, 0], b["s0"], b["a_low"], generator=generator)
-    return model.predict_last(b["frames"][:, 0], torch.nan_to_num(b["a_high"]), generator=generator)[:, None]
+def predict(model, b, generator=None, z_mean: bool = False):
+    """Predicted frames (B, T+1 or 1, 3, H, W) from I_0 and the actions, z drawn from the prior (``z_mean``: the
+    prior's mean, zero noise: the predictor's learned prior mean at every step, the CVAE's z = 0)."""
+    f0 = b["frames"][:, 0]
+    if model.kind == "copy":
+        return model.rollout(f0, b["s0"], b["a_low"], generator=generator)
+    if model.kind == "svg":
+        noise = torch.zeros(f0.shape[0], b["a_low"].shape[1], model.cfg.z_channels, model.F, model.F) if z_mean else None
+        return model.rollout(f0, b["s0"], b["a_low"], noise=noise, generator=generator)
+    noise = torch.zeros(f0.shape[0], model.cfg.z_channels, model.F, model.F) if z_mean else None
+    return model.predict_last(f0, torch.nan_to_num(b["a_high"]), noise=noise, generator=generator)[:, None]
 
 
 @torch.no_grad()

@@ -18,17 +18,24 @@ def _window(size: int = 11, sigma: float = 1.5, channels: int = 3) -> torch.Tens
     return w.expand(channels, 1, size, size).contiguous()
 
 
+WINDOW = 11
+
+
 def ssim(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """(...) mean SSIM of each image pair: the mean of ``ssim_map`` over its windows and channels."""
     shape = x.shape[:-3]
-    x = x.reshape(-1, *x.shape[-3:])
+    return ssim_map(x.reshape(-1, *x.shape[-3:]), y.reshape(-1, *y.shape[-3:])).flatten(1).mean(1).reshape(shape)
+
+
+def ssim_map(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """(B, 3, H, W) pairs -> (B, 3, H - 10, W - 10): the SSIM of every 11 x 11 window (valid positions only)."""
     y = y.reshape(-1, *y.shape[-3:])
     c = x.shape[1]
-    w = _window(channels=c).to(x)
+    w = _window(WINDOW, channels=c).to(x)
     mu_x = F.conv2d(x, w, groups=c)
     mu_y = F.conv2d(y, w, groups=c)
     sxx = F.conv2d(x * x, w, groups=c) - mu_x ** 2
     syy = F.conv2d(y * y, w, groups=c) - mu_y ** 2
     sxy = F.conv2d(x * y, w, groups=c) - mu_x * mu_y
     c1, c2 = 0.01 ** 2, 0.03 ** 2
-    m = ((2 * mu_x * mu_y + c1) * (2 * sxy + c2)) / ((mu_x ** 2 + mu_y ** 2 + c1) * (sxx + syy + c2))
-    return m.flatten(1).mean(1).reshape(shape)
+    return ((2 * mu_x * mu_y + c1) * (2 * sxy + c2)) / ((mu_x ** 2 + mu_y ** 2 + c1) * (sxx + syy + c2))
