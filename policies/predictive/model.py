@@ -3,7 +3,7 @@
 Per step t = 1..T, with h_t = Enc(I_t) (an 8x8 feature map at 64x64) and c_{t-1} the conditioning map
 (the decomposer's low-level action a_{t-1} and the gripper state s_{t-1} = s0 + sum a_0..t-2, broadcast
 over the map, plus two coordinate channels so a convolution can relate the gripper's xy to places on
-the map):
+the map; with ``cfg.grasp_cond`` also the grasp's poses, ``normalize_grasp``):
 
 * posterior ``q(z_t | I_0..t, a_0..t-1)``: ConvLSTM over [h_t, c_{t-1}]
 * learned prior ``p(z_t | I_0..t-1, a_0..t-1)``: ConvLSTM over [h_{t-1}, c_{t-1}]
@@ -124,11 +124,10 @@ class SVGPredictor(nn.Module):
         if stepwise or self.cfg.self_feed:
             preds, kl = self._stepwise(feats, skips, f0, moved, conds, noise)
         else:
-            c = conds
-            mu_q, lv_q = self.posterior.forward_sequence(torch.cat([feats[:, 1:], c], 2))
-            mu_p, lv_p = self.prior.forward_sequence(torch.cat([feats[:, :-1], c], 2))
+            mu_q, lv_q = self.posterior.forward_sequence(torch.cat([feats[:, 1:], conds], 2))
+            mu_p, lv_p = self.prior.forward_sequence(torch.cat([feats[:, :-1], conds], 2))
             z = mu_q + noise * (0.5 * lv_q).exp()
-            g = self.predictor.forward_sequence(torch.cat([feats[:, :-1], z, c], 2))
+            g = self.predictor.forward_sequence(torch.cat([feats[:, :-1], z, conds], 2))
             kl = kl_gaussians(mu_q, lv_q, mu_p, lv_p)  # summed over the steps too
             extra = [m.flatten(0, 1) for m in moved] if moved is not None else []
             background = f0[:, None].expand(-1, T, -1, -1, -1).flatten(0, 1)
