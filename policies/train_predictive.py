@@ -112,9 +112,9 @@ def predict(model, b, generator=None, z_mean: bool = False):
     if model.kind == "copy":
         return model.rollout(f0, b["s0"], b["a_low"], generator=generator)
     if model.kind == "svg":
-        noise = torch.zeros(f0.shape[0], b["a_low"].shape[1], model.cfg.z_channels, model.F, model.F) if z_mean else None
+        noise = f0.new_zeros(f0.shape[0], b["a_low"].shape[1], model.cfg.z_channels, model.F, model.F) if z_mean else None
         return model.rollout(f0, b["s0"], b["a_low"], noise=noise, generator=generator)
-    noise = torch.zeros(f0.shape[0], model.cfg.z_channels, model.F, model.F) if z_mean else None
+    noise = f0.new_zeros(f0.shape[0], model.cfg.z_channels, model.F, model.F) if z_mean else None
     return model.predict_last(f0, torch.nan_to_num(b["a_high"]), noise=noise, generator=generator)[:, None]
 
 

@@ -129,6 +129,20 @@ def test_grasp_conditioning_carries_the_grasp_and_a_grown_model_starts_as_the_on
     assert not torch.allclose(g[:, 3, 4:8], g[:, 5, 4:8])  # where it is now follows the gripper
 
 
+def test_z_at_the_prior_mean_is_deterministic_and_a_draw_is_not():
+    from policies.train_predictive import predict
+
+    torch.manual_seed(0)
+    frames, s0, a = _batch(B=2, T=4)
+    b = dict(frames=frames, s0=s0, a_low=a, a_high=torch.rand(2, 6))
+    for m in (SVGPredictor(CFG).eval(), CVAE(CFG).eval()):
+        with torch.no_grad():
+            m.decoder.out.bias.zero_()  # a visible drawn source, so z shows in the image
+        g = torch.Generator().manual_seed(0)
+        torch.testing.assert_close(predict(m, b, g, z_mean=True), predict(m, b, g, z_mean=True))
+        assert not torch.allclose(predict(m, b, g), predict(m, b, g))
+
+
 def test_metrics():
     x = torch.rand(2, 3, 64, 64)
     assert torch.all(psnr(x, x) > 90) and torch.allclose(ssim(x, x), torch.ones(2), atol=1e-4)
