@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from demos.reader import read_episode
     from policies.predictive.checkpoint import load_model
-    from policies.predictive.metrics import psnr, ssim
+    from policies.predictive.metrics import psnr
     from policies.predictive.metrics import WINDOW, ssim_map
     from policies.train_predictive import batch_of, predict, split_indices
 
@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
             s_static += float(loss[~win].sum())
             s_frac += float(win.float().sum())
             n_win += loss.numel()
-            per += list(zip(psnr(pred[:, -1], y).tolist(), ssim(pred[:, -1], y).tolist()))
+            per += list(zip(psnr(pred[:, -1], y).tolist(), (1 - loss).flatten(1).mean(1).tolist()))  # SSIM: the map's mean
         print(f"{name}: MSE {(changed + static) / n:.6f} = changed {changed / n:.6f} + static {static / n:.6f} "
               f"(changed pixels: {100 * frac / n:.1f}% of the image); 1 - SSIM {(s_changed + s_static) / n_win:.4f} = "
               f"changed windows {s_changed / n_win:.4f} + static {s_static / n_win:.4f} ({100 * s_frac / n_win:.1f}% of the windows)")

@@ -122,7 +122,7 @@ def test_grasp_conditioning_carries_the_grasp_and_a_grown_model_starts_as_the_on
     a[..., 4] = (torch.arange(6) > 1).float()  # closes at step 2, held to the end
     noise = old.sample_noise(2, 6, torch.Generator().manual_seed(1))
     torch.testing.assert_close(new.rollout(frames[:, 0], s0, a, noise=noise), old.rollout(frames[:, 0], s0, a, noise=noise), rtol=0, atol=1e-6)
-    c = new._conds(s0, a)[..., 0, 0]  # (B, T, D): the grasp channels are the last GRASP_DIM
+    c = new._conds(s0, a, new._grasps(s0, a))[..., 0, 0]  # (B, T, D): the grasp channels are the last GRASP_DIM
     g = c[..., -GRASP_DIM:]
     assert (g[:, :2, -1] == 0).all() and (g[:, 2:, -1] == 1).all()  # held from the closing step on
     torch.testing.assert_close(g[:, 3, :4], g[:, 5, :4])  # where it was picked stays put while it moves

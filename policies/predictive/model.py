@@ -73,7 +73,15 @@ class SVGPredictor(nn.Module):
         self.prior = GaussianConvLSTM(C + D, Hz, Z)
         self.F = F
 
-    def _conds(self, s0: torch.Tensor, a_low: torch.Tensor) -> torch.Tensor:
+    def _grasps(self, s0: torch.Tensor, a_low: torch.Tensor):
+        """``grasp_poses`` (src, dst, held) of frames 1..T, once for the transport and the grasp conditioning;
+        None when neither is on."""
+        if self.transport is None and not self.cfg.grasp_cond:
+            return None
+        with torch.no_grad():  # data inputs only: nothing to differentiate
+            return grasp_poses(s0, a_low)
+
+    def _conds(self, s0: torch.Tensor, a_low: torch.Tensor, grasps) -> torch.Tensor:
         """The conditioning maps of steps 1..T, (B, T, D, F, F): the low-level action and the gripper state before
         it, broadcast, two coordinate channels, and with ``cfg.grasp_cond`` the grasp's poses (``grasp_poses``:
         where the held object was picked and where it is now, the predictor's view of the CVAE's pick and place)."""
@@ -81,18 +89,17 @@ class SVGPredictor(nn.Module):
         v = normalize_conditioning(self.cfg, a_low, gripper_states(s0, a_low)).flatten(0, 1)
         parts = [tile(v, self.F), coords(B * T, self.F, v)]
         if self.cfg.grasp_cond:
-            with torch.no_grad():
-                parts.append(tile(normalize_grasp(self.cfg, *grasp_poses(s0, a_low)).flatten(0, 1), self.F))
+            parts.append(tile(normalize_grasp(self.cfg, *grasps).flatten(0, 1), self.F))
         return torch.cat(parts, 1).unflatten(0, (B, T))
 
-    def _transported(self, frame0: torch.Tensor, s0: torch.Tensor, a_low: torch.Tensor):
+    def _transported(self, frame0: torch.Tensor, grasps):
         """I_0 moved with the grasp and its window for frames t = 1..T, (B, T, 3, H, W) and (B, T, 1, H, W), all
         T warps in one batch; None without ``cfg.transport``."""
         if self.transport is None:
             return None
-        B, T = a_low.shape[:2]
+        src, dst, held = grasps
+        B, T = src.shape[:2]
         with torch.no_grad():  # no parameters and data inputs: nothing to differentiate
-            src, dst, held = grasp_poses(s0, a_low)
             rep = lambda x: x[:, None].expand(-1, T, *x.shape[1:]).flatten(0, 1)  # noqa: E731 (B, ...) -> (B*T, ...)
             table = rep(self.transport.table_colour(frame0)) if self.transport.mask_objects else None  # once, not per frame
             warped, window = self.transport(rep(frame0), src.flatten(0, 1), dst.flatten(0, 1), held.flatten(0, 1), table)
@@ -113,12 +120,13 @@ class SVGPredictor(nn.Module):
         ``cfg.self_feed`` each prediction is encoded back for the next step, so the pass is step by step."""
         B, K = frames.shape[:2]
         T = K - 1
-        conds = self._conds(s0, a_low)
+        grasps = self._grasps(s0, a_low)
+        conds = self._conds(s0, a_low, grasps)
         hs, sk = self.encoder(frames.flatten(0, 1))
         feats = hs.unflatten(0, (B, K))
         skips = [s.unflatten(0, (B, K))[:, 0] for s in sk]
         f0 = frames[:, 0]
-        moved = self._transported(f0, s0, a_low)
+        moved = self._transported(f0, grasps)
         # the posterior's noise, one draw per step in step order: (B, T, Z, F, F)
         noise = torch.randn(T, B, self.cfg.z_channels, self.F, self.F, dtype=frames.dtype, device=frames.device).transpose(0, 1)
         if stepwise or self.cfg.self_feed:
@@ -192,12 +200,13 @@ class SVGPredictor(nn.Module):
         B, T = a_low.shape[:2]
         if noise is None:
             noise = self.sample_noise(B, T, generator, frame0.device)
-        conds = self._conds(s0, a_low)
+        grasps = self._grasps(s0, a_low)
+        conds = self._conds(s0, a_low, grasps)
         h, skips = self.encoder(frame0)
         out = [frame0]
         sp = sg = None
         x = frame0
-        moved = self._transported(frame0, s0, a_low)
+        moved = self._transported(frame0, grasps)
         ctx = self.decoder.context(skips)  # I_0's share of the decoder, once for all T frames
         for t in range(1, T + 1):
             c = conds[:, t - 1]
