@@ -74,6 +74,10 @@ class Args:
     grasp_cond: bool | None = None
     """condition the predictor on the grasp's poses too (``PredictiveConfig.grasp_cond``; default: the config's,
     off). ``--init`` of a model without it grows it (``SVGPredictor.grow_grasp_cond``: the new inputs start at zero)"""
+    direct_path: bool | None = None
+    """add the CVAE's fuse network over [Enc(I_0), z_t, c_{t-1}] to the predictor's output (``PredictiveConfig.direct_path``;
+    default: the config's, off). ``--init`` of a model without it grows it (``SVGPredictor.grow_direct_path``: the new
+    network's output starts at zero)"""
     init: str | None = None
     """checkpoint whose weights start the training (fine-tuning)"""
     val_every: int = 250
@@ -176,6 +180,8 @@ def train(args: Args) -> dict:
                          "would come from the top of the view; use --flips lr")
     if args.model == "cvae" and args.grasp_cond:
         raise SystemExit("error: --grasp-cond is the predictor's: the CVAE is conditioned on the pick and place themselves")
+    if args.model == "cvae" and args.direct_path:
+        raise SystemExit("error: --direct-path is the predictor's: it adds the CVAE's own fuse network to the predictor")
     ds = KeyframeDataset(args.data)
     train_ids, val_ids, _ = split_indices(ds)
     if not train_ids:
@@ -185,7 +191,8 @@ def train(args: Args) -> dict:
     overrides = {k: v for k, v in (("batch_size", args.batch_size), ("lr", args.lr), ("last_weight", args.last_weight),
                                                  ("self_feed", args.self_feed), ("transport", args.transport),
                                                  ("change_weight", args.change_weight),
-                                                 ("transport_mask", args.transport_mask), ("grasp_cond", args.grasp_cond)) if v is not None}
+                                                 ("transport_mask", args.transport_mask), ("grasp_cond", args.grasp_cond),
+                                                 ("direct_path", args.direct_path)) if v is not None}
     cfg = replace(cfg, **overrides)
     last = os.path.join(args.out, "last.pt")
     if args.auto_resume and os.path.exists(last):
@@ -212,15 +219,19 @@ def train(args: Args) -> dict:
         sd = init["state_dict"]
         grow = cfg.transport and not init_cfg.transport  # a model without the transport source, grown
         grow_grasp = cfg.grasp_cond and not init_cfg.grasp_cond
+        grow_direct = cfg.direct_path and not init_cfg.direct_path
         if init_cfg.grasp_cond and not cfg.grasp_cond:
             raise SystemExit(f"error: --init {args.init} is conditioned on the grasp; train with --grasp-cond True")
+        if init_cfg.direct_path and not cfg.direct_path:
+            raise SystemExit(f"error: --init {args.init} has the direct path; train with --direct-path True")
         if init["kind"] != model.kind or replace(init_cfg, transport=cfg.transport, transport_mask=cfg.transport_mask,
-                                                 grasp_cond=cfg.grasp_cond).architecture() != cfg.architecture():
+                                                 grasp_cond=cfg.grasp_cond, direct_path=cfg.direct_path).architecture() != cfg.architecture():
             raise SystemExit(f"error: --init {args.init} is a {init['kind']} with another architecture; use --config matching it")
         if not grow and init_cfg.transport != cfg.transport:
             raise SystemExit(f"error: --init {args.init} has the transport source; train with --transport True")
         sd = CompositingDecoder.grow_state_dict(sd, model.state_dict()) if grow else sd
-        model.load_state_dict(SVGPredictor.grow_grasp_cond(sd, model.state_dict()) if grow_grasp else sd)
+        sd = SVGPredictor.grow_grasp_cond(sd, model.state_dict()) if grow_grasp else sd
+        model.load_state_dict(SVGPredictor.grow_direct_path(sd, model.state_dict()) if grow_direct else sd)
     log_path = os.path.join(args.out, "log.csv")
     fields = ["step", "train_loss", "train_mse", "train_kl", "val_psnr_last", "val_ssim_last", "val_psnr_seq", "seconds", "seq_per_s"]
     if not args.resume or not os.path.exists(log_path):

@@ -129,6 +129,36 @@ def test_grasp_conditioning_carries_the_grasp_and_a_grown_model_starts_as_the_on
     assert not torch.allclose(g[:, 3, 4:8], g[:, 5, 4:8])  # where it is now follows the gripper
 
 
+def test_direct_path_grows_from_a_model_without_it_and_trains_through_both_passes():
+    from dataclasses import replace
+
+    torch.manual_seed(0)
+    old = SVGPredictor(replace(CFG, transport=True, grasp_cond=True)).eval()
+    new = SVGPredictor(replace(CFG, transport=True, grasp_cond=True, direct_path=True)).eval()
+    new.load_state_dict(SVGPredictor.grow_direct_path(old.state_dict(), new.state_dict()))
+    frames, s0, a = _batch(B=2, T=5)
+    a = (a - 0.5) * 0.1
+    noise = old.sample_noise(2, 5, torch.Generator().manual_seed(1))
+    torch.testing.assert_close(new.rollout(frames[:, 0], s0, a, noise=noise), old.rollout(frames[:, 0], s0, a, noise=noise), rtol=0, atol=1e-6)
+    # its gradient reaches the new network's zero last layer, and once that layer is not zero it changes the frames
+    new.train()
+    new(frames, s0, a)["loss"].backward()
+    assert new.direct[-1].weight.grad.abs().sum() > 0
+    with torch.no_grad():
+        for p in new.direct.parameters():
+            p.normal_(0, 0.1)
+    new.eval()
+    assert not torch.allclose(new.rollout(frames[:, 0], s0, a, noise=noise), old.rollout(frames[:, 0], s0, a, noise=noise), atol=1e-4)
+    # the whole-sequence pass equals stepping with it
+    new.train()
+    torch.manual_seed(3)
+    whole = new(frames, s0, a)
+    torch.manual_seed(3)
+    steps = new(frames, s0, a, stepwise=True)
+    torch.testing.assert_close(whole["preds"], steps["preds"], rtol=0, atol=1e-5)
+    torch.testing.assert_close(whole["loss"], steps["loss"], rtol=1e-5, atol=0)
+
+
 def test_z_at_the_prior_mean_is_deterministic_and_a_draw_is_not():
     from policies.train_predictive import predict
 

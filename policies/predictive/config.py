@@ -37,6 +37,12 @@ class PredictiveConfig:
     """the predictor's conditioning also holds the grasp's poses at every step (``model.normalize_grasp``: where the
     held object was picked and where it is now, computed from s0 and the low-level actions like the transport),
     the predictor's form of the pick and place that condition the CVAE; off = the study's conditioning"""
+    direct_path: bool = False
+    """the decoder's input is the predictor's output plus a CVAE-style fuse network of [Enc(I_0), z_t, c_{t-1}]
+    (``SVGPredictor.direct``, as wide as the CVAE's): beside the recurrent path, the one-shot path from I_0's encoding
+    and the step's conditioning that the CVAE decodes its last frame through. Its last layer starts at zero, so a
+    model grown with it (``SVGPredictor.grow_direct_path``) first predicts what the model it came from did; off = the
+    study's architecture"""
     beta: float = 1.0
     """weight of KL(posterior || prior) against the squared error summed over pixels and frames (SVG-LP's
     1e-4 is against the error averaged over pixels: 1e-4 x 64 x 64 x 3 is about 1; far smaller, the KL is
@@ -71,6 +77,7 @@ class PredictiveConfig:
         d.setdefault("change_weight", 0.0)
         d.setdefault("transport_mask", False)
         d.setdefault("grasp_cond", False)
+        d.setdefault("direct_path", False)
         return cls(**d)
 
     def architecture(self) -> dict:

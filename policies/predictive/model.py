@@ -9,7 +9,8 @@ the map; with ``cfg.grasp_cond`` also the grasp's poses, ``normalize_grasp``):
 * learned prior ``p(z_t | I_0..t-1, a_0..t-1)``: ConvLSTM over [h_{t-1}, c_{t-1}]
 * predictor: ConvLSTM over [h_{t-1}, z_t, c_{t-1}] -> g_t, and I_t = Dec(g_t, skips of I_0) composited
   over I_0 (``CompositingDecoder``); with ``cfg.transport`` also over I_0 moved by the grasp
-  (``policies.predictive.transport``)
+  (``policies.predictive.transport``); with ``cfg.direct_path`` the decoder's input is g_t plus the CVAE's
+  fuse network over [h_0, z_t, c_{t-1}]
 
 Loss: per-frame squared error summed over pixels and predicted frames (the last frame weighted by
 ``cfg.last_weight``, 1 by default), plus beta times KL(posterior || prior). Training is teacher-forced (the
@@ -71,6 +72,12 @@ class SVGPredictor(nn.Module):
         Hz = max(8, H // 2)  # the latent networks are smaller than the predictor, as in SVG-LP
         self.posterior = GaussianConvLSTM(C + D, Hz, Z)
         self.prior = GaussianConvLSTM(C + D, Hz, Z)
+        self.direct = None
+        if cfg.direct_path:  # the CVAE's fuse network over [Enc(I_0), z_t, c_{t-1}], added to the predictor's output
+            self.direct = nn.Sequential(nn.Conv2d(C + Z + D, 2 * H, 3, 1, 1), nn.LeakyReLU(0.2),
+                                        nn.Conv2d(2 * H, 2 * H, 3, 1, 1), nn.LeakyReLU(0.2), nn.Conv2d(2 * H, C, 3, 1, 1))
+            nn.init.zeros_(self.direct[-1].weight)
+            nn.init.zeros_(self.direct[-1].bias)
         self.F = F
 
     def _grasps(self, s0: torch.Tensor, a_low: torch.Tensor):
@@ -104,6 +111,16 @@ class SVGPredictor(nn.Module):
             table = rep(self.transport.table_colour(frame0)) if self.transport.mask_objects else None  # once, not per frame
             warped, window = self.transport(rep(frame0), src.flatten(0, 1), dst.flatten(0, 1), held.flatten(0, 1), table)
             return warped.unflatten(0, (B, T)), window.unflatten(0, (B, T))
+
+    def _with_direct(self, g: torch.Tensor, h0: torch.Tensor, z: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        """The decoder's input: the predictor's output g (N, C, F, F), plus with ``cfg.direct_path`` the direct
+        network of [Enc(I_0), z, c]; ``h0`` (B, C, F, F) may have a batch B that divides N (frames b*r .. b*r + r - 1
+        come from I_0 number b)."""
+        if self.direct is None:
+            return g
+        if h0.shape[0] != g.shape[0]:
+            h0 = h0[:, None].expand(-1, g.shape[0] // h0.shape[0], *h0.shape[1:]).flatten(0, 1)
+        return g + self.direct(torch.cat([h0, z, c], 1))
 
     @staticmethod
     def _at(moved, t: int) -> tuple:
@@ -139,7 +156,8 @@ class SVGPredictor(nn.Module):
             kl = kl_gaussians(mu_q, lv_q, mu_p, lv_p)  # summed over the steps too
             extra = [m.flatten(0, 1) for m in moved] if moved is not None else []
             background = f0[:, None].expand(-1, T, -1, -1, -1).flatten(0, 1)
-            preds = self.decoder(g.flatten(0, 1), None, background, *extra, context=self.decoder.context(skips)).unflatten(0, (B, T))
+            g = self._with_direct(g.flatten(0, 1), feats[:, 0], z.flatten(0, 1), conds.flatten(0, 1))
+            preds = self.decoder(g, None, background, *extra, context=self.decoder.context(skips)).unflatten(0, (B, T))
         target = frames[:, 1:]
         err = ((preds - target) ** 2).flatten(2).sum(2)  # (B, T)
         mse = err.sum(1)
@@ -166,7 +184,7 @@ class SVGPredictor(nn.Module):
             z = mu_q + noise[:, t - 1] * (0.5 * lv_q).exp()
             g, sg = self.predictor(torch.cat([h_prev, z, c], 1), sg)
             kl = kl + kl_gaussians(mu_q, lv_q, mu_p, lv_p)
-            x = self.decoder(g, None, f0, *self._at(moved, t - 1), context=ctx)
+            x = self.decoder(self._with_direct(g, feats[0], z, c), None, f0, *self._at(moved, t - 1), context=ctx)
             preds.append(x)
             # the next step's input: the true frame (teacher forcing) or this prediction (cfg.self_feed)
             h_prev = self.encoder(x)[0] if self.cfg.self_feed and t < T else feats[t]
@@ -182,6 +200,15 @@ class SVGPredictor(nn.Module):
             w = torch.zeros_like(new[k])
             w[:, :old[k].shape[1]] = old[k]
             out[k] = w
+        return out
+
+    @staticmethod
+    def grow_direct_path(old: dict, new: dict) -> dict:
+        """Weights of a model without ``direct_path`` placed into one with it (``new``, freshly initialised): the
+        direct network keeps its fresh weights, whose last layer is zero, so the grown model first predicts exactly
+        what the old one did, and its gradients still reach every layer of the new network."""
+        out = dict(old)
+        out.update({k: v for k, v in new.items() if k.startswith("direct.")})
         return out
 
     def sample_noise(self, batch: int, T: int, generator: torch.Generator | None = None, device=None) -> torch.Tensor:
@@ -203,6 +230,7 @@ class SVGPredictor(nn.Module):
         grasps = self._grasps(s0, a_low)
         conds = self._conds(s0, a_low, grasps)
         h, skips = self.encoder(frame0)
+        h0 = h
         out = [frame0]
         sp = sg = None
         x = frame0
@@ -213,7 +241,7 @@ class SVGPredictor(nn.Module):
             mu_p, lv_p, sp = self.prior(torch.cat([h, c], 1), sp)
             z = mu_p + noise[:, t - 1] * (0.5 * lv_p).exp()
             g, sg = self.predictor(torch.cat([h, z, c], 1), sg)
-            x = self.decoder(g, None, frame0, *self._at(moved, t - 1), context=ctx)
+            x = self.decoder(self._with_direct(g, h0, z, c), None, frame0, *self._at(moved, t - 1), context=ctx)
             if not last_only:
                 out.append(x)
             if t < T:
