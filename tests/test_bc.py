@@ -429,3 +429,26 @@ def test_hand_camera_model_trains_and_runs_in_the_harness(bc_data, tmp_path):
     assert s["episodes"] == 2 and s["max_steps"] == 8
     with pytest.raises(SystemExit, match="hand-camera"):
         train(Args(model="bc_state", data=data, out=str(tmp_path / "s"), steps=2, quiet=True, hand_camera=True))
+
+
+def test_perception_offsets_move_the_object_and_the_goal_by_their_length_and_only_for_state_policies():
+    from policies.registry import make_policy
+
+    raw = np.arange(E.RAW_STATE_DIM, dtype=np.float32) / 100
+    p = make_policy("bc_state", object_offset=0.012, goal_offset=0.008)
+    p.reset(None, 1000)
+    y = p._perturbed(raw)
+    d_obj, d_goal = y[E.OBJ_XY_SLICE] - raw[E.OBJ_XY_SLICE], y[E.GOAL_SLICE] - raw[E.GOAL_SLICE]
+    assert np.linalg.norm(d_obj) == pytest.approx(0.012, abs=1e-6) and np.linalg.norm(d_goal) == pytest.approx(0.008, abs=1e-6)
+    np.testing.assert_allclose(y[E.TCP_TO_OBJ_SLICE][:2] - raw[E.TCP_TO_OBJ_SLICE][:2], d_obj, atol=1e-7)  # moves with the object
+    rest = np.ones(E.RAW_STATE_DIM, bool)
+    for s in (E.OBJ_XY_SLICE, E.GOAL_SLICE):
+        rest[s] = False
+    rest[E.TCP_TO_OBJ_SLICE.start:E.TCP_TO_OBJ_SLICE.start + 2] = False
+    np.testing.assert_array_equal(y[rest], raw[rest])
+    p.reset(None, 1000)
+    np.testing.assert_array_equal(p._perturbed(raw), y)  # fixed by the seed
+    p.reset(None, 1001)
+    assert not np.allclose(p._perturbed(raw), y)  # another direction in another episode
+    with pytest.raises(SystemExit, match="sees images"):
+        make_policy("bc_cnn", ckpt="bc_image", object_offset=0.01)

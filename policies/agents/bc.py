@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from collections import deque
 
+import numpy as np
 import torch
 
 from policies.bc.models import MODELS
@@ -15,7 +16,13 @@ class BCPolicy(Policy):
     """Option ``ckpt``: a checkpoint of ``python -m policies.train_bc`` (default: the shipped ``bc_state`` or
     ``bc_transformer`` or ``bc_image`` if it holds this model). The mean of the Gaussian head is the action; sequence models see the last
     ``window`` observations, zeros before the episode start. Option ``binary_gripper`` (default 1): the
-    gripper command is snapped to open / closed, as the expert's always is (0: the raw mean)."""
+    gripper command is snapped to open / closed, as the expert's always is (0: the raw mean).
+
+    Options ``object_offset`` and ``goal_offset`` (metres, default 0; state models only): a perception-error probe.
+    The state policy is given the object's and the goal's positions in the plane moved by a fixed offset of that
+    length, in a direction drawn anew each episode from the episode's seed (the TCP-to-object vector moves with the
+    object): the error of an image model's read-out of the scene, measured in docs/RESULTS.md. It tells how much
+    perception error a policy that decides well tolerates."""
 
     kind = "control"
 
@@ -34,11 +41,27 @@ class BCPolicy(Policy):
         self.binary_gripper = bool(int(options.get("binary_gripper", 1)))
         self.window: deque = deque(maxlen=self.model.cfg.input_window)
         self.first = None
+        self.offsets = {k: float(options.get(k, 0.0)) for k in ("object_offset", "goal_offset")}
+        if any(self.offsets.values()) and self.needs_images:
+            raise SystemExit("error: object_offset / goal_offset perturb a state policy's input; this policy sees images")
+        self.shift = None
 
     def reset(self, env, seed: int) -> None:
         super().reset(env, seed)
         self.window.clear()
         self.first = None
+        angles = np.random.default_rng([seed, 7919]).uniform(0.0, 2 * np.pi, size=2)  # the same for every policy
+        self.shift = {k: r * np.array([np.cos(a), np.sin(a)], np.float32) for (k, r), a in zip(self.offsets.items(), angles)}
+
+    def _perturbed(self, state: np.ndarray) -> np.ndarray:
+        """The state vector with the object and the goal moved by this episode's offsets (``object_offset``, ``goal_offset``)."""
+        from policies.bc.env import GOAL_SLICE, OBJ_XY_SLICE, TCP_TO_OBJ_SLICE
+
+        x = np.array(state, np.float32, copy=True)
+        x[OBJ_XY_SLICE] += self.shift["object_offset"]
+        x[TCP_TO_OBJ_SLICE][:2] += self.shift["object_offset"]
+        x[GOAL_SLICE] += self.shift["goal_offset"]
+        return x
 
     def _input(self, obs) -> torch.Tensor:
         if self.model.cfg.images:
@@ -51,7 +74,8 @@ class BCPolicy(Policy):
             return camera_input(obs["rgb"], obs["depth"], obs["hand_rgb"], obs["hand_depth"])
         from policies.bc.env import kind_index, policy_state
 
-        return policy_state(obs["state"], kind_index(obs["target_kind"]))
+        state = self._perturbed(obs["state"]) if any(self.offsets.values()) else obs["state"]
+        return policy_state(state, kind_index(obs["target_kind"]))
 
     def act(self, obs, env) -> Decision:
         t0 = time.perf_counter()

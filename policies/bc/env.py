@@ -59,6 +59,7 @@ RAW_STATE_DIM = 38
 VELOCITY_SLICE = slice(9, 18)
 """the Panda's 9 joint velocities (after the 9 joint positions)"""
 TCP_QUAT_SLICE, GOAL_SLICE, OBJ_XY_SLICE, OBJ_QUAT_SLICE = slice(21, 25), slice(25, 27), slice(28, 30), slice(31, 35)
+TCP_TO_OBJ_SLICE = slice(35, 38)
 POLICY_STATE_DIM = RAW_STATE_DIM + 3 + 3 + len(TARGET_KINDS)
 PROPRIO_INDEX = list(range(0, 9)) + list(range(18, 25))
 """the robot's own state in the state vector: joint positions (9, fingers included) and TCP pose (7)"""
