@@ -71,6 +71,9 @@ class Args:
     hand_camera: bool = BCConfig.hand_camera
     """image models also see the eye-in-hand camera, through an encoder of its own (the episodes must hold its
     images: ``python -m policies.bc.convert --hand-camera``, or ``python -m policies.bc.add_hand_camera``)"""
+    bottleneck: bool = BCConfig.bottleneck
+    """image models: the head sees the auxiliary read-out of the scene state (goal, object, relative vectors, yaw,
+    kind) instead of the image feature, beside the robot state (needs --aux-weight > 0)"""
     residual: bool = BCConfig.residual
     """sequence models add their window encoding to the current step's feature (False: the study's form,
     where everything passes through the 32-wide LSTM / transformer)"""
@@ -148,6 +151,10 @@ def train(args: Args) -> dict:
     val_idx = [i for i in idx if held_out(i)]
     if args.max_episodes is not None:
         train_idx = train_idx[: args.max_episodes]
+    if args.bottleneck and not probe.images:
+        raise SystemExit(f"error: --bottleneck is for image models; {args.model} sees the state itself")
+    if args.bottleneck and args.aux_weight <= 0:
+        raise SystemExit("error: --bottleneck feeds the head the auxiliary read-out of the scene state; it needs --aux-weight > 0")
     if args.hand_camera and not probe.images:
         raise SystemExit(f"error: --hand-camera is for image models; {args.model} sees the state")
     hand = args.hand_camera
@@ -156,7 +163,7 @@ def train(args: Args) -> dict:
     cfg = BCConfig(model=args.model, state_dim=ds.states.shape[1], head_hidden=args.head_hidden, latent=args.head_hidden // 2,
                    encoder=args.encoder, proprio=args.proprio, residual=args.residual,
                    aux_weight=args.aux_weight, first_frame=args.first_frame, nll_beta=args.nll_beta,
-                   hand_camera=hand)
+                   hand_camera=hand, bottleneck=args.bottleneck)
     model = BCModel(cfg)
     st = ds.states
     if cfg.images:

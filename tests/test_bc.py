@@ -452,3 +452,34 @@ def test_perception_offsets_move_the_object_and_the_goal_by_their_length_and_onl
     assert not np.allclose(p._perturbed(raw), y)  # another direction in another episode
     with pytest.raises(SystemExit, match="sees images"):
         make_policy("bc_cnn", ckpt="bc_image", object_offset=0.01)
+
+
+@pytest.mark.parametrize("name", IMAGE_MODELS)
+def test_bottleneck_models_decide_from_the_scene_read_out_and_learn(name):
+    torch.manual_seed(0)
+    cfg = BCConfig(model=name, bottleneck=True, first_frame=True)
+    m = BCModel(cfg)
+    n = 16
+    x = torch.rand(n, *((cfg.window,) if cfg.sequence else ()), 4, 64, 64)
+    p, first = torch.rand(n, len(E.PROPRIO_INDEX)), torch.rand(n, 4, 64, 64)
+    assert m.head[0].in_features == len(E.AUX_INDEX) + len(E.PROPRIO_INDEX)  # the read-out and the robot state, no feature
+    _, _, now = m._forward(x, p, first)
+    assert now.shape == (n, len(E.AUX_INDEX))
+    # the head depends on the image only through the read-out: a read-out layer that ignores the image fixes the action
+    with torch.no_grad():
+        m.aux.weight.zero_()
+    torch.testing.assert_close(m(x, p, first)[0], m(torch.rand_like(x), p, torch.rand_like(first))[0])
+    m = BCModel(cfg)
+    a = torch.tanh(x.reshape(n, -1)[:, :7] * 3 - 1.5)
+    st = torch.rand(n, E.POLICY_STATE_DIM)
+    opt = torch.optim.Adam(m.parameters(), lr=1e-3)
+    loss0, parts0 = m.loss(x, a, p, st, first)
+    for _ in range(20):
+        loss, parts = m.loss(x, a, p, st, first)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert float(loss.detach()) < float(loss0.detach()) - 0.5 and parts["aux_mse"] < parts0["aux_mse"]
+    with pytest.raises(ValueError, match="aux_weight"):
+        BCConfig(model=name, bottleneck=True, aux_weight=0.0)
+    assert BCConfig.from_dict({k: v for k, v in cfg.to_dict().items() if k != "bottleneck"}).bottleneck is False

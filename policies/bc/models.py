@@ -14,8 +14,8 @@ through its own CNN, the two features side by side.)
 
 (The "+" parts and the soft-argmax are ``BCConfig.residual``, ``proprio`` and ``encoder``, and image models are
 trained with an auxiliary read-out of the scene state, ``aux_weight``; image models can also see the episode's
-first image, ``first_frame``, and any model can train with beta-NLL, ``nll_beta``: deviations from the study,
-see docs/bc.md.)
+first image, ``first_frame``, their head can see the read-out instead of the feature, ``bottleneck``, and any
+model can train with beta-NLL, ``nll_beta``: deviations from the study, see docs/bc.md.)
 
 The head is an MLP to a latent and a diagonal Gaussian over the action (mean and log standard
 deviation). Loss: ``-log N(a | mu, sigma) - alpha * H(N) + lambda * ||w||^2``. Steps before the
@@ -79,6 +79,13 @@ class BCConfig:
     scene camera's on the channel axis of the input) through an encoder of its own, whose feature is appended to the
     scene camera's (robomimic's agent-view plus eye-in-hand setting). The top-down scene camera cannot see an
     object under the hand at the grasp; the hand camera sees it between the fingers"""
+    bottleneck: bool = False
+    """image models: the head (and the window encoder of the image-sequence models) sees the auxiliary read-out of
+    the scene state (``policies.bc.env.AUX_INDEX``, 16 normalised numbers: goal, object position, TCP-to-object and
+    object-to-goal vectors, folded yaw, kind) instead of the 128-d image feature, beside the robot state: the
+    state models' input, estimated from the images. The decision can then depend only on where things are, not on
+    whatever else in the demo images goes with the expert's action (the causal confusion of de Haan et al. 2019).
+    Needs ``aux_weight`` > 0 (which makes the read-out the scene state); off = the study's architecture"""
     residual: bool = True
     """sequence models add the window encoder's projected output to the current step's feature (the output
     layer starts at zero, so training starts from the single-step model); without it the current state reaches
@@ -104,6 +111,8 @@ class BCConfig:
             raise ValueError(f"unknown BC model {self.model!r}; choose from {MODELS}")
         if self.encoder not in ENCODERS:
             raise ValueError(f"unknown image encoder {self.encoder!r}; choose from {ENCODERS}")
+        if self.bottleneck and self.images and self.aux_weight <= 0:
+            raise ValueError("bottleneck=True feeds the head the auxiliary read-out of the scene state: it needs aux_weight > 0")
 
     @property
     def images(self) -> bool:
@@ -124,6 +133,10 @@ class BCConfig:
     @property
     def uses_hand_camera(self) -> bool:
         return self.images and self.hand_camera
+
+    @property
+    def uses_bottleneck(self) -> bool:
+        return self.images and self.bottleneck
 
     @property
     def views(self) -> int:
@@ -149,6 +162,7 @@ class BCConfig:
         d.setdefault("first_frame", False)
         d.setdefault("nll_beta", 0.0)
         d.setdefault("hand_camera", False)
+        d.setdefault("bottleneck", False)
         return cls(**d)
 
 
@@ -255,6 +269,10 @@ class BCModel(nn.Module):
         self.register_buffer("image_mean", torch.zeros(cfg.image_channels * cfg.views))
         self.register_buffer("image_std", torch.ones(cfg.image_channels * cfg.views))
         feat = cfg.feature * cfg.views if cfg.images else cfg.state_dim
+        if cfg.images and cfg.aux_weight > 0:
+            self.aux = nn.Linear(feat, len(E.AUX_INDEX))  # the read-out of the scene state from the image feature
+        if cfg.uses_bottleneck:
+            feat = len(E.AUX_INDEX)
         if cfg.images:
             cnn = KeypointCNN if cfg.encoder == "keypoints" else ImageCNN
             self.cnn = cnn(cfg.image_channels * (2 if cfg.first_frame else 1), cfg.image_size, cfg.feature)
@@ -269,8 +287,6 @@ class BCModel(nn.Module):
             nn.init.zeros_(self.seq.out.bias)
         head_in = feat + (len(E.PROPRIO_INDEX) if cfg.uses_proprio else 0)
         self.head = nn.Sequential(nn.Linear(head_in, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, cfg.latent), nn.ReLU())
-        if cfg.images and cfg.aux_weight > 0:
-            self.aux = nn.Linear(feat, len(E.AUX_INDEX))
         self.mu = nn.Linear(cfg.latent, cfg.action_dim)
         self.log_std = nn.Linear(cfg.latent, cfg.action_dim)
 
@@ -298,6 +314,8 @@ class BCModel(nn.Module):
             f = self.cnn(scene)
             if self.cfg.uses_hand_camera:
                 f = torch.cat([f, self.hand_cnn(z[:, c:])], dim=1)
+            if self.cfg.uses_bottleneck:
+                f = self.aux(f)
         else:
             f = (x - self.state_mean) / self.state_std
         return f * (~pad).to(f.dtype)[:, None]
@@ -312,7 +330,8 @@ class BCModel(nn.Module):
 
     def _forward(self, x: torch.Tensor, proprio: torch.Tensor | None,
                  first: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Mean, log standard deviation, and the current step's encoded input (n, F)."""
+        """Mean, log standard deviation, and the current step's encoded input (n, F; with ``cfg.bottleneck`` the
+        read-out of the scene state)."""
         if self.cfg.uses_first_frame and first is None:
             raise ValueError(f"{self.cfg.model} with first_frame=True needs the episode's first image (first)")
         if self.cfg.sequence:
@@ -351,7 +370,7 @@ class BCModel(nn.Module):
                 raise ValueError(f"{self.cfg.model} with aux_weight > 0 needs the policy state as its training target")
             idx = E.AUX_INDEX
             target = (state[:, idx] - self.state_mean[idx]) / self.state_std[idx]
-            aux = F.mse_loss(self.aux(now), target)
+            aux = F.mse_loss(now if self.cfg.uses_bottleneck else self.aux(now), target)
             loss = loss + self.cfg.aux_weight * aux
             parts["aux_mse"] = float(aux.detach())
         return loss, parts
