@@ -269,10 +269,11 @@ class BCModel(nn.Module):
         self.register_buffer("image_mean", torch.zeros(cfg.image_channels * cfg.views))
         self.register_buffer("image_std", torch.ones(cfg.image_channels * cfg.views))
         feat = cfg.feature * cfg.views if cfg.images else cfg.state_dim
-        if cfg.images and cfg.aux_weight > 0:
-            self.aux = nn.Linear(feat, len(E.AUX_INDEX))  # the read-out of the scene state from the image feature
+        # the read-out of the scene state from the image feature (``aux``): modules draw their initial weights from
+        # the seed in the order they are made, and each architecture keeps the order it was measured with
+        aux_in = feat
         if cfg.uses_bottleneck:
-            feat = len(E.AUX_INDEX)
+            self.aux, feat = nn.Linear(aux_in, len(E.AUX_INDEX)), len(E.AUX_INDEX)
         if cfg.images:
             cnn = KeypointCNN if cfg.encoder == "keypoints" else ImageCNN
             self.cnn = cnn(cfg.image_channels * (2 if cfg.first_frame else 1), cfg.image_size, cfg.feature)
@@ -287,6 +288,8 @@ class BCModel(nn.Module):
             nn.init.zeros_(self.seq.out.bias)
         head_in = feat + (len(E.PROPRIO_INDEX) if cfg.uses_proprio else 0)
         self.head = nn.Sequential(nn.Linear(head_in, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, cfg.latent), nn.ReLU())
+        if cfg.images and cfg.aux_weight > 0 and not cfg.uses_bottleneck:
+            self.aux = nn.Linear(aux_in, len(E.AUX_INDEX))
         self.mu = nn.Linear(cfg.latent, cfg.action_dim)
         self.log_std = nn.Linear(cfg.latent, cfg.action_dim)
 
