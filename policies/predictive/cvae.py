@@ -8,7 +8,7 @@ import torch
 from torch import nn
 
 from policies.predictive.config import PredictiveConfig
-from policies.predictive.networks import CompositingDecoder, Encoder, coords, kl_gaussians, tile, weighted_sq_error
+from policies.predictive.networks import CompositingDecoder, Encoder, coords, fuse_network, kl_gaussians, tile, weighted_sq_error
 from policies.predictive.transport import Transport, wrap_half_pi
 
 HIGH_COND_DIM = 8 + 2  # pick and place (x, y, sin, cos) normalised, coordinates
@@ -34,9 +34,7 @@ class CVAE(nn.Module):
         self.decoder = CompositingDecoder(cfg.enc_channels, C, transport=cfg.transport)
         self.transport = Transport(cfg.image_size, cfg.transport_mask) if cfg.transport else None
         self.posterior = nn.Sequential(nn.Conv2d(2 * C + A, cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2), nn.Conv2d(cfg.hidden, 2 * Z, 3, 1, 1))
-        self.fuse = nn.Sequential(nn.Conv2d(C + Z + A, 2 * cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2),
-                                  nn.Conv2d(2 * cfg.hidden, 2 * cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2),
-                                  nn.Conv2d(2 * cfg.hidden, C, 3, 1, 1))
+        self.fuse = fuse_network(C + Z + A, 2 * cfg.hidden, C)
         self.F = F
 
     def _cond(self, a_high):

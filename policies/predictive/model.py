@@ -25,8 +25,8 @@ import torch
 from torch import nn
 
 from policies.predictive.config import PredictiveConfig
-from policies.predictive.networks import (CompositingDecoder, ConvLSTM, Encoder, GaussianConvLSTM, coords, kl_gaussians, tile,
-                                         weighted_sq_error)
+from policies.predictive.networks import (CompositingDecoder, ConvLSTM, Encoder, GaussianConvLSTM, coords, fuse_network, kl_gaussians,
+                                         tile, weighted_sq_error)
 from policies.predictive.transport import Transport, grasp_poses
 
 
@@ -74,8 +74,7 @@ class SVGPredictor(nn.Module):
         self.prior = GaussianConvLSTM(C + D, Hz, Z)
         self.direct = None
         if cfg.direct_path:  # the CVAE's fuse network over [Enc(I_0), z_t, c_{t-1}], added to the predictor's output
-            self.direct = nn.Sequential(nn.Conv2d(C + Z + D, 2 * H, 3, 1, 1), nn.LeakyReLU(0.2),
-                                        nn.Conv2d(2 * H, 2 * H, 3, 1, 1), nn.LeakyReLU(0.2), nn.Conv2d(2 * H, C, 3, 1, 1))
+            self.direct = fuse_network(C + Z + D, 2 * H, C)
             nn.init.zeros_(self.direct[-1].weight)
             nn.init.zeros_(self.direct[-1].bias)
         self.F = F

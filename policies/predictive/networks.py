@@ -251,6 +251,13 @@ CHANGE_THRESHOLD = 0.1
 """mean absolute RGB difference (0..1) from I_0 that marks a target pixel as changed"""
 
 
+def fuse_network(c_in: int, width: int, c_out: int) -> nn.Sequential:
+    """Three 3x3 convolutions at the feature resolution (c_in -> width -> width -> c_out, leaky ReLUs between): the
+    CVAE's fuse of I_0's encoding, z and the conditioning, and the predictor's direct path (``cfg.direct_path``)."""
+    return nn.Sequential(nn.Conv2d(c_in, width, 3, 1, 1), nn.LeakyReLU(0.2), nn.Conv2d(width, width, 3, 1, 1), nn.LeakyReLU(0.2),
+                         nn.Conv2d(width, c_out, 3, 1, 1))
+
+
 def weighted_sq_error(x: torch.Tensor, target: torch.Tensor, f0: torch.Tensor, change_weight: float) -> torch.Tensor:
     """(B,) squared error summed over pixels, each changed pixel of ``target`` (against ``f0``) weighted 1 + change_weight."""
     err = (x - target) ** 2
