@@ -56,7 +56,7 @@ def readout(args) -> None:
     if not hasattr(m, "aux"):
         raise SystemExit(f"error: {args.ckpt} has no auxiliary read-out (an image model trained with aux_weight > 0)")
     _, val = _split(args.data)
-    ds = BCDataset(args.data, val[:25], images=True, hand=m.cfg.uses_hand_camera)
+    ds = BCDataset(args.data, val[:25], images=True, views=m.cfg.extra_views)
     out = []
     with torch.no_grad():
         for k in range(0, len(ds), 256):
@@ -90,7 +90,7 @@ def closed_loop(args) -> None:
     m = pol.model
     if not hasattr(m, "aux") or m.cfg.sequence:
         raise SystemExit(f"error: {args.ckpt}: closed_loop probes a single-step image model with a read-out (bc_cnn, aux_weight > 0)")
-    w = E.ControlWrapper("HLRelocate-v1", images=True, hand_camera=m.cfg.uses_hand_camera)
+    w = E.ControlWrapper("HLRelocate-v1", images=True, views=m.cfg.extra_views)
     errs = {"before the grasp": [], "after the grasp": []}
     successes = 0
     try:

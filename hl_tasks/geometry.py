@@ -64,6 +64,35 @@ GRASP_CROP_SIZE = 32
 GRIPPER_MAX_WIDTH = 0.08
 """Opening of the Panda's fingers (m)."""
 
+FOVEA_RENDER_SIZE = 192
+"""Side of the view camera's image that the fovea is cut from (behaviour cloning): 0.26 cm of table a pixel, a
+third of the scene camera's 0.78 cm at ``DEFAULT_IMAGE_SIZE``."""
+FOVEA_CROP_SIZE = 64
+"""Side of the fovea (pixels of the ``FOVEA_RENDER_SIZE`` image): 16.7 cm of table around the point below the TCP.
+It equals ``DEFAULT_IMAGE_SIZE``: the fovea follows the scene image on a BC model's channel axis."""
+
+
+def fovea_origin(tcp_world, render_size: int = FOVEA_RENDER_SIZE, crop: int = FOVEA_CROP_SIZE) -> tuple[int, int]:
+    """(row, col) of the top-left pixel of the fovea: the ``crop`` x ``crop`` window of the scene camera's
+    ``render_size`` image centred (to the nearest pixel) on the table point below the TCP (world xyz; only x and y
+    are used). It can lie partly outside the image (``crop_window`` pads with zeros)."""
+    p = np.asarray(tcp_world, dtype=np.float64).reshape(-1)[:3].copy()
+    p[2] = TABLE_Z
+    uv, _ = CameraGeometry.scene_camera(render_size).world_to_pixel(p)
+    return int(np.floor(uv[1] - crop / 2 + 0.5)), int(np.floor(uv[0] - crop / 2 + 0.5))
+
+
+def crop_window(img: np.ndarray, row: int, col: int, size: int) -> np.ndarray:
+    """The ``size`` x ``size`` window of ``img`` (H, W, ...) whose top-left pixel is (row, col); the parts outside
+    the image are zeros."""
+    h, w = img.shape[:2]
+    out = np.zeros((size, size) + img.shape[2:], img.dtype)
+    r0, c0, r1, c1 = max(row, 0), max(col, 0), min(row + size, h), min(col + size, w)
+    if r0 < r1 and c0 < c1:
+        out[r0 - row: r1 - row, c0 - col: c1 - col] = img[r0:r1, c0:c1]
+    return out
+
+
 HUMAN_CAMERA_EYE = np.array([0.45, -0.7, 0.7])
 HUMAN_CAMERA_TARGET = np.array([-0.2, 0.0, 0.12])
 HUMAN_CAMERA_SIZE = 512

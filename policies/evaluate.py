@@ -296,7 +296,7 @@ def evaluate(args: Args) -> dict:
             from policies.bc.env import ControlWrapper
 
             wenv = ControlWrapper(args.env, _max_steps(args, policy), images=getattr(policy, "needs_images", True),
-                                  hand_camera=getattr(policy, "needs_hand_camera", False))
+                                  views=getattr(policy, "needs_views", ()))
             episode = lambda p, w, sd: run_control_episode(p, w, sd, video_every=5 if args.videos else 0)  # noqa: E731
         else:
             wenv = make_env(args.env, policy.kind, _max_steps(args, policy), policy.env_kwargs)

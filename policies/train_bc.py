@@ -71,6 +71,9 @@ class Args:
     hand_camera: bool = BCConfig.hand_camera
     """image models also see the eye-in-hand camera, through an encoder of its own (the episodes must hold its
     images: ``python -m policies.bc.convert --hand-camera``, or ``python -m policies.bc.add_hand_camera``)"""
+    fovea: bool = BCConfig.fovea
+    """image models also see the fovea, the window of the scene camera's view at 3x the resolution around the TCP,
+    through an encoder of its own (the episodes must hold it: ``python -m policies.bc.add_hand_camera --view fovea``)"""
     bottleneck: bool = BCConfig.bottleneck
     """image models: the head sees the auxiliary read-out of the scene state (goal, object, relative vectors, yaw,
     kind) instead of the image feature, beside the robot state (needs --aux-weight > 0)"""
@@ -84,7 +87,9 @@ class Args:
     """start from the weights of another BC checkpoint wherever the names and shapes match (the rest keep
     their initialisation), e.g. a sequence model from the trained single-step model of the same input: with
     ``residual`` the window encoder starts at zero, so step 0 behaves as that model; the normalisation is
-    taken from the checkpoint too"""
+    taken from the checkpoint too. A model given a further view (``--fovea``, ``--hand-camera``) that the checkpoint
+    lacks keeps the checkpoint's normalisation of its cameras, and with ``--bottleneck`` its read-out layer keeps
+    the weights of the checkpoint's features and starts at zero for the new view's, so step 0 behaves as that model"""
     max_episodes: int | None = None
     """train on the first N episode indices of the training split only (the dataset-size study; failed
     conversions among them are skipped, so fewer demos remain: result.json's train_episodes says how many)"""
@@ -105,9 +110,19 @@ def init_weights(model: BCModel, path: str) -> dict:
     copied = {k: v for k, v in theirs.items() if k in own and own[k].shape == v.shape}
     if not any(not k.endswith(("_mean", "_std")) for k in copied):
         raise SystemExit(f"error: --init {path} ({src.cfg.model}) shares no weights with {model.cfg.model} of this config")
+    grown = {}
+    if src.cfg.views < model.cfg.views and model.cfg.extra_views[: src.cfg.views - 1] == src.cfg.extra_views:
+        # a further view appended: its channels follow the checkpoint's, its feature follows theirs
+        for k in ("image_mean", "image_std"):
+            grown[k] = torch.cat([theirs[k], own[k][len(theirs[k]):]])
+        if model.cfg.uses_bottleneck and src.cfg.uses_bottleneck and "aux.weight" in theirs:
+            w = torch.zeros_like(own["aux.weight"])
+            w[:, : theirs["aux.weight"].shape[1]] = theirs["aux.weight"]
+            grown["aux.weight"] = w
     own.update(copied)
+    own.update(grown)
     model.load_state_dict(own)
-    return dict(path=path, model=src.cfg.model, copied=sorted(copied), kept=sorted(set(own) - set(copied)))
+    return dict(path=path, model=src.cfg.model, copied=sorted(copied), grown=sorted(grown), kept=sorted(set(own) - set(copied) - set(grown)))
 
 
 def model_extras(cfg: BCConfig, ds, rows) -> tuple:
@@ -157,13 +172,16 @@ def train(args: Args) -> dict:
         raise SystemExit("error: --bottleneck feeds the head the auxiliary read-out of the scene state; it needs --aux-weight > 0")
     if args.hand_camera and not probe.images:
         raise SystemExit(f"error: --hand-camera is for image models; {args.model} sees the state")
+    if args.fovea and not probe.images:
+        raise SystemExit(f"error: --fovea is for image models; {args.model} sees the state")
     hand = args.hand_camera
-    ds = BCDataset(args.data, train_idx, images=probe.images, window=probe.input_window, hand=hand)
-    val = BCDataset(args.data, val_idx, images=probe.images, window=probe.input_window, hand=hand) if val_idx else None
+    views = BCConfig(model=args.model, hand_camera=hand, fovea=args.fovea).extra_views
+    ds = BCDataset(args.data, train_idx, images=probe.images, window=probe.input_window, views=views)
+    val = BCDataset(args.data, val_idx, images=probe.images, window=probe.input_window, views=views) if val_idx else None
     cfg = BCConfig(model=args.model, state_dim=ds.states.shape[1], head_hidden=args.head_hidden, latent=args.head_hidden // 2,
                    encoder=args.encoder, proprio=args.proprio, residual=args.residual,
                    aux_weight=args.aux_weight, first_frame=args.first_frame, nll_beta=args.nll_beta,
-                   hand_camera=hand, bottleneck=args.bottleneck)
+                   hand_camera=hand, fovea=args.fovea, bottleneck=args.bottleneck)
     model = BCModel(cfg)
     st = ds.states
     if cfg.images:

@@ -431,6 +431,92 @@ def test_hand_camera_model_trains_and_runs_in_the_harness(bc_data, tmp_path):
         train(Args(model="bc_state", data=data, out=str(tmp_path / "s"), steps=2, quiet=True, hand_camera=True))
 
 
+def test_fovea_follows_the_other_views_on_the_channel_axis():
+    torch.manual_seed(0)
+    cfg = BCConfig(model="bc_cnn", hand_camera=True, fovea=True)
+    assert cfg.extra_views == ("hand", "fovea") and cfg.views == 3
+    m = BCModel(cfg)
+    x, p = torch.rand(2, 12, 64, 64), torch.rand(2, len(E.PROPRIO_INDEX))
+    mu, _ = m(x, p)
+    for lo in (4, 8):  # each view's channels reach the output
+        x2 = x.clone()
+        x2[:, lo: lo + 4] = torch.rand_like(x2[:, lo: lo + 4])
+        assert not torch.allclose(m(x2, p)[0], mu)
+    with pytest.raises(ValueError, match="hand.*fovea"):
+        m(x[:, :8], p)
+    assert BCConfig(model="bc_cnn", fovea=True).extra_views == ("fovea",)
+    assert BCConfig.from_dict({k: v for k, v in BCConfig(model="bc_cnn").to_dict().items() if k != "fovea"}).fovea is False
+    assert BCConfig(model="bc_state", fovea=True).views == 1
+    with pytest.raises(ValueError, match="rgb, depth pair"):
+        from policies.bc.data import camera_input
+
+        camera_input(np.zeros((64, 64, 3), np.uint8), np.zeros((64, 64), np.int16), np.zeros((64, 64, 3), np.uint8))
+
+
+def test_a_bottleneck_model_grown_with_the_fovea_starts_as_the_model_it_came_from(tmp_path):
+    from policies.checkpoint_io import save_model
+    from policies.train_bc import init_weights
+
+    torch.manual_seed(0)
+    src = BCModel(BCConfig(model="bc_cnn", first_frame=True, bottleneck=True))
+    src.set_normalization(torch.rand(E.POLICY_STATE_DIM), torch.rand(E.POLICY_STATE_DIM) + 0.5, torch.rand(4), torch.rand(4) + 0.5)
+    path = str(tmp_path / "src.pt")
+    save_model(path, src)
+    grown = BCModel(BCConfig(model="bc_cnn", first_frame=True, bottleneck=True, fovea=True))
+    grown.set_normalization(torch.zeros(E.POLICY_STATE_DIM), torch.ones(E.POLICY_STATE_DIM), torch.full((8,), 0.3), torch.full((8,), 2.0))
+    info = init_weights(grown, path)
+    assert info["grown"] == ["aux.weight", "image_mean", "image_std"] and "fovea_cnn.fc.weight" in info["kept"]
+    assert torch.equal(grown.image_mean[:4], src.image_mean) and torch.equal(grown.image_mean[4:], torch.full((4,), 0.3))
+    x, first, p = torch.rand(3, 4, 64, 64), torch.rand(3, 4, 64, 64), torch.rand(3, len(E.PROPRIO_INDEX))
+    xf = torch.cat([x, torch.rand(3, 4, 64, 64)], dim=1)
+    assert torch.allclose(grown(xf, p, first)[0], src(x, p, first)[0], atol=1e-6)
+    st = torch.rand(3, E.POLICY_STATE_DIM)
+    loss, _ = grown.loss(xf, torch.rand(3, 7) * 2 - 1, p, st, first)
+    loss.backward()
+    assert grown.aux.weight.grad[:, 128:].abs().sum() > 0  # the new view's read-out weights learn from zero
+
+
+@pytest.mark.slow
+def test_fovea_added_by_replay_sees_the_hand_and_a_fovea_model_trains_and_runs_in_the_harness(bc_data, tmp_path):
+    import shutil
+
+    from policies.bc.add_hand_camera import Args as HandArgs
+    from policies.bc.add_hand_camera import run as add_view
+    from policies.bc.data import BCDataError, BCDataset, bc_episode_paths, read_bc_episode
+    from policies.evaluate import Args as EvalArgs
+    from policies.evaluate import evaluate
+    from policies.train_bc import Args, load_bc, train
+
+    _, out, _ = bc_data
+    data = str(tmp_path / "bc")
+    shutil.copytree(out, data)
+    with pytest.raises(BCDataError, match="--view fovea"):
+        BCDataset(data, images=True, views=("fovea",))
+    res = add_view(HandArgs(data=data, view="fovea", quiet=True), log=lambda *_: None)
+    assert res["written"] == 2 and not res["failed"]
+    from hl_tasks import geometry as G
+
+    over = 0
+    for p in bc_episode_paths(data):
+        e = read_bc_episode(p, load_images=True, views=("fovea",))
+        assert e["fovea_rgb"].shape == (e["num_steps"] + 1, G.FOVEA_CROP_SIZE, G.FOVEA_CROP_SIZE, 3)
+        tcp = e["obs"][:, 18:21]  # world TCP position
+        for i in np.flatnonzero((np.abs(tcp[:, :2]).max(1) > 0.05) & (np.abs(tcp[:, :2]).max(1) < 0.2)):
+            # the window is centred below the TCP: the hand (nearer than the table, 1 m below the camera) is there
+            c = G.FOVEA_CROP_SIZE // 2
+            assert e["fovea_depth"][i, c - 2: c + 2, c - 2: c + 2].max() < 950, i
+            over += 1
+    assert over > 20
+    train(Args(model="bc_cnn", data=data, out=str(tmp_path / "m"), steps=20, eval_every=10, quiet=True, fovea=True))
+    model, _ = load_bc(str(tmp_path / "m" / "last.pt"))
+    assert model.cfg.extra_views == ("fovea",)
+    s = evaluate(EvalArgs(policy="bc_cnn", env="HLRelocate-v1", out=str(tmp_path / "ev"), episodes=2, max_control_steps=8, quiet=True,
+                          opt=[f"ckpt={tmp_path / 'm' / 'last.pt'}"]))
+    assert s["episodes"] == 2 and s["max_steps"] == 8
+    with pytest.raises(SystemExit, match="--fovea"):
+        train(Args(model="bc_state", data=data, out=str(tmp_path / "s"), steps=2, quiet=True, fovea=True))
+
+
 def test_perception_offsets_move_the_object_and_the_goal_by_their_length_and_only_for_state_policies():
     from policies.registry import make_policy
 

@@ -76,3 +76,19 @@ def test_wrap_half_pi():
     w = G.wrap_half_pi(a)
     assert np.all((w >= -np.pi / 2) & (w < np.pi / 2))
     np.testing.assert_allclose(np.cos(2 * w), np.cos(2 * a), atol=1e-9)
+
+
+def test_fovea_window_is_centred_below_the_tcp_and_pads_outside_the_image():
+    s, c = G.FOVEA_RENDER_SIZE, G.FOVEA_CROP_SIZE
+    assert G.fovea_origin([0.0, 0.0, 0.3]) == (s // 2 - c // 2,) * 2  # the height of the TCP does not move the window
+    px = 2 * G.SCENE_CAMERA_VIEW_HALF_WIDTH / s
+    r, col = G.fovea_origin([0.05, 0.0, 0.2])  # +x world is up in the image
+    assert (r, col) == (round(s / 2 - 0.05 / px) - c // 2, s // 2 - c // 2)
+    r, col = G.fovea_origin([0.0, 0.05, 0.2])  # +y world is to the left
+    assert (r, col) == (s // 2 - c // 2, round(s / 2 - 0.05 / px) - c // 2)
+    img = np.arange(6 * 5 * 2).reshape(6, 5, 2)
+    out = G.crop_window(img, -1, 3, 3)
+    assert out.shape == (3, 3, 2) and out.dtype == img.dtype
+    assert np.all(out[0] == 0) and np.all(out[:, 2] == 0)  # the row above and the column right of the image
+    assert np.array_equal(out[1:, :2], img[0:2, 3:5])
+    assert np.all(G.crop_window(img, 10, 10, 3) == 0)

@@ -38,6 +38,8 @@ class BCPolicy(Policy):
             raise SystemExit(f"error: {ckpt} holds a {self.model.cfg.model} model, not {self.name}")
         self.needs_images = self.model.cfg.images
         self.needs_hand_camera = self.model.cfg.uses_hand_camera
+        self.needs_views = self.model.cfg.extra_views
+        """the views beside the scene camera that its env must render (``policies.bc.env.ControlWrapper(views=...)``)"""
         self.binary_gripper = bool(int(options.get("binary_gripper", 1)))
         self.window: deque = deque(maxlen=self.model.cfg.input_window)
         self.first = None
@@ -67,11 +69,12 @@ class BCPolicy(Policy):
         if self.model.cfg.images:
             from policies.bc.data import camera_input
 
-            if not self.model.cfg.uses_hand_camera:
-                return camera_input(obs["rgb"], obs["depth"])
-            if "hand_rgb" not in obs:
-                raise ValueError("this image policy sees the eye-in-hand camera: run it in an env made with hand_camera=True")
-            return camera_input(obs["rgb"], obs["depth"], obs["hand_rgb"], obs["hand_depth"])
+            missing = [v for v in self.needs_views if f"{v}_rgb" not in obs]
+            if missing:
+                raise ValueError(f"this image policy sees the {missing} view(s) beside the scene camera: run it in an env "
+                                 f"made with them (policies.bc.env.ControlWrapper(views={self.needs_views}))")
+            more = [obs[f"{v}_{k}"] for v in self.needs_views for k in ("rgb", "depth")]
+            return camera_input(obs["rgb"], obs["depth"], *more)
         from policies.bc.env import kind_index, policy_state
 
         state = self._perturbed(obs["state"]) if any(self.offsets.values()) else obs["state"]

@@ -175,6 +175,9 @@ class Converted:
     hand_rgb: np.ndarray | None = None
     hand_depth: np.ndarray | None = None
     """the eye-in-hand camera's frames (N+1), when recorded"""
+    fovea_rgb: np.ndarray | None = None
+    fovea_depth: np.ndarray | None = None
+    """the fovea's frames (N+1, ``policies.bc.env.render_fovea``), when recorded (DAgger rollouts of a fovea model)"""
     labeler: str = "converter"
     """who gave the labels: the converter's controller, or ``teacher:<ckpt>`` (``policies.bc.dagger``)"""
 
@@ -307,12 +310,13 @@ def write_converted(out_dir: str, c: Converted) -> str:
         if c.rgb is not None:
             t.create_dataset("rgb", data=c.rgb, compression="gzip", compression_opts=4)
             t.create_dataset("depth", data=c.depth, compression="gzip", compression_opts=4)
-        if c.hand_rgb is not None:
-            t.create_dataset("hand_rgb", data=c.hand_rgb, compression="gzip", compression_opts=4)
-            t.create_dataset("hand_depth", data=c.hand_depth, compression="gzip", compression_opts=4)
+        for v in E.VIEWS:
+            if getattr(c, f"{v}_rgb") is not None:
+                t.create_dataset(f"{v}_rgb", data=getattr(c, f"{v}_rgb"), compression="gzip", compression_opts=4)
+                t.create_dataset(f"{v}_depth", data=getattr(c, f"{v}_depth"), compression="gzip", compression_opts=4)
         attrs = dict(format=BC_FORMAT, format_version=BC_FORMAT_VERSION, env_id=c.env_id, episode_index=c.index, seed=c.seed,
                      success=c.success, success_at_end=c.success_at_end, num_steps=n, noise=c.noise, control_mode=E.CONTROL_MODE, control_freq=E.CONTROL_FREQ,
-                     source=c.source, target_kind=c.target_kind, labeler=c.labeler, env_kwargs_json=json.dumps(E.bc_env_kwargs(hand_camera=c.hand_rgb is not None)), seconds=c.seconds)
+                     source=c.source, target_kind=c.target_kind, labeler=c.labeler, env_kwargs_json=json.dumps(E.bc_env_kwargs(hand_camera=c.hand_rgb is not None, fovea=c.fovea_rgb is not None)), seconds=c.seconds)
         for k, v in attrs.items():
             f.attrs[k] = v
 

@@ -77,10 +77,9 @@ def rollout(env, student, teacher, seed: int, teacher_prob: float, env_id: str):
     obs = env.reset(seed)
     student.reset(env, seed)
     teacher.reset(env, seed)
-    hand = "hand_rgb" in obs
+    views = [v for v in E.VIEWS if f"{v}_rgb" in obs]
     out = dict(actions=[], labels=[], obs=[obs["state"]], rgb=[obs["rgb"]], depth=[obs["depth"]], at_goal=[], success=[],
-               hand_rgb=[obs["hand_rgb"]] if hand else [], hand_depth=[obs["hand_depth"]] if hand else [],
-               states=[_state_numpy(env.env)])
+               states=[_state_numpy(env.env)], **{f"{v}_{k}": [obs[f"{v}_{k}"]] for v in views for k in ("rgb", "depth")})
     done = False
     while not done:
         a_s = np.asarray(student.act(obs, env).action, np.float32)
@@ -92,9 +91,9 @@ def rollout(env, student, teacher, seed: int, teacher_prob: float, env_id: str):
         out["obs"].append(obs["state"])
         out["rgb"].append(obs["rgb"])
         out["depth"].append(obs["depth"])
-        if hand:
-            out["hand_rgb"].append(obs["hand_rgb"])
-            out["hand_depth"].append(obs["hand_depth"])
+        for v in views:
+            out[f"{v}_rgb"].append(obs[f"{v}_rgb"])
+            out[f"{v}_depth"].append(obs[f"{v}_depth"])
         out["at_goal"].append(info["at_goal"])
         out["success"].append(info["success"])
         out["states"].append(_state_numpy(env.env))
@@ -102,7 +101,7 @@ def rollout(env, student, teacher, seed: int, teacher_prob: float, env_id: str):
         index=seed, seed=seed, env_id=env_id, success=bool(any(out["success"])),
         success_at_end=bool(out["success"][-1]), actions=np.stack(out["actions"]), expert_actions=np.stack(out["labels"]),
         obs=np.stack(out["obs"]), rgb=np.stack(out["rgb"]), depth=np.stack(out["depth"]),
-        hand_rgb=np.stack(out["hand_rgb"]) if hand else None, hand_depth=np.stack(out["hand_depth"]) if hand else None,
+        **{f"{v}_{k}": np.stack(out[f"{v}_{k}"]) for v in views for k in ("rgb", "depth")},
         at_goal=np.asarray(out["at_goal"], bool), step_success=np.asarray(out["success"], bool), env_states=out["states"],
         seconds=time.perf_counter() - t0, source=f"dagger:{student.options.get('ckpt')}", target_kind=obs["target_kind"],
         noise=teacher_prob, labeler=f"teacher:{teacher.options.get('ckpt')}",
@@ -148,7 +147,7 @@ def run(args: Args, log=print) -> dict:
     if taken and not args.resume:
         raise SystemExit(f"error: {args.out} already holds rollouts of seeds {taken[0]}... (pass --resume to skip them)")
     todo = [s for s in seeds if not exists(s)]
-    env = E.ControlWrapper(args.env, max_steps=args.steps, images=True, hand_camera=student.needs_hand_camera)
+    env = E.ControlWrapper(args.env, max_steps=args.steps, images=True, views=student.needs_views)
     done, ok = 0, 0
     try:
         for s in tqdm(todo, desc="dagger", disable=args.quiet, dynamic_ncols=True):

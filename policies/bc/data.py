@@ -3,8 +3,10 @@
 A sample at step ``t`` of an episode is the observation at ``t`` (``window = 1``) or the observations
 ``t - window + 1 .. t``, zero-padded before the episode start (the sequence models), and the action
 of the expert at ``t``. Observations are the state vector, or the scene camera's RGB-D image (RGB / 255 and
-depth in metres, 4 channels), followed on the channel axis by the eye-in-hand camera's (``hand=True``, 8
-channels; ``python -m policies.bc.add_hand_camera`` adds it to episodes converted without it).
+depth in metres, 4 channels), followed on the channel axis by those of further views (``views``, in
+``policies.bc.env.VIEWS`` order: ``hand`` the eye-in-hand camera, ``fovea`` the window around the TCP; 4 channels
+each; ``hand=True`` is ``views=("hand",)``; ``python -m policies.bc.add_hand_camera [--view fovea]`` adds them to
+episodes converted without them).
 """
 
 from __future__ import annotations
@@ -21,35 +23,47 @@ class BCDataError(RuntimeError):
     """A converted episode that is missing, unreadable or not in the BC format (named in the message)."""
 
 
-def _images_of(path: str, t, hand: bool) -> dict:
-    """The camera frames of an open episode's ``traj`` group: ``rgb``, ``depth`` (and ``hand_rgb``, ``hand_depth``)."""
+def _views(hand: bool, views) -> tuple[str, ...]:
+    from policies.bc.env import check_views
+
+    try:
+        return check_views(tuple(views) + (("hand",) if hand else ()))
+    except ValueError as e:
+        raise BCDataError(str(e)) from e
+
+
+def _images_of(path: str, t, views: tuple[str, ...]) -> dict:
+    """The camera frames of an open episode's ``traj`` group: ``rgb``, ``depth`` (and ``{view}_rgb``, ``{view}_depth``)."""
     if "rgb" not in t:
         raise BCDataError(f"{path}: converted without images (--images)")
     d = dict(rgb=t["rgb"][()], depth=t["depth"][()])
-    if hand:
-        if "hand_rgb" not in t:
-            raise BCDataError(f"{path}: no hand-camera images; add them with "
-                              f"python -m policies.bc.add_hand_camera --data <its folder>")
-        d.update(hand_rgb=t["hand_rgb"][()], hand_depth=t["hand_depth"][()])
-        if len(d["hand_rgb"]) != len(d["rgb"]):
-            raise BCDataError(f"{path}: {len(d['hand_rgb'])} hand-camera frames but {len(d['rgb'])} scene frames")
+    for v in views:
+        if f"{v}_rgb" not in t:
+            name = "hand-camera" if v == "hand" else f"{v}-view"
+            raise BCDataError(f"{path}: no {name} images; add them with "
+                              f"python -m policies.bc.add_hand_camera --data <its folder> --view {v}")
+        d.update({f"{v}_rgb": t[f"{v}_rgb"][()], f"{v}_depth": t[f"{v}_depth"][()]})
+        if len(d[f"{v}_rgb"]) != len(d["rgb"]):
+            raise BCDataError(f"{path}: {len(d[f'{v}_rgb'])} {v}-view frames but {len(d['rgb'])} scene frames")
     return d
 
 
-def read_bc_images(path: str, hand: bool = False) -> dict:
+def read_bc_images(path: str, hand: bool = False, views: tuple[str, ...] = ()) -> dict:
     """Only the camera frames of a converted episode (``read_bc_episode``'s image entries)."""
+    views = _views(hand, views)
     try:
         with h5py.File(path, "r") as f:
-            return _images_of(path, f["traj"], hand)
+            return _images_of(path, f["traj"], views)
     except BCDataError:
         raise
     except (OSError, KeyError, ValueError) as e:
         raise BCDataError(f"{path}: cannot read converted episode ({type(e).__name__}: {e})") from e
 
 
-def read_bc_episode(path: str, load_images: bool = True, hand: bool = False) -> dict:
-    """A converted episode as a dict; ``load_images`` reads the scene camera's frames, and ``hand`` with it the
-    eye-in-hand camera's (``hand_rgb``, ``hand_depth``)."""
+def read_bc_episode(path: str, load_images: bool = True, hand: bool = False, views: tuple[str, ...] = ()) -> dict:
+    """A converted episode as a dict; ``load_images`` reads the scene camera's frames, and with it those of the
+    ``views`` (``{view}_rgb``, ``{view}_depth``; ``hand`` adds the eye-in-hand camera's, ``hand_rgb``, ``hand_depth``)."""
+    views = _views(hand, views)
     try:
         with h5py.File(path, "r") as f:
             if f.attrs.get("format") != BC_FORMAT:
@@ -58,7 +72,7 @@ def read_bc_episode(path: str, load_images: bool = True, hand: bool = False) -> 
             d = dict(attrs=dict(f.attrs), actions=t["actions"][()], expert_actions=t["expert_actions"][()], obs=t["obs"][()], is_obj_at_goal=t["is_obj_at_goal"][()],
                      success_steps=t["success"][()])
             if load_images:
-                d.update(_images_of(path, t, hand))
+                d.update(_images_of(path, t, views))
     except BCDataError:
         raise
     except (OSError, KeyError, ValueError) as e:
@@ -106,13 +120,14 @@ def image_tensor(rgb: np.ndarray, depth_mm: np.ndarray) -> torch.Tensor:
     return torch.cat([x, d], dim=-3)
 
 
-def camera_input(rgb, depth, hand_rgb=None, hand_depth=None) -> torch.Tensor:
+def camera_input(rgb, depth, *more) -> torch.Tensor:
     """An image model's input from its cameras' frames: ``image_tensor`` of the scene camera, followed on the
-    channel axis by the eye-in-hand camera's when given ((..., 4 or 8, H, W))."""
-    x = image_tensor(rgb, depth)
-    if hand_rgb is not None:
-        x = torch.cat([x, image_tensor(hand_rgb, hand_depth)], dim=-3)
-    return x
+    channel axis by that of each further view, given as ``rgb, depth`` pairs after it (the eye-in-hand camera's,
+    the fovea's; ``BCConfig.views``): (..., 4 x cameras, H, W)."""
+    if len(more) % 2:
+        raise ValueError("camera_input: each further view is an rgb, depth pair")
+    x = [image_tensor(rgb, depth)] + [image_tensor(more[i], more[i + 1]) for i in range(0, len(more), 2)]
+    return torch.cat(x, dim=-3) if len(x) > 1 else x[0]
 
 
 def random_shift(x: torch.Tensor, pixels: int, gen: torch.Generator | None = None) -> torch.Tensor:
@@ -134,12 +149,14 @@ def random_shift(x: torch.Tensor, pixels: int, gen: torch.Generator | None = Non
 
 class BCDataset(torch.utils.data.Dataset):
     """Every step of the given successful episodes (and of DAgger rollouts, whatever their outcome): ``(x, action)``; ``x`` is (window, D) states or
-    (window, 4, H, W) images (8 channels with ``hand``; ``window`` 1 for single-step models, without the window axis)."""
+    (window, 4, H, W) images (4 more channels for each of the ``views``, ``hand=True`` being ``views=("hand",)``;
+    ``window`` 1 for single-step models, without the window axis)."""
 
     def __init__(self, folder: str, indices: list[int] | None = None, images: bool = False, window: int = 1,
-                 max_episodes: int | None = None, hand: bool = False):
-        if hand and not images:
-            raise BCDataError("hand=True (the eye-in-hand camera) needs images=True")
+                 max_episodes: int | None = None, hand: bool = False, views: tuple[str, ...] = ()):
+        views = _views(hand, views)
+        if views and not images:
+            raise BCDataError(f"views {views} (further cameras) need images=True")
         paths = bc_episode_paths(folder)
         eps = []
         for p in paths:
@@ -149,13 +166,13 @@ class BCDataset(torch.utils.data.Dataset):
             if indices is not None and e["episode_index"] not in indices:
                 continue
             if images:
-                e.update(read_bc_images(p, hand=hand))
+                e.update(read_bc_images(p, views=views))
             eps.append(e)
             if max_episodes is not None and len(eps) >= max_episodes:
                 break
         if not eps:
             raise BCDataError(f"{folder}: no successful converted episodes in the selection")
-        self.images, self.window, self.hand = images, window, hand
+        self.images, self.window, self.views = images, window, views
         self.episode_index = [e["episode_index"] for e in eps]
         # the label is the expert's action (the executed one carries the DART noise)
         self.actions = torch.as_tensor(np.concatenate([e["expert_actions"] for e in eps]), dtype=torch.float32)
@@ -167,9 +184,8 @@ class BCDataset(torch.utils.data.Dataset):
         if images:
             self.rgb = torch.as_tensor(np.concatenate([e["rgb"][:-1] for e in eps]))
             self.depth = torch.as_tensor(np.concatenate([e["depth"][:-1] for e in eps]))
-            if hand:
-                self.hand_rgb = torch.as_tensor(np.concatenate([e["hand_rgb"][:-1] for e in eps]))
-                self.hand_depth = torch.as_tensor(np.concatenate([e["hand_depth"][:-1] for e in eps]))
+            self.view_frames = {v: (torch.as_tensor(np.concatenate([e[f"{v}_rgb"][:-1] for e in eps])),
+                                    torch.as_tensor(np.concatenate([e[f"{v}_depth"][:-1] for e in eps]))) for v in views}
         starts = np.cumsum([0] + [len(e["actions"]) for e in eps])
         self.step_in_episode = torch.as_tensor(np.concatenate([np.arange(len(e["actions"])) for e in eps]))
         g = self.actions[:, -1]
@@ -193,9 +209,8 @@ class BCDataset(torch.utils.data.Dataset):
 
     def _obs(self, rows: torch.Tensor) -> torch.Tensor:
         if self.images:
-            if self.hand:
-                return camera_input(self.rgb[rows].numpy(), self.depth[rows].numpy(), self.hand_rgb[rows].numpy(), self.hand_depth[rows].numpy())
-            return camera_input(self.rgb[rows].numpy(), self.depth[rows].numpy())
+            more = [a[rows].numpy() for v in self.views for a in self.view_frames[v]]
+            return camera_input(self.rgb[rows].numpy(), self.depth[rows].numpy(), *more)
         return self.states[rows]
 
     def image_sample(self, every: int) -> torch.Tensor:

@@ -10,7 +10,8 @@
 | ``bc_cnn_transformer`` | last 5 images + robot state | the CNN on each, then the transformer (+ the current feature) |
 
 (With ``hand_camera`` an image model's input is the scene camera's and the eye-in-hand camera's images, each
-through its own CNN, the two features side by side.)
+through its own CNN, the two features side by side; ``fovea`` adds the same way the window of the scene camera's
+view at 3x the resolution around the TCP.)
 
 (The "+" parts and the soft-argmax are ``BCConfig.residual``, ``proprio`` and ``encoder``, and image models are
 trained with an auxiliary read-out of the scene state, ``aux_weight``; image models can also see the episode's
@@ -79,6 +80,12 @@ class BCConfig:
     scene camera's on the channel axis of the input) through an encoder of its own, whose feature is appended to the
     scene camera's (robomimic's agent-view plus eye-in-hand setting). The top-down scene camera cannot see an
     object under the hand at the grasp; the hand camera sees it between the fingers"""
+    fovea: bool = False
+    """image models also see the fovea (``policies.bc.env.render_fovea``): the 64 x 64 window of the scene camera's
+    view rendered at 3x the resolution (``hl_tasks.geometry.FOVEA_RENDER_SIZE``, 0.26 cm a pixel), centred on the
+    table point below the TCP, through an encoder of its own whose feature is appended (after the hand camera's).
+    The robot's state places the window, so it adds resolution near the hand, not information about the scene: the
+    perception probe (docs/bc.md) asks for the object to within half a centimetre, under a pixel of the scene camera"""
     bottleneck: bool = False
     """image models: the head (and the window encoder of the image-sequence models) sees the auxiliary read-out of
     the scene state (``policies.bc.env.AUX_INDEX``, 16 normalised numbers: goal, object position, TCP-to-object and
@@ -135,13 +142,22 @@ class BCConfig:
         return self.images and self.hand_camera
 
     @property
+    def uses_fovea(self) -> bool:
+        return self.images and self.fovea
+
+    @property
+    def extra_views(self) -> tuple[str, ...]:
+        """the views after the scene camera on the image input's channel axis (``policies.bc.env.VIEWS`` names)"""
+        return (("hand",) if self.uses_hand_camera else ()) + (("fovea",) if self.uses_fovea else ())
+
+    @property
     def uses_bottleneck(self) -> bool:
         return self.images and self.bottleneck
 
     @property
     def views(self) -> int:
-        """cameras in the image input: the scene camera, and the hand camera with ``hand_camera``"""
-        return 2 if self.uses_hand_camera else 1
+        """cameras in the image input: the scene camera, the hand camera with ``hand_camera``, the fovea with ``fovea``"""
+        return 1 + len(self.extra_views)
 
     @property
     def input_window(self) -> int:
@@ -163,6 +179,7 @@ class BCConfig:
         d.setdefault("nll_beta", 0.0)
         d.setdefault("hand_camera", False)
         d.setdefault("bottleneck", False)
+        d.setdefault("fovea", False)
         return cls(**d)
 
 
@@ -279,6 +296,8 @@ class BCModel(nn.Module):
             self.cnn = cnn(cfg.image_channels * (2 if cfg.first_frame else 1), cfg.image_size, cfg.feature)
             if cfg.uses_hand_camera:
                 self.hand_cnn = cnn(cfg.image_channels, cfg.image_size, cfg.feature)
+            if cfg.uses_fovea:
+                self.fovea_cnn = cnn(cfg.image_channels, G.FOVEA_CROP_SIZE, cfg.feature)
         if cfg.model in ("bc_lstm", "bc_cnn_lstm"):
             self.seq = LSTMEncoder(feat, cfg.lstm_hidden, cfg.lstm_layers, feat)
         elif cfg.model in ("bc_transformer", "bc_cnn_transformer"):
@@ -309,14 +328,15 @@ class BCModel(nn.Module):
             c = self.cfg.image_channels
             if x.shape[1] != c * self.cfg.views:
                 raise ValueError(f"{self.cfg.model}: image input has {x.shape[1]} channels, expected {c * self.cfg.views} "
-                                 f"({self.cfg.views} camera(s) x {c}; hand_camera={self.cfg.hand_camera})")
+                                 f"({self.cfg.views} camera(s) x {c}: the scene camera, then {self.cfg.extra_views or 'no other view'})")
             z = (x - self.image_mean[:, None, None]) / self.image_std[:, None, None]
             scene = z[:, :c]
             if self.cfg.first_frame:
                 scene = torch.cat([scene, (first[:, :c] - self.image_mean[:c, None, None]) / self.image_std[:c, None, None]], dim=1)
             f = self.cnn(scene)
-            if self.cfg.uses_hand_camera:
-                f = torch.cat([f, self.hand_cnn(z[:, c:])], dim=1)
+            more = [getattr(self, f"{v}_cnn")(z[:, c * (i + 1): c * (i + 2)]) for i, v in enumerate(self.cfg.extra_views)]
+            if more:
+                f = torch.cat([f] + more, dim=1)
             if self.cfg.uses_bottleneck:
                 f = self.aux(f)
         else:
