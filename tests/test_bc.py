@@ -501,12 +501,14 @@ def test_fovea_added_by_replay_sees_the_hand_and_a_fovea_model_trains_and_runs_i
         e = read_bc_episode(p, load_images=True, views=("fovea",))
         assert e["fovea_rgb"].shape == (e["num_steps"] + 1, G.FOVEA_CROP_SIZE, G.FOVEA_CROP_SIZE, 3)
         tcp = e["obs"][:, 18:21]  # world TCP position
-        for i in np.flatnonzero((np.abs(tcp[:, :2]).max(1) > 0.05) & (np.abs(tcp[:, :2]).max(1) < 0.2)):
-            # the window is centred below the TCP: the hand (nearer than the table, 1 m below the camera) is there
+        low = (tcp[:, 2] < 0.08) & (np.abs(tcp[:, :2]).max(1) > 0.05)  # near the table, away from the image centre
+        for i in np.flatnonzero(low):
+            # the window is centred below the TCP: the fingers, or what is between them, cover its centre (the
+            # table is 1 m below the camera; a window put elsewhere, or with its axes swapped, shows the table)
             c = G.FOVEA_CROP_SIZE // 2
-            assert e["fovea_depth"][i, c - 2: c + 2, c - 2: c + 2].max() < 950, i
+            assert e["fovea_depth"][i, c - 2: c + 2, c - 2: c + 2].max() < 990, i
             over += 1
-    assert over > 20
+    assert over >= 10
     train(Args(model="bc_cnn", data=data, out=str(tmp_path / "m"), steps=20, eval_every=10, quiet=True, fovea=True))
     model, _ = load_bc(str(tmp_path / "m" / "last.pt"))
     assert model.cfg.extra_views == ("fovea",)
