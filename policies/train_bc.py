@@ -16,7 +16,6 @@ per second, losses).
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 import time
@@ -31,7 +30,6 @@ from policies.bc.models import MODELS, BCConfig, BCModel, num_params
 from policies.checkpoint_io import load_typed, save_model
 
 SHIPPED_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "checkpoints")
-LR_SCHEDULES = ("constant", "cosine")
 SHIPPED = {"bc_state": "bc_state.pt", "bc_transformer": "bc_transformer.pt", "bc_image": "bc_image.pt"}
 """shipped names: the best MLP on the state, the best state model (a sequence model), the best image model"""
 
@@ -49,9 +47,6 @@ class Args:
     steps: int = 20000
     batch_size: int = 32
     lr: float = 1e-4
-    lr_schedule: str = "constant"
-    """``constant`` (the study's), or ``cosine``: the learning rate falls from ``lr`` to 0 at ``steps`` along a
-    half cosine (by the step count, so a resumed run continues the same curve)"""
     ignore_velocities: bool = False
     """drop the joint velocities from the state input (their normalisation makes them zero): cloned policies
     that see them copy the expert's speed instead of its decisions"""
@@ -139,13 +134,6 @@ def model_extras(cfg: BCConfig, ds, rows) -> tuple:
     return proprio, state, first
 
 
-def learning_rate(args: "Args", step: int) -> float:
-    """The learning rate of training step ``step`` (0-based) under ``args.lr_schedule``."""
-    if args.lr_schedule == "constant":
-        return args.lr
-    return 0.5 * args.lr * (1.0 + math.cos(math.pi * min(step, args.steps) / args.steps))
-
-
 def held_out(index: int) -> bool:
     return index % 10 == 0
 
@@ -170,8 +158,6 @@ def train(args: Args) -> dict:
 
     if args.model not in MODELS:
         raise SystemExit(f"error: unknown model {args.model!r}; choose from {', '.join(MODELS)}")
-    if args.lr_schedule not in LR_SCHEDULES:
-        raise SystemExit(f"error: unknown --lr-schedule {args.lr_schedule!r}; choose from {', '.join(LR_SCHEDULES)}")
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     probe = BCConfig(model=args.model)
@@ -238,8 +224,6 @@ def train(args: Args) -> dict:
         if cfg.images and args.shift_pixels:
             x = random_shift(x, args.shift_pixels, gen)
         loss, parts = model.loss(x, a, *model_extras(cfg, ds, rows))
-        for g in opt.param_groups:
-            g["lr"] = learning_rate(args, step)
         opt.zero_grad()
         loss.backward()
         opt.step()

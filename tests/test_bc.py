@@ -571,15 +571,3 @@ def test_bottleneck_models_decide_from_the_scene_read_out_and_learn(name):
     with pytest.raises(ValueError, match="aux_weight"):
         BCConfig(model=name, bottleneck=True, aux_weight=0.0)
     assert BCConfig.from_dict({k: v for k, v in cfg.to_dict().items() if k != "bottleneck"}).bottleneck is False
-
-
-def test_cosine_learning_rate_falls_from_lr_to_zero_and_unknown_schedules_are_refused(tmp_path):
-    from policies.train_bc import Args, learning_rate, train
-
-    a = Args(model="bc_cnn", data="unused", out="unused", steps=100, lr=1e-3, lr_schedule="cosine")
-    rates = [learning_rate(a, s) for s in range(101)]
-    assert rates[0] == 1e-3 and abs(rates[50] - 5e-4) < 1e-12 and rates[100] == 0.0
-    assert all(x >= y for x, y in zip(rates, rates[1:]))
-    assert learning_rate(Args(model="bc_cnn", data="unused", out="unused", lr=3e-4), 12345) == 3e-4
-    with pytest.raises(SystemExit, match="lr-schedule"):
-        train(Args(model="bc_state", data=str(tmp_path), out=str(tmp_path / "o"), lr_schedule="linear"))
