@@ -37,7 +37,6 @@ class BCPolicy(Policy):
         if self.model.cfg.model != self.name:
             raise SystemExit(f"error: {ckpt} holds a {self.model.cfg.model} model, not {self.name}")
         self.needs_images = self.model.cfg.images
-        self.needs_hand_camera = self.model.cfg.uses_hand_camera
         self.needs_views = self.model.cfg.extra_views
         """the views beside the scene camera that its env must render (``policies.bc.env.ControlWrapper(views=...)``)"""
         self.binary_gripper = bool(int(options.get("binary_gripper", 1)))

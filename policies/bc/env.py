@@ -145,8 +145,8 @@ def render_fovea(env) -> tuple[np.ndarray, np.ndarray]:
     """The fovea now (``make_bc_env(fovea=True)``): (S, S, 3) uint8 RGB and (S, S) int16 depth (mm), S =
     ``hl_tasks.geometry.FOVEA_CROP_SIZE``, the window of the scene camera's view at ``FOVEA_RENDER_SIZE`` centred on
     the table point below the TCP (``hl_tasks.geometry.fovea_origin``; zeros where it leaves the image). The robot's
-    own state places the window, so it tells the policy nothing the proprioception does not: it only sees the
-    table near the hand at 3x the resolution."""
+    own state places the window, so where it is tells the policy nothing new; what it adds is 3x the resolution
+    near the hand."""
     u = env.unwrapped
     out = u.render_scene_camera(camera_uid=G.VIEW_CAMERA_UID)
     if out["rgb"].shape[1] != G.FOVEA_RENDER_SIZE:
