@@ -571,3 +571,29 @@ def test_bottleneck_models_decide_from_the_scene_read_out_and_learn(name):
     with pytest.raises(ValueError, match="aux_weight"):
         BCConfig(model=name, bottleneck=True, aux_weight=0.0)
     assert BCConfig.from_dict({k: v for k, v in cfg.to_dict().items() if k != "bottleneck"}).bottleneck is False
+
+
+@pytest.mark.slow
+def test_an_offset_conversion_merges_with_the_first_and_colliding_indices_are_refused(bc_data, tmp_path):
+    from policies.bc.convert import Args, run
+    from policies.bc.data import BCDataset
+    from policies.bc.merge import Args as MergeArgs
+    from policies.bc.merge import run as merge
+
+    demos, out, _ = bc_data
+    shifted = str(tmp_path / "shifted")
+    man = run(Args(src=demos, out=shifted, index_offset=10, images=False, quiet=True), log=lambda *_: None)
+    assert man["episodes"] == 2
+    with pytest.raises(SystemExit, match="--index-offset 10"):
+        run(Args(src=demos, out=shifted, index_offset=0, images=False, resume=True, quiet=True), log=lambda *_: None)
+    merged = str(tmp_path / "merged")
+    m = merge(MergeArgs(out=merged, src=(out, shifted)), log=lambda *_: None)
+    assert m["episodes"] == 4 and [s["episodes"] for s in m["sources"]] == [2, 2]
+    ds = BCDataset(merged)
+    assert sorted(ds.episode_index) == [0, 1, 10, 11]
+    assert len(ds) == len(BCDataset(out)) + len(BCDataset(shifted))
+    assert merge(MergeArgs(out=merged, src=(out,)), log=lambda *_: None)["episodes"] == 4  # again: links kept
+    unshifted = str(tmp_path / "unshifted")
+    run(Args(src=demos, out=unshifted, images=False, quiet=True), log=lambda *_: None)
+    with pytest.raises(SystemExit, match="same episode index"):
+        merge(MergeArgs(out=merged, src=(unshifted,)), log=lambda *_: None)

@@ -16,7 +16,7 @@ which a cloned policy could not observe. During travel the executed action carri
 image and the task's ``is_obj_at_goal`` / ``success`` are recorded. An episode's ``success`` is ManiSkill's
 ``success_once`` (the task succeeded at some step; ``success_at_end`` is kept too).
 
-Writes ``OUT/episodes/ep_XXXXXX.h5`` (one per demo, atomically; same index as the demo) and
+Writes ``OUT/episodes/ep_XXXXXX.h5`` (one per demo, atomically; same index as the demo, plus ``--index-offset``) and
 ``OUT/manifest.json`` (success rate, and the mean score: steps with the object at the goal out of a
 150-step test episode, the expert's row of the study's table when the demos are of the test seeds and
 ``--noise 0``). A demo whose converted run fails is kept with ``success = False`` and counted.
@@ -53,6 +53,10 @@ class Args:
     """convert only the first N demos (default: all)"""
     num_procs: int = 1
     resume: bool = False
+    index_offset: int = 0
+    """the converted episode of demo ``i`` gets index ``i + index_offset`` (its ``source`` attribute names the
+    demo file): two collections converted with offsets that keep their indices apart can be merged into one
+    training folder (``python -m policies.bc.merge``); the held-out split is index % 10 == 0 either way"""
     images: bool = True
     """render and store the scene camera at every step (image models need it)"""
     hand_camera: bool = False
@@ -282,7 +286,7 @@ class Converter:
         info = env.unwrapped.evaluate()
         n = len(out["actions"])
         return Converted(
-            index=ep.episode_index, seed=ep.seed, env_id=ep.env_id, success=bool(any(out["success"]) or info["success"][0]),
+            index=ep.episode_index + a.index_offset, seed=ep.seed, env_id=ep.env_id, success=bool(any(out["success"]) or info["success"][0]),
             success_at_end=bool(info["success"][0]),
             actions=np.stack(out["actions"]), expert_actions=np.stack(out["expert"]), obs=np.stack(out["obs"]),
             rgb=np.stack(out["rgb"]) if a.images else None, depth=np.stack(out["depth"]) if a.images else None,
@@ -360,6 +364,10 @@ def run(args: Args, log=print) -> dict:
     man_path = os.path.join(args.out, "manifest.json")
     if os.path.exists(man_path) and not args.resume:
         raise SystemExit(f"error: {args.out} exists; pass --resume to continue it or choose another --out")
+    if os.path.exists(man_path):
+        before = json.load(open(man_path))["args"].get("index_offset", 0)
+        if before != args.index_offset:
+            raise SystemExit(f"error: {args.out} was converted with --index-offset {before}; resume it with the same offset, not {args.index_offset}")
     done = {}
     ep_dir = os.path.join(args.out, "episodes")
     if args.resume and os.path.isdir(ep_dir):
@@ -375,7 +383,9 @@ def run(args: Args, log=print) -> dict:
                 log(f"corrupt converted episode, converting it again: {err}")
                 os.makedirs(os.path.join(args.out, "corrupt"), exist_ok=True)
                 os.replace(p, os.path.join(args.out, "corrupt", n))
-    todo = [p for p in srcs if episode_index_of(p) not in done]
+    if args.index_offset < 0:
+        raise SystemExit(f"error: --index-offset {args.index_offset} is negative")
+    todo = [p for p in srcs if episode_index_of(p) + args.index_offset not in done]
     t0 = time.perf_counter()
     results = dict(done)
     ctx = mp.get_context("spawn")

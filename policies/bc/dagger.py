@@ -108,21 +108,6 @@ def rollout(env, student, teacher, seed: int, teacher_prob: float, env_id: str):
     )
 
 
-def link_episodes(src: str, out: str) -> int:
-    """Symlink the episodes of converted folder ``src`` into ``out``; returns how many (existing links kept)."""
-    from demos.format import EPISODES_DIR
-    from policies.bc.data import bc_episode_paths
-
-    os.makedirs(os.path.join(out, EPISODES_DIR), exist_ok=True)
-    n = 0
-    for p in bc_episode_paths(src):
-        dst = os.path.join(out, EPISODES_DIR, os.path.basename(p))
-        if not os.path.lexists(dst):
-            os.symlink(os.path.abspath(p), dst)
-        n += 1
-    return n
-
-
 def run(args: Args, log=print) -> dict:
     from tqdm import tqdm
 
@@ -141,6 +126,8 @@ def run(args: Args, log=print) -> dict:
     if teacher.model.cfg.images:
         raise SystemExit(f"error: --teacher {args.teacher} is an image model; the teacher labels from the state")
     os.makedirs(os.path.join(args.out, EPISODES_DIR), exist_ok=True)
+    from policies.bc.data import link_episodes
+
     linked = link_episodes(args.link, args.out) if args.link else 0
     exists = lambda s: os.path.exists(os.path.join(args.out, EPISODES_DIR, episode_filename(s)))  # noqa: E731
     taken = [s for s in seeds if exists(s)]

@@ -11,6 +11,7 @@ episodes converted without them).
 
 from __future__ import annotations
 
+import os
 
 import h5py
 import numpy as np
@@ -111,6 +112,25 @@ def bc_episode_paths(folder: str) -> list[str]:
         return episode_paths(folder)
     except DatasetError as e:
         raise BCDataError(str(e)) from e
+
+
+def link_episodes(src: str, out: str) -> int:
+    """Symlink the episodes of converted folder ``src`` into ``out/episodes/``; returns how many. A link that is
+    already there to the same file is kept; another file of the same name (the same episode index) is refused."""
+    from demos.format import EPISODES_DIR
+
+    os.makedirs(os.path.join(out, EPISODES_DIR), exist_ok=True)
+    n = 0
+    for p in bc_episode_paths(src):
+        dst = os.path.join(out, EPISODES_DIR, os.path.basename(p))
+        if os.path.lexists(dst):
+            if os.path.realpath(dst) != os.path.realpath(p):
+                raise BCDataError(f"{dst} already holds {os.path.realpath(dst)}, so {p} (the same episode index) cannot be "
+                                  "linked; convert one of the two collections with another --index-offset")
+        else:
+            os.symlink(os.path.abspath(p), dst)
+        n += 1
+    return n
 
 
 def image_tensor(rgb: np.ndarray, depth_mm: np.ndarray) -> torch.Tensor:
