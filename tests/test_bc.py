@@ -592,7 +592,8 @@ def test_an_offset_conversion_merges_with_the_first_and_colliding_indices_are_re
     ds = BCDataset(merged)
     assert sorted(ds.episode_index) == [0, 1, 10, 11]
     assert len(ds) == len(BCDataset(out)) + len(BCDataset(shifted))
-    assert merge(MergeArgs(out=merged, src=(out,)), log=lambda *_: None)["episodes"] == 4  # again: links kept
+    again = merge(MergeArgs(out=merged, src=(out,)), log=lambda *_: None)  # again: links and the other source kept
+    assert again["episodes"] == 4 and len(again["sources"]) == 2
     unshifted = str(tmp_path / "unshifted")
     run(Args(src=demos, out=unshifted, images=False, quiet=True), log=lambda *_: None)
     with pytest.raises(SystemExit, match="same episode index"):

@@ -364,8 +364,11 @@ def run(args: Args, log=print) -> dict:
     man_path = os.path.join(args.out, "manifest.json")
     if os.path.exists(man_path) and not args.resume:
         raise SystemExit(f"error: {args.out} exists; pass --resume to continue it or choose another --out")
+    if args.index_offset < 0:
+        raise SystemExit(f"error: --index-offset {args.index_offset} is negative")
     if os.path.exists(man_path):
-        before = json.load(open(man_path))["args"].get("index_offset", 0)
+        with open(man_path) as f:
+            before = json.load(f)["args"].get("index_offset", 0)
         if before != args.index_offset:
             raise SystemExit(f"error: {args.out} was converted with --index-offset {before}; resume it with the same offset, not {args.index_offset}")
     done = {}
@@ -383,8 +386,6 @@ def run(args: Args, log=print) -> dict:
                 log(f"corrupt converted episode, converting it again: {err}")
                 os.makedirs(os.path.join(args.out, "corrupt"), exist_ok=True)
                 os.replace(p, os.path.join(args.out, "corrupt", n))
-    if args.index_offset < 0:
-        raise SystemExit(f"error: --index-offset {args.index_offset} is negative")
     todo = [p for p in srcs if episode_index_of(p) + args.index_offset not in done]
     t0 = time.perf_counter()
     results = dict(done)

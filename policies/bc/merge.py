@@ -48,9 +48,14 @@ def run(args: Args, log=print) -> dict:
             log(f"{s}: {n} episodes linked ({ok} successful)")
     except BCDataError as e:
         raise SystemExit(f"error: {e}") from e
+    man_path = os.path.join(args.out, "manifest.json")
+    if os.path.exists(man_path):  # an earlier merge into OUT: keep the sources this call did not name
+        with open(man_path) as f:
+            named = {s["folder"] for s in sources}
+            sources = [s for s in json.load(f).get("sources", []) if s["folder"] not in named] + sources
     total = len(bc_episode_paths(args.out))
     man = dict(kind="merged", sources=sources, episodes=total)
-    write_json_atomic(os.path.join(args.out, "manifest.json"), man)
+    write_json_atomic(man_path, man)
     log(json.dumps(dict(episodes=total, successes=sum(s["successes"] for s in sources))))
     return man
 
