@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 DEMO_OUT ?= runs/demos/HLPlaceRoundBowl-v1-oracle
 
-.PHONY: setup demo test test-fast pictures clean
+.PHONY: setup demo test test-fast lint format pictures clean
 
 setup:
 	bash scripts/setup.sh
@@ -14,9 +14,17 @@ demo: setup
 	$(PY) -m demos.export $(DEMO_OUT) --out $(DEMO_OUT)/preview
 	$(PY) -m hl_tasks.render_tasks --out docs/images
 
-## Set up, then run the whole test suite (real simulator, real rendering).
-test: setup
+## Set up, lint, then run the whole test suite (real simulator, real rendering).
+test: setup lint
 	$(PY) -m pytest -q
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: setup
+	$(VENV)/bin/ruff check --fix .
+	$(VENV)/bin/ruff format .
 
 test-fast: setup
 	$(PY) -m pytest -q -m "not slow"

@@ -6,7 +6,7 @@
     python benchmarks/bc_image_probe.py closed_loop --ckpt CKPT [--episodes 10] [--seed 1000]
 
 ``readout``: the trained model's auxiliary read-out of the scene (goal, object position, relative vectors,
-folded yaw, kind) on the held-out demos (index % 10 == 0), root-mean-square error per quantity beside the
+folded yaw, kind) on the validation demos (index % 10 == 5), root-mean-square error per quantity beside the
 quantity's spread, in the state's units (m, rad).
 ``actions``: the mean action's squared error per dimension on the first 40 training demos and on the
 held-out demos, and by episode phase (steps 0-5, 5-15, ... : the moves to the object and to the goal are
@@ -30,16 +30,15 @@ import torch
 
 def _split(data: str):
     from policies.bc.data import bc_episode_paths, read_bc_episode
-    from policies.train_bc import held_out
+    from policies.train.seeds import split_of
 
     idx = [read_bc_episode(p, load_images=False)["episode_index"] for p in bc_episode_paths(data)]
-    return [i for i in idx if not held_out(i)], [i for i in idx if held_out(i)]
+    return [i for i in idx if split_of(i) == "train"], [i for i in idx if split_of(i) == "val"]
 
 
 def _extras(m, ds, rows):
-    from policies.train_bc import model_extras
-
-    p, _, first = model_extras(m.cfg, ds, rows)
+    p = ds.proprio(rows) if m.cfg.uses_proprio else None
+    first = ds.first_images(rows) if m.cfg.uses_first_frame else None
     return p, first
 
 
@@ -50,13 +49,13 @@ AUX_NAMES = ["goal_x", "goal_y", "obj_x", "obj_y", "obj_z", "tcp2obj_x", "tcp2ob
 def readout(args) -> None:
     from policies.bc import env as E
     from policies.bc.data import BCDataset
-    from policies.train_bc import load_bc
+    from policies.bc.checkpoint import load_bc
 
     m, _ = load_bc(args.ckpt)
     if not hasattr(m, "aux"):
         raise SystemExit(f"error: {args.ckpt} has no auxiliary read-out (an image model trained with aux_weight > 0)")
     _, val = _split(args.data)
-    ds = BCDataset(args.data, val[:25], images=True, views=m.cfg.extra_views)
+    ds = BCDataset(args.data, val[:25], images=True)
     out = []
     with torch.no_grad():
         for k in range(0, len(ds), 256):
@@ -90,7 +89,7 @@ def closed_loop(args) -> None:
     m = pol.model
     if not hasattr(m, "aux") or m.cfg.sequence:
         raise SystemExit(f"error: {args.ckpt}: closed_loop probes a single-step image model with a read-out (bc_cnn, aux_weight > 0)")
-    w = E.ControlWrapper("HLRelocate-v1", images=True, views=m.cfg.extra_views)
+    w = E.ControlWrapper("HLRelocate-v1", images=True)
     errs = {"before the grasp": [], "after the grasp": []}
     successes = 0
     try:
@@ -127,7 +126,7 @@ PHASES = ((0, 5), (5, 15), (15, 30), (30, 45), (45, 60), (60, 80), (80, 1000))
 
 def actions(args) -> None:
     from policies.bc.data import BCDataset
-    from policies.train_bc import load_bc
+    from policies.bc.checkpoint import load_bc
 
     m, _ = load_bc(args.ckpt)
     tr, val = _split(args.data)

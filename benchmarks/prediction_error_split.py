@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     from policies.predictive.checkpoint import load_model
     from policies.predictive.metrics import psnr
     from policies.predictive.metrics import WINDOW, ssim_map
-    from policies.train_predictive import batch_of, predict, split_indices
+    from policies.predictive.batches import batch_of, predict, split_indices
 
     ds = KeyframeDataset(a.data)
     ids = split_indices(ds)[2]

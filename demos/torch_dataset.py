@@ -28,6 +28,8 @@ class KeyframeDataset(Dataset):
     def __init__(self, dataset_dirs: str | list[str], cache: bool = True, only_success: bool = False):
         dirs = [dataset_dirs] if isinstance(dataset_dirs, str) else list(dataset_dirs)
         self.paths: list[str] = []
+        self.origins: list[tuple[str, str, int]] = []
+        """(dataset folder, env id, seed) of each usable episode (a checkpoint card's training data)"""
         self.skipped_paths: list[str] = []
         self._cache: dict[int, dict] = {}
         self.cache = cache
@@ -38,6 +40,7 @@ class KeyframeDataset(Dataset):
                     self.skipped_paths.append(p)
                     continue
                 self.paths.append(p)
+                self.origins.append((d, ep.env_id, ep.seed))
         if not self.paths:
             raise ValueError(f"no usable episodes in {dirs} ({len(self.skipped_paths)} skipped)")
 

@@ -200,7 +200,7 @@ def run_collection(args: Args, log=print) -> dict:
     interrupted = False
     try:
         if todo:
-            for k, shard in enumerate(shards):
+            for shard in shards:
                 p = ctx.Process(target=_worker, args=(asdict(args), out, shard, queue), daemon=True)
                 p.start()
                 workers.append(p)

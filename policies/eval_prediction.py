@@ -73,12 +73,12 @@ class CopyFirstFrame:
 
 def evaluate(args: Args) -> dict:
     from demos.torch_dataset import KeyframeDataset
-    from policies.train_predictive import batch_of, predict
+    from policies.predictive.batches import batch_of, predict
 
     model, ck = (CopyFirstFrame(), {}) if args.ckpt == "copy" else load_model(args.ckpt)
     ds = KeyframeDataset(args.data)
     if args.split in ("val", "test"):
-        from policies.train_predictive import split_indices
+        from policies.predictive.batches import split_indices
 
         ids = split_indices(ds)[1 if args.split == "val" else 2]
     elif args.split == "all":

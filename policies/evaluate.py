@@ -1,16 +1,23 @@
 """Run any registered policy on any task over fixed seeds and write the results.
 
-    python -m policies.evaluate --policy visual_planner --env HLRelocate-v1 --episodes 20 --seed 0 --out runs/eval/vp_relocate
+    python -m policies.evaluate --policy visual_planner --env HLRelocate-v1 --episodes 30 --out runs/eval/vp_relocate
     python -m policies.evaluate --policy oracle --env HLPlaceRoundBowl-v1 --episodes 100 --out runs/eval/oracle_round
     python -m policies.evaluate ... --resume               # continue an interrupted evaluation
-    python -m policies.evaluate ... --opt samples=100 ckpt=runs/train/pp/last.pt   # policy options
+    python -m policies.evaluate ... --opt samples=200 ckpt=runs/train/pp/best.pt   # policy options
+    python -m policies.evaluate --policy visual_planner --list-opts                # what the options are
 
-Episode ``i`` uses seed ``--seed + i``. Writes, in ``--out``:
+Episode ``i`` uses seed ``--seed + i``; the default first seed, 1000, starts the test seeds of the project's
+seed rule (``policies.train.seeds``: tables use 1000-1999, checkpoint selection 2000-2999). A policy's
+checkpoints are checked against the evaluation: seeds of the same task that their training data used are refused,
+with the overlap named (``--allow-train-seeds`` runs anyway, and the summary says so). Policy options are typed:
+an unknown key or a bad value is an error listing the valid ones, and the defaults are each policy's best measured
+settings. Writes, in ``--out``:
 
 * ``episodes.jsonl``: one line per finished episode (seed, success, steps, iterations, seconds,
   failure reason, pick outcomes); appended as each episode ends, so an interruption loses nothing and
   ``--resume`` skips the seeds already there;
-* ``summary.json`` and ``summary.md``: policy, env_id, episodes, seeds, success_rate,
+* ``summary.json`` and ``summary.md``: policy, env_id, episodes, seeds, success_rate with its Wilson 95%
+  interval (``success_ci95``),
   avg_cem_iterations (planning policies), avg_plan_seconds (per decision), pick_success_rate, ...;
 * ``strips/seed_XXXX.png``: per episode and step, the current image, the goal, the predicted outcome of
   the chosen action (where the policy predicts one) and the real outcome;
@@ -38,13 +45,13 @@ from demos.writer import write_json_atomic
 class Args:
     policy: str
     """registered policy name"""
-    env: str
+    env: str = ""
     """task id, e.g. HLRelocate-v1"""
-    out: str
+    out: str = ""
     """output folder"""
     episodes: int = 20
-    seed: int = 0
-    """first seed; episode i uses seed + i"""
+    seed: int = 1000
+    """first seed; episode i uses seed + i (1000-1999: the test seeds; 2000-2999: checkpoint selection)"""
     max_steps: int = 3
     """decisions per episode for high-level policies (pick-and-places)"""
     max_low_level_steps: int = 40
@@ -52,7 +59,11 @@ class Args:
     max_control_steps: int | None = None
     """control steps of an episode for closed-loop control policies (BC; default policies.bc.env.EPISODE_STEPS)"""
     opt: list[str] = field(default_factory=list)
-    """policy options as key=value pairs: --opt samples=100 ckpt=PATH"""
+    """policy options as key=value pairs: --opt samples=100 ckpt=PATH (--list-opts lists them)"""
+    list_opts: bool = False
+    """print the policy's options (type, default, what each does) and exit"""
+    allow_train_seeds: bool = False
+    """evaluate even on seeds that the policy's checkpoints were trained on (the summary records it)"""
     resume: bool = False
     videos: bool = True
     strips: bool = True
@@ -67,6 +78,20 @@ def parse_options(items: list[str]) -> dict:
             raise SystemExit(f"error: --opt {it!r} is not key=value")
         k, v = it.split("=", 1)
         out[k.strip()] = v.strip()
+    return out
+
+
+def check_seeds(policy, env_id: str, seeds: list[int]) -> list[dict]:
+    """Each checkpoint of ``policy`` whose training data (its card) used some of ``seeds`` of ``env_id``: the
+    checkpoint and the overlapping seeds."""
+    from policies.train.seeds import overlap, seed_ranges
+    from policies.train.zoo import card_of
+
+    out = []
+    for ckpt in getattr(policy, "checkpoints", []):
+        ov = overlap(card_of(ckpt).get("training_data", []), env_id, seeds)
+        if ov:
+            out.append(dict(checkpoint=ckpt, env_id=env_id, seeds=seed_ranges(ov)))
     return out
 
 
@@ -213,19 +238,23 @@ def _strip(rows, path):
 
 
 def summarize(records: list[dict], args: Args, policy, options: dict) -> dict:
+    from policies.stats import wilson
+
     n = len(records)
     succ = [r for r in records if r["success"]]
     picks = sum(r["picks"] for r in records)
+    picks_target = sum(r.get("picks_target", 0) for r in records)
     s = dict(
         policy=args.policy, options=options, env_id=args.env, episodes=n, seeds=sorted(r["seed"] for r in records),
-        success_rate=len(succ) / n if n else 0.0, successes=len(succ),
+        success_rate=len(succ) / n if n else 0.0, successes=len(succ), success_ci95=list(wilson(len(succ), n)),
         avg_steps=float(np.mean([r["steps"] for r in records])) if n else 0.0,
         avg_steps_solved=float(np.mean([r["steps"] for r in succ])) if succ else None,
         avg_cem_iterations=float(np.mean([r["iterations"] for r in records])) if policy.plans and n else None,
         avg_cem_iterations_solved=float(np.mean([r["iterations"] for r in succ])) if policy.plans and succ else None,
         avg_plan_seconds=float(np.sum([r["plan_seconds"] for r in records]) / max(1, sum(r["steps"] for r in records))),
         avg_episode_seconds=float(np.mean([r["seconds"] for r in records])) if n else 0.0,
-        pick_success_rate=(sum(r.get("picks_target", 0) for r in records) / picks) if picks else None,
+        pick_success_rate=(picks_target / picks) if picks else None,
+        pick_success_ci95=list(wilson(picks_target, picks)) if picks else None,
         first_pick_success_rate=_first_pick_rate(records),
         pick_outcomes={k: sum(o == k for r in records for o in r.get("pick_outcomes", [])) for k in PICK_OUTCOMES},
         failure_reasons={k: sum(1 for r in records if r["failure_reason"] == k) for k in sorted({r["failure_reason"] for r in records if not r["success"]})},
@@ -233,8 +262,9 @@ def summarize(records: list[dict], args: Args, policy, options: dict) -> dict:
         machine=_machine(),
     )
     if policy.kind == "control":
+        ends = sum(bool(r["success_at_end"]) for r in records)
         s.update(avg_score=float(np.mean([r["score"] for r in records])) if n else 0.0,
-                 success_at_end_rate=float(np.mean([r["success_at_end"] for r in records])) if n else 0.0)
+                 success_at_end_rate=ends / n if n else 0.0, success_at_end_ci95=list(wilson(ends, n)))
     return s
 
 
@@ -260,17 +290,23 @@ def _machine() -> str:
     return f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.system()} {platform.release()}"
 
 
+def _rate(s: dict, key: str) -> str:
+    ci = s.get(f"{key}_ci95")
+    r = f"{100 * s[f'{key}_rate']:.0f}%"
+    return r + (f" [{100 * ci[0]:.0f}, {100 * ci[1]:.0f}]" if ci else "")
+
+
 def _markdown(s: dict) -> str:
     if "avg_score" in s:
         return ("| policy | task | episodes | score (steps at the goal) | success | success at end | s / decision |\n"
                 "|---|---|---|---|---|---|---|\n"
                 f"| {s['policy']} | {s['env_id']} | {s['episodes']} | {s['avg_score']:.1f} / {s['max_steps']} | "
-                f"{100 * s['success_rate']:.0f}% | {100 * s['success_at_end_rate']:.0f}% | {s['avg_plan_seconds']:.4f} |\n")
+                f"{_rate(s, 'success')} | {_rate(s, 'success_at_end')} | {s['avg_plan_seconds']:.4f} |\n")
     it = "n/a" if s["avg_cem_iterations"] is None else f"{s['avg_cem_iterations']:.2f}"
     pk = "n/a" if s["pick_success_rate"] is None else f"{100 * s['pick_success_rate']:.0f}%"
     return ("| policy | task | episodes | success | avg CEM iterations | avg steps | plan s / decision | pick success |\n"
             "|---|---|---|---|---|---|---|---|\n"
-            f"| {s['policy']} | {s['env_id']} | {s['episodes']} | {100 * s['success_rate']:.0f}% | {it} | {s['avg_steps']:.2f} | "
+            f"| {s['policy']} | {s['env_id']} | {s['episodes']} | {_rate(s, 'success')} | {it} | {s['avg_steps']:.2f} | "
             f"{s['avg_plan_seconds']:.2f} | {pk} |\n")
 
 
@@ -281,15 +317,24 @@ def evaluate(args: Args) -> dict:
     from policies.registry import make_policy
 
     torch.set_num_threads(args.threads)
+    if not args.env or not args.out:
+        raise SystemExit("error: --env and --out are required (only --list-opts runs without them)")
     options = parse_options(args.opt)
+    policy = make_policy(args.policy, **options)
+    seeds = [args.seed + i for i in range(args.episodes)]
+    leaks = check_seeds(policy, args.env, seeds)
+    if leaks and not args.allow_train_seeds:
+        from policies.train.seeds import describe_ranges
+
+        what = "; ".join(f"{x['checkpoint']} was trained on {x['env_id']} seeds {describe_ranges(x['seeds'])}" for x in leaks)
+        raise SystemExit(f"error: evaluation seeds {seeds[0]}-{seeds[-1]} overlap the training data: {what}. Use the test seeds "
+                         "(--seed 1000), or pass --allow-train-seeds to run anyway (the summary records it)")
     os.makedirs(args.out, exist_ok=True)
     ep_path = os.path.join(args.out, "episodes.jsonl")
     if os.path.exists(ep_path) and not args.resume:
         raise SystemExit(f"error: {ep_path} exists; pass --resume to continue it or choose another --out")
     done = _finished(ep_path)
-    seeds = [args.seed + i for i in range(args.episodes)]
     todo = [s for s in seeds if s not in done]
-    policy = make_policy(args.policy, **options)
     records = [done[s] for s in seeds if s in done]
     if todo:
         if policy.kind == "control":
@@ -319,7 +364,9 @@ def evaluate(args: Args) -> dict:
                 imageio.mimsave(os.path.join(args.out, "videos", f"seed_{seed:04d}.gif"), frames, duration=0.15, loop=0)
             bar.set_postfix(success=f"{np.mean([r['success'] for r in records]):.0%}")
         wenv.close()
-    s = summarize(records, args, policy, options)
+    s = summarize(records, args, policy, policy.options)
+    s["options_given"] = options
+    s["train_seed_overlap"] = leaks
     s["args"] = asdict(args)
     write_json_atomic(os.path.join(args.out, "summary.json"), s)
     with open(os.path.join(args.out, "summary.md"), "w") as f:
@@ -328,6 +375,14 @@ def evaluate(args: Args) -> dict:
 
 
 def main(args: Args) -> int:
+    if args.list_opts:
+        from policies.options import describe_options
+        from policies.registry import policy_class
+
+        cls = policy_class(args.policy)
+        print(f"options of {args.policy} (--opt key=value ...):")
+        print(describe_options(cls.Options), end="")
+        return 0
     s = evaluate(args)
     print(_markdown(s))
     return 0

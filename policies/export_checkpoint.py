@@ -1,7 +1,8 @@
-"""Write the shipped form of a training checkpoint: weights, config and step, no optimizer state.
+"""Write the shipped form of a training checkpoint: weights (the EMA weights of the shared loop), config, step and
+card, no optimizer or resume state.
 
-    python -m policies.export_checkpoint runs/train/pp/last.pt policies/checkpoints/predictive.pt
-    python -m policies.export_checkpoint runs/transporter/plain500/last.pt transporter_baseline/checkpoints/transporter.pt
+    python -m policies.export_checkpoint runs/train/pp/best.pt policies/checkpoints/predictive.pt
+    python -m policies.export_checkpoint runs/transporter/plain500/best.pt policies/checkpoints/transporter.pt
     python -m policies.export_checkpoint --half runs/gqcnn/main/best.pt policies/checkpoints/gqcnn.pt
 
 ``--half`` stores floating-point weights as float16 (half the size; loaders cast them back to float32).
@@ -12,12 +13,13 @@ from __future__ import annotations
 import os
 import sys
 
-from policies.checkpoint_io import load_state, save_state
+from policies.train.checkpoint_io import load_state, save_state
 
 
 def export(src: str, dst: str, half: bool = False) -> dict:
     data = load_state(src)
     data.pop("optimizer", None)
+    data.pop("train_state", None)
     if half:
         data["state_dict"] = {k: v.half() if v.is_floating_point() else v for k, v in data["state_dict"].items()}
         data["stored_as"] = "float16"

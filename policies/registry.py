@@ -5,17 +5,28 @@ A policy gets the harness's observation (``rgb``, ``depth`` (metres), ``goal_rgb
 executed by ``HighLevelActionWrapper``) or a low-level end-effector displacement (``kind = "low_level"``,
 executed by ``LowLevelActionWrapper``), with what it cost to decide.
 
+    @dataclass(frozen=True)
+    class MyOptions:
+        samples: int = opt(100, "CEM candidates per iteration")
+
     @register("my_policy")
     class MyPolicy(Policy):
-        def act(self, obs, env) -> Decision: ...
+        Options = MyOptions
+        def act(self, obs, env) -> Decision: ...   # self.opts.samples
+
+Options are typed (``policies.options``): an unknown key or a bad value is an error listing the valid ones, and
+each policy's defaults are its best measured settings. A policy that loads checkpoints lists them in
+``checkpoints`` (names or paths), so the harness can check their training seeds against the evaluation seeds.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Callable
 
 import numpy as np
+
+from policies.options import NoOptions, OptionError, parse_options
 
 REGISTRY: dict[str, type["Policy"]] = {}
 
@@ -51,9 +62,14 @@ class Policy:
     """whether ``iterations`` means CEM iterations (reported as avg_cem_iterations)"""
     env_kwargs: dict = {}
     """extra ``gym.make`` kwargs the policy needs (e.g. a higher-resolution camera)"""
+    Options: type = NoOptions
+    """the dataclass of the policy's options"""
 
-    def __init__(self, **options):
-        self.options = options
+    def __init__(self, opts=None):
+        self.opts = opts if opts is not None else self.Options()
+        self.options = asdict(self.opts)
+        self.checkpoints: list[str] = []
+        """the checkpoints (shipped names or paths) the policy runs"""
 
     def reset(self, env, seed: int) -> None:
         self.rng = np.random.default_rng(seed + 104729)
@@ -62,11 +78,21 @@ class Policy:
         raise NotImplementedError(f"{type(self).__name__} must implement act(obs, env)")
 
 
-def make_policy(name: str, **options) -> Policy:
+def policy_class(name: str) -> type[Policy]:
     _load_all()
     if name not in REGISTRY:
         raise SystemExit(f"error: unknown policy {name!r}; registered: {', '.join(sorted(REGISTRY))}")
-    return REGISTRY[name](**options)
+    return REGISTRY[name]
+
+
+def make_policy(name: str, **options) -> Policy:
+    """The registered policy ``name`` with its options (``key=value`` strings or typed values)."""
+    cls = policy_class(name)
+    try:
+        opts = parse_options(cls.Options, options, name)
+    except OptionError as e:
+        raise SystemExit(f"error: {e}") from None
+    return cls(opts)
 
 
 def _load_all() -> None:

@@ -54,9 +54,11 @@ def evaluation(paths: list[str]) -> str:
             solved = s["avg_cem_iterations_solved"]
             it = f"{s['avg_cem_iterations']:.2f} ({'-' if solved is None else f'{solved:.2f}'})"
         pk = "n/a" if s["pick_success_rate"] is None else f"{100 * s['pick_success_rate']:.0f}%"
-        opts = ", ".join(f"{k}={v}" for k, v in sorted(s.get("options", {}).items()))
+        opts = ", ".join(f"{k}={v}" for k, v in sorted(s.get("options_given", s.get("options", {})).items()))
         name = f"{s['policy']} ({opts})" if opts else s["policy"]
-        out.append(f"| {name} | {s['env_id']} | {_episodes(s)} | {100 * s['success_rate']:.0f}% | {it} | "
+        ci = s.get("success_ci95")
+        rate = f"{100 * s['success_rate']:.0f}%" + (f" [{100 * ci[0]:.0f}, {100 * ci[1]:.0f}]" if ci else "")
+        out.append(f"| {name} | {s['env_id']} | {_episodes(s)} | {rate} | {it} | "
                    f"{s['avg_steps']:.2f} | {s['avg_plan_seconds']:.2f} | {pk} |")
     return "\n".join(out)
 
@@ -83,7 +85,7 @@ def bc(train_dirs: list[str], eval_root: str = "runs/eval/bc") -> str:
         seeds = _episodes(s) if s else "not run"
         cells = (f"{s['avg_score']:.1f} / {s['max_steps']}", f"{100 * s['success_rate']:.0f}%", f"{100 * s['success_at_end_rate']:.0f}%") if s else ("", "", "")
         out.append(f"| {r['model']} (`{os.path.basename(d.rstrip('/'))}`, {r['steps']} steps) | {r['train_episodes']} | {seeds} | "
-                   + " | ".join(cells) + f" | {r['params']:,} | {_rate(r['batches_per_second_this_run'])} |")
+                   + " | ".join(cells) + f" | {r['params']:,} | {_rate(r.get('steps_per_second_this_run', r.get('batches_per_second_this_run')))} |")
     return "\n".join(out)
 
 

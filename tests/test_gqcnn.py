@@ -67,7 +67,8 @@ def test_antipodal_sampler_grasps_a_box_across_its_narrow_side():
 
 @pytest.fixture(scope="module")
 def grasp_data(tmp_path_factory):
-    from policies.gqcnn.generate import Args, generate, load_dataset
+    from policies.gqcnn.generate import Args, generate
+    from policies.gqcnn.scenes import load_dataset
 
     out = str(tmp_path_factory.mktemp("grasps"))
     args = Args(num_grasps=20, out=out, grasps_per_scene=10, envs=("HLPickPlaceRandom-v1",), seed=1, quiet=True)
@@ -97,7 +98,8 @@ def test_generated_grasps_have_both_labels_and_replay_deterministically(grasp_da
 def test_generation_resumes_and_reports_corrupt_scene_files(grasp_data, tmp_path):
     import shutil
 
-    from policies.gqcnn.generate import Args, generate, scene_files
+    from policies.gqcnn.generate import Args, generate
+    from policies.gqcnn.scenes import scene_files
 
     src, args, _, _ = grasp_data
     out = str(tmp_path / "copy")
@@ -152,11 +154,14 @@ def test_gqcnn_training_lowers_the_loss_and_checkpoints_keep_normalisation(tmp_p
 def test_train_cli_and_gqcnn_policy_in_the_harness(grasp_data, tmp_path):
     from policies.evaluate import Args as EvalArgs
     from policies.evaluate import evaluate
+    from policies.gqcnn.generate import DEFAULT_ENVS
     from policies.gqcnn.train import Args, train
 
     src, *_ = grasp_data
-    res = train(Args(data=src, out=str(tmp_path / "g"), preset="tiny", steps=20, eval_every=10, quiet=True))
-    assert os.path.exists(tmp_path / "g" / "best.pt") and res["steps"] == 20
+    res = train(Args(data=[src], out=str(tmp_path / "g"), preset="tiny", steps=20, eval_every=10, warmup=2, quiet=True))
+    assert os.path.exists(tmp_path / "g" / "best.pt") and res["steps"] == 20 and "accuracy" in res["test"]
+    card = torch.load(tmp_path / "g" / "best.pt", weights_only=True)["extra"]["card"]
+    assert card["family"] == "gqcnn" and {e["env_id"] for e in card["training_data"]} <= set(DEFAULT_ENVS)
     out = str(tmp_path / "ev")
     s = evaluate(EvalArgs(policy="gqcnn", env="HLRelocate-v1", out=out, episodes=2, max_steps=1, quiet=True, videos=False,
                           opt=[f"ckpt={tmp_path / 'g' / 'best.pt'}", "samples=20", "elites=5", "max_iters=2"]))

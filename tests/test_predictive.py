@@ -10,7 +10,8 @@ import pytest
 import torch
 
 from policies.predictive import CVAE, PRESETS, SVGPredictor
-from policies.predictive.checkpoint import load_model, save_checkpoint
+from policies.predictive.checkpoint import load_model
+from policies.train.checkpoint_io import save_model as save_checkpoint
 from policies.predictive.metrics import psnr, ssim
 from policies.predictive.model import gripper_states
 
@@ -63,14 +64,14 @@ def test_batched_rollout_equals_one_by_one_under_fixed_noise(transport):
         torch.testing.assert_close(one[0], batched[i], atol=1e-5, rtol=1e-4)
 
 
-@pytest.mark.parametrize("transport,mask,change_weight", [(False, False, 0.0), (True, True, 0.0), (True, False, 5.0)])
-def test_the_teacher_forced_pass_over_whole_sequences_equals_stepping_through_them(transport, mask, change_weight):
+@pytest.mark.parametrize("transport,mask", [(False, False), (True, True), (True, False)])
+def test_the_teacher_forced_pass_over_whole_sequences_equals_stepping_through_them(transport, mask):
     """The default training pass (recurrent networks layer by layer, decoder once over all frames) gives the
     loss, predictions and gradients of the step-by-step pass, under the same seed."""
     from dataclasses import replace
 
     torch.manual_seed(0)
-    m = SVGPredictor(replace(CFG, transport=transport, transport_mask=mask, change_weight=change_weight, last_weight=3.0))
+    m = SVGPredictor(replace(CFG, transport=transport, transport_mask=mask, last_weight=3.0))
     frames, s0, a = _batch(B=3, T=5)
     a = a * 0.05
     a[..., 4] = (torch.arange(5) > 1).float()
@@ -107,60 +108,8 @@ def test_the_decoders_shared_context_equals_decoding_each_frame_with_its_own_ski
         assert not torch.allclose(got[0], got[3], atol=1e-3)  # the two context frames differ
 
 
-def test_grasp_conditioning_carries_the_grasp_and_a_grown_model_starts_as_the_one_it_came_from():
-    from dataclasses import replace
-
-    from policies.predictive.model import GRASP_DIM
-
-    torch.manual_seed(0)
-    old = SVGPredictor(replace(CFG, transport=True)).eval()
-    new = SVGPredictor(replace(CFG, transport=True, grasp_cond=True)).eval()
-    assert new.predictor.embed.weight.shape[1] == old.predictor.embed.weight.shape[1] + GRASP_DIM
-    new.load_state_dict(SVGPredictor.grow_grasp_cond(old.state_dict(), new.state_dict()))
-    frames, s0, a = _batch(B=2, T=6)
-    a = (a - 0.5) * 0.1
-    a[..., 4] = (torch.arange(6) > 1).float()  # closes at step 2, held to the end
-    noise = old.sample_noise(2, 6, torch.Generator().manual_seed(1))
-    torch.testing.assert_close(new.rollout(frames[:, 0], s0, a, noise=noise), old.rollout(frames[:, 0], s0, a, noise=noise), rtol=0, atol=1e-6)
-    c = new._conds(s0, a, new._grasps(s0, a))[..., 0, 0]  # (B, T, D): the grasp channels are the last GRASP_DIM
-    g = c[..., -GRASP_DIM:]
-    assert (g[:, :2, -1] == 0).all() and (g[:, 2:, -1] == 1).all()  # held from the closing step on
-    torch.testing.assert_close(g[:, 3, :4], g[:, 5, :4])  # where it was picked stays put while it moves
-    assert not torch.allclose(g[:, 3, 4:8], g[:, 5, 4:8])  # where it is now follows the gripper
-
-
-def test_direct_path_grows_from_a_model_without_it_and_trains_through_both_passes():
-    from dataclasses import replace
-
-    torch.manual_seed(0)
-    old = SVGPredictor(replace(CFG, transport=True, grasp_cond=True)).eval()
-    new = SVGPredictor(replace(CFG, transport=True, grasp_cond=True, direct_path=True)).eval()
-    new.load_state_dict(SVGPredictor.grow_direct_path(old.state_dict(), new.state_dict()))
-    frames, s0, a = _batch(B=2, T=5)
-    a = (a - 0.5) * 0.1
-    noise = old.sample_noise(2, 5, torch.Generator().manual_seed(1))
-    torch.testing.assert_close(new.rollout(frames[:, 0], s0, a, noise=noise), old.rollout(frames[:, 0], s0, a, noise=noise), rtol=0, atol=1e-6)
-    # its gradient reaches the new network's zero last layer, and once that layer is not zero it changes the frames
-    new.train()
-    new(frames, s0, a)["loss"].backward()
-    assert new.direct[-1].weight.grad.abs().sum() > 0
-    with torch.no_grad():
-        for p in new.direct.parameters():
-            p.normal_(0, 0.1)
-    new.eval()
-    assert not torch.allclose(new.rollout(frames[:, 0], s0, a, noise=noise), old.rollout(frames[:, 0], s0, a, noise=noise), atol=1e-4)
-    # the whole-sequence pass equals stepping with it
-    new.train()
-    torch.manual_seed(3)
-    whole = new(frames, s0, a)
-    torch.manual_seed(3)
-    steps = new(frames, s0, a, stepwise=True)
-    torch.testing.assert_close(whole["preds"], steps["preds"], rtol=0, atol=1e-5)
-    torch.testing.assert_close(whole["loss"], steps["loss"], rtol=1e-5, atol=0)
-
-
 def test_z_at_the_prior_mean_is_deterministic_and_a_draw_is_not():
-    from policies.train_predictive import predict
+    from policies.predictive.batches import predict
 
     torch.manual_seed(0)
     frames, s0, a = _batch(B=2, T=4)
@@ -198,7 +147,7 @@ def test_a_few_dozen_training_steps_lower_the_loss(tiny_dataset, kind, transport
     from dataclasses import replace
 
     from demos.torch_dataset import KeyframeDataset
-    from policies.train_predictive import batch_of
+    from policies.predictive.batches import batch_of
 
     torch.manual_seed(0)
     ds = KeyframeDataset(tiny_dataset)
@@ -228,20 +177,24 @@ def test_checkpoint_round_trip_resume_and_eval(tiny_dataset, tmp_path):
     save_checkpoint(str(p), m, step=7)
     m2, data = load_model(str(p))
     assert data["step"] == 7 and data["config"] == CFG.to_dict()
-    for (k, v), (_, w) in zip(m.state_dict().items(), m2.state_dict().items()):
+    for (_, v), (_, w) in zip(m.state_dict().items(), m2.state_dict().items()):
         torch.testing.assert_close(v, w)
     with pytest.raises(FileNotFoundError, match="no such file"):
         load_model(str(tmp_path / "missing.pt"))
     out = tmp_path / "train"
-    base = [sys.executable, "-m", "policies.train_predictive", "--data", tiny_dataset, "--out", str(out), "--config", "tiny",
-            "--val-every", "2", "--quiet", "--threads", "1"]
-    r = subprocess.run(base + ["--steps", "2"], capture_output=True, text=True, env=ENV, timeout=600)
+    base = [sys.executable, "-m", "policies.predictive.train", "--data", tiny_dataset, "--out", str(out), "--config", "tiny",
+            "--eval-every", "2", "--quiet", "--threads", "1", "--steps", "4", "--warmup", "1"]
+    r = subprocess.run(base + ["--stop-at", "2"], capture_output=True, text=True, env=ENV, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    r = subprocess.run(base + ["--steps", "4", "--resume"], capture_output=True, text=True, env=ENV, timeout=600)
+    r = subprocess.run(base, capture_output=True, text=True, env=ENV, timeout=600)
+    assert r.returncode != 0 and "--auto-resume" in r.stderr  # an existing run is never overwritten
+    r = subprocess.run(base + ["--auto-resume"], capture_output=True, text=True, env=ENV, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
-    rows = (out / "log.csv").read_text().strip().splitlines()
-    assert [row.split(",")[0] for row in rows[1:]] == ["2", "4"]
-    assert (out / "loss.png").exists()
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [row["step"] for row in rows] == [2, 4] and "val_psnr_last" in rows[-1]
+    assert (out / "curves.png").exists() and (out / "best.pt").exists()
+    card = torch.load(out / "best.pt", weights_only=True)["extra"]["card"]
+    assert card["family"] == "predictive" and card["training_data"][0]["env_id"] == "HLPickPlaceRandom-v1"
     res = tmp_path / "eval.json"
     r = subprocess.run([sys.executable, "-m", "policies.eval_prediction", "--ckpt", str(out / "last.pt"), "--data", tiny_dataset,
                         "--out", str(res), "--split", "all"], capture_output=True, text=True, env=ENV, timeout=600)
@@ -262,10 +215,10 @@ def test_checkpoint_round_trip_resume_and_eval(tiny_dataset, tmp_path):
 
 @pytest.mark.parametrize("name", ["predictive", "cvae", "babbling"])
 def test_shipped_checkpoints_load_by_name_and_stay_small(name):
-    from policies.predictive.checkpoint import SHIPPED, SHIPPED_DIR
+    from policies.train.zoo import SHIPPED
 
     m, data = load_model(name)
-    assert "optimizer" not in data and os.path.getsize(os.path.join(SHIPPED_DIR, SHIPPED[name])) < 5e6
+    assert "optimizer" not in data and os.path.getsize(SHIPPED[name].path) < 5e6
     assert m.kind == ("cvae" if name == "cvae" else "svg") and data["step"] > 0
     with torch.no_grad():
         x = torch.rand(2, 3, 64, 64)
@@ -289,7 +242,7 @@ def test_last_weight_adds_the_last_frames_error_and_keeps_the_architecture(tiny_
     from dataclasses import replace
 
     from demos.torch_dataset import KeyframeDataset
-    from policies.train_predictive import batch_of
+    from policies.predictive.batches import batch_of
 
     ds = KeyframeDataset(tiny_dataset)
     b = batch_of(ds, list(range(len(ds))))
@@ -307,42 +260,14 @@ def test_last_weight_adds_the_last_frames_error_and_keeps_the_architecture(tiny_
     # fine-tuning with another weight starts from a checkpoint of the same architecture; resuming keeps its own
     init = tmp_path / "init.pt"
     save_checkpoint(str(init), SVGPredictor(PRESETS["tiny"]), step=0)
-    base = [sys.executable, "-m", "policies.train_predictive", "--data", tiny_dataset, "--config", "tiny",
-            "--val-every", "2", "--quiet", "--threads", "1", "--steps", "2"]
+    base = [sys.executable, "-m", "policies.predictive.train", "--data", tiny_dataset, "--config", "tiny", "--no-transport",
+            "--no-transport-mask", "--eval-every", "2", "--quiet", "--threads", "1", "--steps", "2"]
     r = subprocess.run(base + ["--out", str(tmp_path / "ft"), "--init", str(init), "--last-weight", "5"],
                        capture_output=True, text=True, env=ENV, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     assert load_model(str(tmp_path / "ft" / "last.pt"))[0].cfg.last_weight == 5.0
-    r = subprocess.run(base + ["--out", str(tmp_path / "ft"), "--resume", "--last-weight", "2"], capture_output=True, text=True, env=ENV, timeout=600)
-    assert r.returncode != 0 and "last_weight" in r.stderr
-
-
-@pytest.mark.parametrize("kind", ["svg", "cvae"])
-def test_change_weight_adds_the_error_of_the_pixels_that_differ_from_the_first_frame(tiny_dataset, kind):
-    from dataclasses import replace
-
-    from demos.torch_dataset import KeyframeDataset
-    from policies.predictive.networks import CHANGE_THRESHOLD
-    from policies.train_predictive import batch_of
-
-    ds = KeyframeDataset(tiny_dataset)
-    b = batch_of(ds, list(range(len(ds))))
-    m = (SVGPredictor if kind == "svg" else CVAE)(CFG)
-    m.train()
-    args = (b["frames"], b["s0"], b["a_low"]) if kind == "svg" else (b["frames"], b["a_high"])
-    torch.manual_seed(0)
-    plain = m(*args)
-    m.cfg = replace(CFG, change_weight=3.0)
-    torch.manual_seed(0)  # the same posterior draws: only the loss weighting differs
-    weighted = m(*args)
-    f = b["frames"]
-    targets = f[:, 1:] if kind == "svg" else f[:, -1:]
-    changed = ((targets - f[:, :1]).abs().mean(2, keepdim=True) > CHANGE_THRESHOLD).float()
-    assert 0 < changed.mean() < 0.5  # the tiny dataset's pick-and-places move something, not everything
-    extra = (3.0 * changed * (plain["preds"] - targets) ** 2).flatten(1).sum(1).mean()
-    torch.testing.assert_close(weighted["loss"], plain["loss"] + extra, rtol=1e-4, atol=1e-3)
-    torch.testing.assert_close(weighted["mse"], plain["mse"])  # the logged error stays the plain average
-    assert replace(CFG, change_weight=3.0).architecture() == CFG.architecture()
+    r = subprocess.run(base + ["--out", str(tmp_path / "ft"), "--auto-resume", "--last-weight", "2"], capture_output=True, text=True, env=ENV, timeout=600)
+    assert r.returncode != 0 and "another config" in r.stderr
 
 
 @pytest.mark.parametrize("self_feed", [False, True])
@@ -466,8 +391,8 @@ def test_a_model_grown_with_transport_starts_as_the_model_it_came_from(tiny_data
     # the CLI grows a checkpoint without transport when --transport True starts from it
     init = tmp_path / "init.pt"
     save_checkpoint(str(init), old, step=0)
-    r = subprocess.run([sys.executable, "-m", "policies.train_predictive", "--data", tiny_dataset, "--config", "tiny", "--val-every", "2",
-                        "--quiet", "--threads", "1", "--steps", "2", "--out", str(tmp_path / "grown"), "--init", str(init), "--transport", "True"],
+    r = subprocess.run([sys.executable, "-m", "policies.predictive.train", "--data", tiny_dataset, "--config", "tiny", "--eval-every", "2",
+                        "--quiet", "--threads", "1", "--steps", "2", "--out", str(tmp_path / "grown"), "--init", str(init), "--transport"],
                        capture_output=True, text=True, env=ENV, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     grown, _ = load_model(str(tmp_path / "grown" / "last.pt"))
@@ -522,7 +447,7 @@ def replace_cfg(**kw):
 
 
 def test_the_predictor_refuses_the_up_down_flip(tiny_dataset, tmp_path):
-    from policies.train_predictive import Args, train
+    from policies.predictive.train import Args, train
 
     with pytest.raises(SystemExit, match="lr\\+ud is for the CVAE"):
         train(Args(data=[tiny_dataset], out=str(tmp_path / "x"), config="tiny", steps=1, flips="lr+ud", quiet=True))

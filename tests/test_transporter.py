@@ -120,14 +120,14 @@ def test_train_cli_and_harness_integration(demos, tmp_path):
     out = tmp_path / "t"
     for goal in ([], ["--goal"]):
         o = str(out) + ("_goal" if goal else "")
-        r = subprocess.run([sys.executable, "-m", "transporter_baseline.train", "--data", demos, "--out", o, "--config", "tiny",
-                            "--steps", "4", "--val-every", "2", "--threads", "1", "--quiet", *goal], capture_output=True, text=True, env=ENV, timeout=600)
+        base = [sys.executable, "-m", "transporter_baseline.train", "--data", demos, "--out", o, "--config", "tiny", "--steps", "6",
+                "--eval-every", "2", "--warmup", "1", "--threads", "1", "--quiet", *goal]
+        r = subprocess.run(base + ["--stop-at", "4"], capture_output=True, text=True, env=ENV, timeout=600)
         assert r.returncode == 0, r.stderr[-2000:]
-        assert len(open(os.path.join(o, "log.csv")).read().strip().splitlines()) == 3
-        r = subprocess.run([sys.executable, "-m", "transporter_baseline.train", "--data", demos, "--out", o, "--config", "tiny",
-                            "--steps", "6", "--val-every", "2", "--threads", "1", "--quiet", "--auto-resume", *goal],
-                           capture_output=True, text=True, env=ENV, timeout=600)
-        assert r.returncode == 0 and len(open(os.path.join(o, "log.csv")).read().strip().splitlines()) == 4
+        assert len(open(os.path.join(o, "metrics.jsonl")).read().strip().splitlines()) == 2
+        r = subprocess.run(base + ["--auto-resume"], capture_output=True, text=True, env=ENV, timeout=600)
+        rows = [json.loads(line) for line in open(os.path.join(o, "metrics.jsonl"))]
+        assert r.returncode == 0 and [row["step"] for row in rows] == [2, 4, 6] and "val_px_err" in rows[-1]
         pol = "transporter_goal" if goal else "transporter"
         ev = tmp_path / ("ev_" + pol)
         r = subprocess.run([sys.executable, "-m", "policies.evaluate", "--policy", pol, "--env", "HLPlaceRoundBowl-v1", "--episodes", "2",
@@ -140,8 +140,9 @@ def test_train_cli_and_harness_integration(demos, tmp_path):
 
 @pytest.mark.parametrize("name", ["transporter", "transporter_goal"])
 def test_shipped_checkpoints_load_by_name(name):
-    from transporter_baseline.checkpoint import SHIPPED_DIR, load
+    from policies.train.zoo import SHIPPED
+    from transporter_baseline.checkpoint import load
 
     m, data = load(name)
-    assert "optimizer" not in data and os.path.getsize(os.path.join(SHIPPED_DIR, name + ".pt")) < 5e6
+    assert "optimizer" not in data and os.path.getsize(SHIPPED[name].path) < 5e6
     assert m.cfg.goal_conditioned == (name == "transporter_goal") and data["step"] > 0

@@ -34,6 +34,8 @@ class TransporterDataset:
         dirs = [dirs] if isinstance(dirs, str) else list(dirs)
         self.cfg, self.grid = cfg, G.WorkspaceGrid(cfg.grid)
         xs, goals, labels, self.indices, self.skipped = [], [], [], [], []
+        self.origins: list[tuple[str, str, int]] = []
+        """(dataset folder, env id, seed) of each demo (a checkpoint card's training data)"""
         for d in dirs:
             for p in episode_paths(d):
                 ep = read_episode(p)
@@ -46,6 +48,7 @@ class TransporterDataset:
                 goals.append(observation_tensor(ep.hl["goal_rgb"], G.depth_to_meters(ep.hl["goal_depth"]), cam, self.grid))
                 labels.append(self.labels(a))
                 self.indices.append(ep.episode_index)
+                self.origins.append((d, ep.env_id, ep.seed))
                 if max_episodes and len(xs) >= max_episodes:
                     break
             if max_episodes and len(xs) >= max_episodes:

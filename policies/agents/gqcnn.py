@@ -2,17 +2,28 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from hl_tasks import geometry as G
+from policies.agents.planners import CEMOptions
+from policies.options import opt
 from policies.registry import Decision, Policy, register
+
+
+@dataclass(frozen=True)
+class GQCNNOptions(CEMOptions):
+    ckpt: str = opt("gqcnn", "grasp quality CNN: the shipped gqcnn or a checkpoint path")
+    elites: int = opt(20, "grasps the mixture is refitted on")
+    max_iters: int = opt(3, "CEM iterations")
+    patience: int = opt(3, "stop once the best quality improved by less than min_improvement this many iterations in a row")
+    min_improvement: float = opt(0.0, "see patience")
 
 
 @register("gqcnn")
 class GQCNNPolicy(Policy):
-    """Options: ``ckpt`` (default: the shipped ``gqcnn``), ``samples``, ``elites``, ``max_iters`` (CEM).
+    """Dex-Net 2.0-style grasping: CEM over antipodal grasps of the depth image scored by the GQ-CNN.
 
     The grasp comes from the depth image alone (the view camera at ``GRASP_IMAGE_SIZE``); the place is
     the oracle's, shifted by the grasp's offset from the target's centre so that the target lands where
@@ -22,19 +33,20 @@ class GQCNNPolicy(Policy):
     plans = True
     env_kwargs = dict(view_camera_size=G.GRASP_IMAGE_SIZE)
 
-    def __init__(self, **options):
-        super().__init__(**options)
-        from policies.agents.planners import _cem_config
-        from policies.gqcnn.network import load_model
-        from policies.gqcnn.policy import GraspPlanner, GraspPlannerConfig
+    Options = GQCNNOptions
 
-        self.model, _ = load_model(options.get("ckpt", "gqcnn"))
-        base = GraspPlannerConfig()
-        self.planner = GraspPlanner(self.model, replace(base, cem=_cem_config(options, base.cem)))
+    def __init__(self, opts=None):
+        super().__init__(opts)
+        from policies.gqcnn.network import load_model
+        from policies.planning.grasp_planner import GraspPlanner, GraspPlannerConfig
+
+        self.model, _ = load_model(self.opts.ckpt)
+        self.checkpoints = [self.opts.ckpt]
+        self.planner = GraspPlanner(self.model, replace(GraspPlannerConfig(), cem=self.opts.cem()))
 
     def act(self, obs, env) -> Decision:
         from hl_tasks.oracles import oracle_action
-        from policies.gqcnn.generate import grasp_depth_image
+        from policies.gqcnn.scenes import grasp_depth_image
         from policies.gqcnn.grasps import grasp_to_base
 
         depth, cam = grasp_depth_image(env)

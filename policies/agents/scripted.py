@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from hl_tasks.oracles import oracle_action
 from hl_tasks.random_policies import RandomPickPlaceConfig, random_pick_place
+from policies.options import opt
 from policies.planning.samplers import action_bounds
 from policies.registry import Decision, Policy, register
 
@@ -16,13 +19,19 @@ class OraclePolicy(Policy):
         return Decision(oracle_action(env).to_array())
 
 
+@dataclass(frozen=True)
+class RandomOptions:
+    objects: bool = opt(False, "the random data policy instead: picks on an object with probability 0.8 (reads the simulator state)")
+
+
 @register("random")
 class RandomPolicy(Policy):
-    """Uniform pick-and-places over the workspace (``objects=True``: the random data policy, which picks
-    on an object with probability 0.8, reading the simulator state)."""
+    """Uniform pick-and-places over the workspace."""
+
+    Options = RandomOptions
 
     def act(self, obs, env) -> Decision:
-        if self.options.get("objects", False):
+        if self.opts.objects:
             rs = np.random.RandomState(int(self.rng.integers(2**31)))
             return Decision(random_pick_place(env, rs, RandomPickPlaceConfig()).to_array())
         lo, hi = action_bounds()

@@ -3,18 +3,30 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from hl_tasks import geometry as G
+from policies.options import opt
 from policies.registry import Decision, Policy, register
 
 
-class _TransporterPolicy(Policy):
-    default_ckpt = ""
+@dataclass(frozen=True)
+class TransporterOptions:
+    ckpt: str = opt("transporter", "Transporter checkpoint: a shipped name or a path")
 
-    def __init__(self, **options):
-        super().__init__(**options)
+
+@dataclass(frozen=True)
+class GoalTransporterOptions:
+    ckpt: str = opt("transporter_goal", "goal-conditioned Transporter checkpoint: a shipped name or a path")
+
+
+class _TransporterPolicy(Policy):
+    def __init__(self, opts=None):
+        super().__init__(opts)
         from transporter_baseline.checkpoint import load
 
-        self.model, _ = load(options.get("ckpt", self.default_ckpt))
+        self.model, _ = load(self.opts.ckpt)
+        self.checkpoints = [self.opts.ckpt]
         self.grid = G.WorkspaceGrid(self.model.cfg.grid)
 
     def act(self, obs, env) -> Decision:
@@ -33,13 +45,13 @@ class _TransporterPolicy(Policy):
 
 @register("transporter")
 class TransporterPolicy(_TransporterPolicy):
-    """Option ``ckpt`` (default: the shipped ``transporter``)."""
+    """The Transporter network (Zeng et al. 2020): pick and place from the current heightmap."""
 
-    default_ckpt = "transporter"
+    Options = TransporterOptions
 
 
 @register("transporter_goal")
 class GoalTransporterPolicy(_TransporterPolicy):
-    """Option ``ckpt`` (default: the shipped ``transporter_goal``)."""
+    """The goal-conditioned Transporter (goal-split, Seita et al. 2021): the goal heightmap fused in."""
 
-    default_ckpt = "transporter_goal"
+    Options = GoalTransporterOptions

@@ -38,10 +38,9 @@ import tyro
 
 from hl_tasks import geometry as G
 from policies.bc import env as E
+from policies.bc.data import BC_FORMAT, BC_FORMAT_VERSION
 
-BC_FORMAT = "hl-tasks-bc-episode"
 ROUND_KINDS = ("football",)
-BC_FORMAT_VERSION = 1
 
 
 @dataclass
@@ -59,8 +58,6 @@ class Args:
     training folder (``python -m policies.bc.merge``); the held-out split is index % 10 == 0 either way"""
     images: bool = True
     """render and store the scene camera at every step (image models need it)"""
-    hand_camera: bool = False
-    """also render and store the eye-in-hand camera (``traj/hand_rgb``, ``traj/hand_depth``; ``train_bc --hand-camera``)"""
     pos_tol: float = 0.005
     """a keyframe before a gripper change (and the last) is reached within this (m) ...; keyframes passed
     through on a straight move are not targets"""
@@ -176,22 +173,14 @@ class Converted:
     source: str
     target_kind: str
     noise: float = 0.0
-    hand_rgb: np.ndarray | None = None
-    hand_depth: np.ndarray | None = None
-    """the eye-in-hand camera's frames (N+1), when recorded"""
-    fovea_rgb: np.ndarray | None = None
-    fovea_depth: np.ndarray | None = None
-    """the fovea's frames (N+1, ``policies.bc.env.render_fovea``), when recorded (DAgger rollouts of a fovea model)"""
     labeler: str = "converter"
-    """who gave the labels: the converter's controller, or ``teacher:<ckpt>`` (``policies.bc.dagger``)"""
+    """who gave the labels (the converter's controller)"""
 
 
 class Converter:
     def __init__(self, env_id: str, args: Args):
         self.env_id, self.args = env_id, args
-        if args.hand_camera and not args.images:
-            raise ConvertError("--hand-camera needs --images")
-        self.env = E.make_bc_env(env_id, hand_camera=args.hand_camera)
+        self.env = E.make_bc_env(env_id)
 
     def close(self):
         self.env.close()
@@ -211,7 +200,7 @@ class Converter:
 
         env = self.env
         obs, _ = env.reset(seed=ep.seed)
-        out = dict(actions=[], expert=[], obs=[E.state_vector(obs)], rgb=[], depth=[], hand_rgb=[], hand_depth=[], at_goal=[], success=[],
+        out = dict(actions=[], expert=[], obs=[E.state_vector(obs)], rgb=[], depth=[], at_goal=[], success=[],
                    states=[_state_numpy(env)])
 
         def record_images():
@@ -219,10 +208,6 @@ class Converter:
                 r, d = E.render_frame(env)
                 out["rgb"].append(r)
                 out["depth"].append(d)
-            if a.hand_camera:
-                r, d = E.render_hand(env)
-                out["hand_rgb"].append(r)
-                out["hand_depth"].append(d)
 
         record_images()
         rng = np.random.default_rng(ep.seed + 31337)
@@ -293,7 +278,6 @@ class Converter:
             at_goal=np.asarray(out["at_goal"], bool).reshape(n), step_success=np.asarray(out["success"], bool).reshape(n),
             env_states=out["states"], seconds=time.perf_counter() - t0, source=os.path.abspath(demo_path),
             target_kind=str(env.unwrapped.target_kind()), noise=a.noise,
-            hand_rgb=np.stack(out["hand_rgb"]) if a.hand_camera else None, hand_depth=np.stack(out["hand_depth"]) if a.hand_camera else None,
         )
 
 
@@ -314,13 +298,9 @@ def write_converted(out_dir: str, c: Converted) -> str:
         if c.rgb is not None:
             t.create_dataset("rgb", data=c.rgb, compression="gzip", compression_opts=4)
             t.create_dataset("depth", data=c.depth, compression="gzip", compression_opts=4)
-        for v in E.VIEWS:
-            if getattr(c, f"{v}_rgb") is not None:
-                t.create_dataset(f"{v}_rgb", data=getattr(c, f"{v}_rgb"), compression="gzip", compression_opts=4)
-                t.create_dataset(f"{v}_depth", data=getattr(c, f"{v}_depth"), compression="gzip", compression_opts=4)
         attrs = dict(format=BC_FORMAT, format_version=BC_FORMAT_VERSION, env_id=c.env_id, episode_index=c.index, seed=c.seed,
                      success=c.success, success_at_end=c.success_at_end, num_steps=n, noise=c.noise, control_mode=E.CONTROL_MODE, control_freq=E.CONTROL_FREQ,
-                     source=c.source, target_kind=c.target_kind, labeler=c.labeler, env_kwargs_json=json.dumps(E.bc_env_kwargs(hand_camera=c.hand_rgb is not None, fovea=c.fovea_rgb is not None)), seconds=c.seconds)
+                     source=c.source, target_kind=c.target_kind, labeler=c.labeler, env_kwargs_json=json.dumps(E.bc_env_kwargs()), seconds=c.seconds)
         for k, v in attrs.items():
             f.attrs[k] = v
 

@@ -3,10 +3,7 @@
 A sample at step ``t`` of an episode is the observation at ``t`` (``window = 1``) or the observations
 ``t - window + 1 .. t``, zero-padded before the episode start (the sequence models), and the action
 of the expert at ``t``. Observations are the state vector, or the scene camera's RGB-D image (RGB / 255 and
-depth in metres, 4 channels), followed on the channel axis by those of further views (``views``, in
-``policies.bc.env.VIEWS`` order: ``hand`` the eye-in-hand camera, ``fovea`` the window around the TCP; 4 channels
-each; ``hand=True`` is ``views=("hand",)``; ``python -m policies.bc.add_hand_camera [--view fovea]`` adds them to
-episodes converted without them).
+depth in metres, 4 channels).
 """
 
 from __future__ import annotations
@@ -17,54 +14,37 @@ import h5py
 import numpy as np
 import torch
 
-from policies.bc.convert import BC_FORMAT
+
+
+BC_FORMAT = "hl-tasks-bc-episode"
+"""the ``format`` attribute of a converted episode file (``policies.bc.convert`` writes them)"""
+BC_FORMAT_VERSION = 1
 
 
 class BCDataError(RuntimeError):
     """A converted episode that is missing, unreadable or not in the BC format (named in the message)."""
 
 
-def _views(hand: bool, views) -> tuple[str, ...]:
-    from policies.bc.env import check_views
-
-    try:
-        return check_views(tuple(views) + (("hand",) if hand else ()))
-    except ValueError as e:
-        raise BCDataError(str(e)) from e
-
-
-def _images_of(path: str, t, views: tuple[str, ...]) -> dict:
-    """The camera frames of an open episode's ``traj`` group: ``rgb``, ``depth`` (and ``{view}_rgb``, ``{view}_depth``)."""
+def _images_of(path: str, t) -> dict:
+    """The scene camera's frames of an open episode's ``traj`` group: ``rgb``, ``depth``."""
     if "rgb" not in t:
         raise BCDataError(f"{path}: converted without images (--images)")
-    d = dict(rgb=t["rgb"][()], depth=t["depth"][()])
-    for v in views:
-        if f"{v}_rgb" not in t:
-            name = "hand-camera" if v == "hand" else f"{v}-view"
-            raise BCDataError(f"{path}: no {name} images; add them with "
-                              f"python -m policies.bc.add_hand_camera --data <its folder> --view {v}")
-        d.update({f"{v}_rgb": t[f"{v}_rgb"][()], f"{v}_depth": t[f"{v}_depth"][()]})
-        if len(d[f"{v}_rgb"]) != len(d["rgb"]):
-            raise BCDataError(f"{path}: {len(d[f'{v}_rgb'])} {v}-view frames but {len(d['rgb'])} scene frames")
-    return d
+    return dict(rgb=t["rgb"][()], depth=t["depth"][()])
 
 
-def read_bc_images(path: str, hand: bool = False, views: tuple[str, ...] = ()) -> dict:
+def read_bc_images(path: str) -> dict:
     """Only the camera frames of a converted episode (``read_bc_episode``'s image entries)."""
-    views = _views(hand, views)
     try:
         with h5py.File(path, "r") as f:
-            return _images_of(path, f["traj"], views)
+            return _images_of(path, f["traj"])
     except BCDataError:
         raise
     except (OSError, KeyError, ValueError) as e:
         raise BCDataError(f"{path}: cannot read converted episode ({type(e).__name__}: {e})") from e
 
 
-def read_bc_episode(path: str, load_images: bool = True, hand: bool = False, views: tuple[str, ...] = ()) -> dict:
-    """A converted episode as a dict; ``load_images`` reads the scene camera's frames, and with it those of the
-    ``views`` (``{view}_rgb``, ``{view}_depth``; ``hand`` adds the eye-in-hand camera's, ``hand_rgb``, ``hand_depth``)."""
-    views = _views(hand, views)
+def read_bc_episode(path: str, load_images: bool = True) -> dict:
+    """A converted episode as a dict; ``load_images`` reads the scene camera's frames (``rgb``, ``depth``)."""
     try:
         with h5py.File(path, "r") as f:
             if f.attrs.get("format") != BC_FORMAT:
@@ -73,7 +53,7 @@ def read_bc_episode(path: str, load_images: bool = True, hand: bool = False, vie
             d = dict(attrs=dict(f.attrs), actions=t["actions"][()], expert_actions=t["expert_actions"][()], obs=t["obs"][()], is_obj_at_goal=t["is_obj_at_goal"][()],
                      success_steps=t["success"][()])
             if load_images:
-                d.update(_images_of(path, t, views))
+                d.update(_images_of(path, t))
     except BCDataError:
         raise
     except (OSError, KeyError, ValueError) as e:
@@ -82,8 +62,7 @@ def read_bc_episode(path: str, load_images: bool = True, hand: bool = False, vie
     if d["obs"].shape[0] != n + 1:
         raise BCDataError(f"{path}: {n} actions but {d['obs'].shape[0]} observations (expected {n + 1})")
     d.update(episode_index=int(d["attrs"]["episode_index"]), success=bool(d["attrs"]["success"]), num_steps=n,
-             seed=int(d["attrs"]["seed"]), target_kind=_target_kind(path, d["attrs"]),
-             teacher_labels=str(d["attrs"].get("labeler", "converter")).startswith("teacher:"))
+             seed=int(d["attrs"]["seed"]), target_kind=_target_kind(path, d["attrs"]))
     return d
 
 
@@ -140,59 +119,33 @@ def image_tensor(rgb: np.ndarray, depth_mm: np.ndarray) -> torch.Tensor:
     return torch.cat([x, d], dim=-3)
 
 
-def camera_input(rgb, depth, *more) -> torch.Tensor:
-    """An image model's input from its cameras' frames: ``image_tensor`` of the scene camera, followed on the
-    channel axis by that of each further view, given as ``rgb, depth`` pairs after it (the eye-in-hand camera's,
-    the fovea's; ``BCConfig.views``): (..., 4 x cameras, H, W)."""
-    if len(more) % 2:
-        raise ValueError("camera_input: each further view is an rgb, depth pair")
-    x = [image_tensor(rgb, depth)] + [image_tensor(more[i], more[i + 1]) for i in range(0, len(more), 2)]
-    return torch.cat(x, dim=-3) if len(x) > 1 else x[0]
-
-
-def random_shift(x: torch.Tensor, pixels: int, gen: torch.Generator | None = None) -> torch.Tensor:
-    """Shift each sample's images by up to ``pixels`` in x and y (edge pixels repeated), the same shift for
-    every frame of a window: DrQ's / robomimic's random-crop augmentation. ``x`` is (n, C, H, W) or
-    (n, window, C, H, W); all-zero padding frames stay zero."""
-    if pixels <= 0:
-        return x
-    import torch.nn.functional as F
-
-    n = x.shape[0]
-    flat = x.reshape(n, -1, *x.shape[-2:])  # frames and channels together: one shift per sample
-    h, w = flat.shape[-2:]
-    padded = F.pad(flat, (pixels,) * 4, mode="replicate")
-    off = torch.randint(0, 2 * pixels + 1, (n, 2), generator=gen)
-    out = torch.stack([padded[i, :, off[i, 0]: off[i, 0] + h, off[i, 1]: off[i, 1] + w] for i in range(n)])
-    return out.reshape(x.shape)
+def camera_input(rgb, depth) -> torch.Tensor:
+    """An image model's input from the scene camera's frames (``image_tensor``): (..., 4, H, W)."""
+    return image_tensor(rgb, depth)
 
 
 class BCDataset(torch.utils.data.Dataset):
-    """Every step of the given successful episodes (and of DAgger rollouts, whatever their outcome): ``(x, action)``; ``x`` is (window, D) states or
-    (window, 4, H, W) images (4 more channels for each of the ``views``, ``hand=True`` being ``views=("hand",)``;
-    ``window`` 1 for single-step models, without the window axis)."""
+    """Every step of the given successful episodes: ``(x, action)``; ``x`` is (window, D) states or
+    (window, 4, H, W) images (``window`` 1 for single-step models, without the window axis)."""
 
     def __init__(self, folder: str, indices: list[int] | None = None, images: bool = False, window: int = 1,
-                 max_episodes: int | None = None, hand: bool = False, views: tuple[str, ...] = ()):
-        views = _views(hand, views)
-        if views and not images:
-            raise BCDataError(f"views {views} (further cameras) need images=True")
+                 max_episodes: int | None = None):
         paths = bc_episode_paths(folder)
         eps = []
         for p in paths:
             e = read_bc_episode(p, load_images=False)
-            if not e["success"] and not e["teacher_labels"]:
-                continue  # a demo the converter could not reproduce is no demonstration (a DAgger rollout's labels count either way)
+            if not e["success"]:
+                continue  # a demo the converter could not reproduce is no demonstration
             if indices is not None and e["episode_index"] not in indices:
                 continue
             if images:
-                e.update(read_bc_images(p, views=views))
+                e.update(read_bc_images(p))
             eps.append(e)
             if max_episodes is not None and len(eps) >= max_episodes:
                 break
         if not eps:
             raise BCDataError(f"{folder}: no successful converted episodes in the selection")
-        self.images, self.window, self.views = images, window, views
+        self.images, self.window = images, window
         self.episode_index = [e["episode_index"] for e in eps]
         # the label is the expert's action (the executed one carries the DART noise)
         self.actions = torch.as_tensor(np.concatenate([e["expert_actions"] for e in eps]), dtype=torch.float32)
@@ -204,8 +157,6 @@ class BCDataset(torch.utils.data.Dataset):
         if images:
             self.rgb = torch.as_tensor(np.concatenate([e["rgb"][:-1] for e in eps]))
             self.depth = torch.as_tensor(np.concatenate([e["depth"][:-1] for e in eps]))
-            self.view_frames = {v: (torch.as_tensor(np.concatenate([e[f"{v}_rgb"][:-1] for e in eps])),
-                                    torch.as_tensor(np.concatenate([e[f"{v}_depth"][:-1] for e in eps]))) for v in views}
         starts = np.cumsum([0] + [len(e["actions"]) for e in eps])
         self.step_in_episode = torch.as_tensor(np.concatenate([np.arange(len(e["actions"])) for e in eps]))
         g = self.actions[:, -1]
@@ -229,8 +180,7 @@ class BCDataset(torch.utils.data.Dataset):
 
     def _obs(self, rows: torch.Tensor) -> torch.Tensor:
         if self.images:
-            more = [a[rows].numpy() for v in self.views for a in self.view_frames[v]]
-            return camera_input(self.rgb[rows].numpy(), self.depth[rows].numpy(), *more)
+            return camera_input(self.rgb[rows].numpy(), self.depth[rows].numpy())
         return self.states[rows]
 
     def image_sample(self, every: int) -> torch.Tensor:

@@ -26,44 +26,22 @@ EPISODE_STEPS = 150
 """control steps of a test episode (converted demos take about 80-90)"""
 
 
-VIEWS = ("hand", "fovea")
-"""the views an image model can see beside the scene camera (``BCConfig.hand_camera``, ``BCConfig.fovea``), in the
-order they follow it on the input's channel axis; episodes and observations hold them as ``{view}_rgb`` and
-``{view}_depth``: ``hand`` the eye-in-hand camera, ``fovea`` the scene camera at 3x the resolution cut to the window
-around the TCP (``render_fovea``)"""
-
-
-def check_views(views) -> tuple[str, ...]:
-    """``views`` as a tuple in ``VIEWS`` order; an unknown name is an error."""
-    bad = [v for v in views if v not in VIEWS]
-    if bad:
-        raise ValueError(f"unknown camera view(s) {bad}; the views beside the scene camera are {VIEWS}")
-    return tuple(v for v in VIEWS if v in views)
-
-
-def bc_env_kwargs(hand_camera: bool = False, fovea: bool = False) -> dict:
-    """``gym.make`` kwargs of the BC setting; ``hand_camera`` adds the eye-in-hand camera
-    (``hl_tasks.geometry.HAND_CAMERA_UID``, at the scene camera's resolution), ``fovea`` the view camera at
-    ``hl_tasks.geometry.FOVEA_RENDER_SIZE`` that the fovea is cut from (``render_fovea``)."""
+def bc_env_kwargs() -> dict:
+    """``gym.make`` kwargs of the BC setting."""
     s = G.DEFAULT_IMAGE_SIZE
-    kw = dict(
+    return dict(
         obs_mode="state", control_mode=CONTROL_MODE, reward_mode="sparse", sim_backend="physx_cpu",
         sim_config=dict(control_freq=CONTROL_FREQ), goal_marker_visible=True, render_goal_at_reset=False,
         sensor_configs={G.SCENE_CAMERA_UID: dict(width=s, height=s)},
     )
-    if hand_camera:
-        kw["hand_camera_size"] = s
-    if fovea:
-        kw["view_camera_size"] = G.FOVEA_RENDER_SIZE
-    return kw
 
 
-def make_bc_env(env_id: str = "HLRelocate-v1", hand_camera: bool = False, fovea: bool = False):
+def make_bc_env(env_id: str = "HLRelocate-v1"):
     import gymnasium as gym
 
     import hl_tasks  # noqa: F401
 
-    return gym.make(env_id, **bc_env_kwargs(hand_camera, fovea))
+    return gym.make(env_id, **bc_env_kwargs())
 
 
 def state_vector(obs) -> np.ndarray:
@@ -134,61 +112,27 @@ def render_frame(env) -> tuple[np.ndarray, np.ndarray]:
     return out["rgb"][0].cpu().numpy(), out["depth"][0, ..., 0].cpu().numpy().astype(np.int16)
 
 
-def render_hand(env) -> tuple[np.ndarray, np.ndarray]:
-    """(H, W, 3) uint8 RGB and (H, W) int16 depth (mm) of the eye-in-hand camera now (``make_bc_env(hand_camera=True)``)."""
-    out = env.unwrapped.render_scene_camera(camera_uid=G.HAND_CAMERA_UID)
-    d = out["depth"][0, ..., 0].cpu().numpy().clip(0, np.iinfo(np.int16).max)
-    return out["rgb"][0].cpu().numpy(), d.astype(np.int16)
-
-
-def render_fovea(env) -> tuple[np.ndarray, np.ndarray]:
-    """The fovea now (``make_bc_env(fovea=True)``): (S, S, 3) uint8 RGB and (S, S) int16 depth (mm), S =
-    ``hl_tasks.geometry.FOVEA_CROP_SIZE``, the window of the scene camera's view at ``FOVEA_RENDER_SIZE`` centred on
-    the table point below the TCP (``hl_tasks.geometry.fovea_origin``; zeros where it leaves the image). The robot's
-    own state places the window, so where it is tells the policy nothing new; what it adds is 3x the resolution
-    near the hand."""
-    u = env.unwrapped
-    out = u.render_scene_camera(camera_uid=G.VIEW_CAMERA_UID)
-    if out["rgb"].shape[1] != G.FOVEA_RENDER_SIZE:
-        raise ValueError(f"the view camera renders {out['rgb'].shape[1]} pixels; the fovea needs make_bc_env(fovea=True) "
-                         f"({G.FOVEA_RENDER_SIZE})")
-    r, c = G.fovea_origin(u.agent.tcp.pose.p[0].cpu().numpy())
-    rgb = out["rgb"][0].cpu().numpy()
-    d = out["depth"][0, ..., 0].cpu().numpy().clip(0, np.iinfo(np.int16).max).astype(np.int16)
-    s = G.FOVEA_CROP_SIZE
-    return G.crop_window(rgb, r, c, s), G.crop_window(d, r, c, s)
-
-
-RENDER_VIEW = {"hand": render_hand, "fovea": render_fovea}
-
-
 class ControlWrapper:
     """A BC-setting env for the evaluation harness: ``reset(seed)`` / ``step(action)`` return
     ``obs = dict(state=(D,) float32, target_kind=str, rgb=(H, W, 3) uint8, depth=(H, W) int16 mm)`` (images
-    only when ``images``; with ``views`` also ``{view}_rgb`` and ``{view}_depth`` of each (``VIEWS``: ``hand`` the
-    eye-in-hand camera, ``fovea`` the window around the TCP; ``hand_camera=True`` is ``views=("hand",)``), and
-    ``step`` also the task's ``success`` and ``is_obj_at_goal`` for this step. An episode runs ``max_steps`` steps
-    whatever happens (the score counts the steps at the goal)."""
+    only when ``images``), and ``step`` also the task's ``success`` and ``is_obj_at_goal`` for this step. An episode
+    runs ``max_steps`` steps whatever happens (the score counts the steps at the goal). ``views`` (cameras beside the
+    scene camera) must be empty: the views of earlier versions were removed (a policy's ``needs_views`` is ``()``)."""
 
     picks = False
 
-    def __init__(self, env_id: str, max_steps: int = EPISODE_STEPS, images: bool = True, hand_camera: bool = False,
-                 views: tuple[str, ...] = ()):
-        self.views = check_views(tuple(views) + (("hand",) if hand_camera else ()))
-        self.env = make_bc_env(env_id, hand_camera="hand" in self.views, fovea="fovea" in self.views)
+    def __init__(self, env_id: str, max_steps: int = EPISODE_STEPS, images: bool = True, views: tuple[str, ...] = ()):
+        if tuple(views):
+            raise ValueError(f"camera views {tuple(views)} beside the scene camera were removed in the training-skeleton rework; "
+                             "the BC env renders the scene camera only")
+        self.env = make_bc_env(env_id)
         self.max_steps, self.images = max_steps, images
         self.t = 0
-
-    @property
-    def hand_camera(self) -> bool:
-        return "hand" in self.views
 
     def _obs(self, o) -> dict:
         out = dict(state=state_vector(o), target_kind=self.env.unwrapped.target_kind())
         if self.images:
             out["rgb"], out["depth"] = render_frame(self.env)
-        for v in self.views:
-            out[f"{v}_rgb"], out[f"{v}_depth"] = RENDER_VIEW[v](self.env)
         return out
 
     def reset(self, seed: int) -> dict:

@@ -2,13 +2,14 @@
 
     python -m policies.bc.convert --src runs/demos/relocate_s3000 --out runs/bc/relocate_s3000 --index-offset 3000
     python -m policies.bc.merge --out runs/bc/relocate_v4 --src runs/bc/relocate_v3 runs/bc/relocate_s3000
-    python -m policies.train_bc --model bc_cnn --data runs/bc/relocate_v4 ...
+    python -m policies.bc.train --model bc_cnn --data runs/bc/relocate_v4 ...
 
-``train_bc`` and ``BCDataset`` read one folder; this links every episode of each ``--src`` folder into
+``policies.bc.train`` and ``BCDataset`` read one folder; this links every episode of each ``--src`` folder into
 ``OUT/episodes/`` (nothing is copied, so the sources must stay where they are) and writes
 ``OUT/manifest.json`` with the sources and their counts. Episodes are named by their index, so two sources
 holding the same index are refused with both files named (convert one of them with ``--index-offset``).
-The held-out split is index % 10 == 0 in every source, so it survives the merge. Running it again with
+The split by episode index (``policies.train.seeds``: index % 10 == 5 validates, index % 10 == 0 is the test
+split) is the same in every source, so it survives the merge. Running it again with
 more sources, or after a source grew, adds the new links and keeps the old ones.
 """
 
@@ -27,7 +28,7 @@ class Args:
     out: str
     """the merged folder (created; links already there are kept)"""
     src: tuple[str, ...]
-    """converted-demo folders (``policies.bc.convert``, DAgger rollouts, or other merged folders)"""
+    """converted-demo folders (``policies.bc.convert``, or other merged folders)"""
 
 
 def run(args: Args, log=print) -> dict:

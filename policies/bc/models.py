@@ -9,10 +9,6 @@
 | ``bc_cnn_lstm`` | last 5 images + robot state | the CNN on each, then the LSTM (+ the current feature) |
 | ``bc_cnn_transformer`` | last 5 images + robot state | the CNN on each, then the transformer (+ the current feature) |
 
-(With ``hand_camera`` an image model's input is the scene camera's and the eye-in-hand camera's images, each
-through its own CNN, the two features side by side; ``fovea`` adds the same way the window of the scene camera's
-view at 3x the resolution around the TCP.)
-
 (The "+" parts and the soft-argmax are ``BCConfig.residual``, ``proprio`` and ``encoder``, and image models are
 trained with an auxiliary read-out of the scene state, ``aux_weight``; image models can also see the episode's
 first image, ``first_frame``, their head can see the read-out instead of the feature, ``bottleneck``, and any
@@ -39,6 +35,9 @@ MODELS = ("bc_state", "bc_lstm", "bc_transformer", "bc_cnn", "bc_cnn_lstm", "bc_
 IMAGE_MODELS = ("bc_cnn", "bc_cnn_lstm", "bc_cnn_transformer")
 SEQUENCE_MODELS = ("bc_lstm", "bc_transformer", "bc_cnn_lstm", "bc_cnn_transformer")
 ENCODERS = ("keypoints", "conv")
+REMOVED_OPTIONS = ("hand_camera", "fovea")
+"""``BCConfig`` fields of earlier versions (the eye-in-hand camera and the fovea views): ``from_dict`` drops them when
+off and refuses a config with one on"""
 
 
 @dataclass(frozen=True)
@@ -75,17 +74,6 @@ class BCConfig:
     disc and the object are in plain view there, while later the arm and the carried object cover the goal
     for much of the episode (a read-out of the goal from the current image alone is off by 2.4-2.7 cm on
     held-out frames, from the two images by 0.3 cm; docs/bc.md)"""
-    hand_camera: bool = False
-    """image models also see the eye-in-hand camera (``hl_tasks.geometry.HAND_CAMERA_UID``; its RGB-D image follows the
-    scene camera's on the channel axis of the input) through an encoder of its own, whose feature is appended to the
-    scene camera's (robomimic's agent-view plus eye-in-hand setting). The top-down scene camera cannot see an
-    object under the hand at the grasp; the hand camera sees it between the fingers"""
-    fovea: bool = False
-    """image models also see the fovea (``policies.bc.env.render_fovea``): the 64 x 64 window of the scene camera's
-    view rendered at 3x the resolution (``hl_tasks.geometry.FOVEA_RENDER_SIZE``, 0.26 cm a pixel), centred on the
-    table point below the TCP, through an encoder of its own whose feature is appended (after the hand camera's).
-    The robot's state places the window, so it adds resolution near the hand, not information about the scene: the
-    perception probe (docs/bc.md) asks for the object to within half a centimetre, under a pixel of the scene camera"""
     bottleneck: bool = False
     """image models: the head (and the window encoder of the image-sequence models) sees the auxiliary read-out of
     the scene state (``policies.bc.env.AUX_INDEX``, 16 normalised numbers: goal, object position, TCP-to-object and
@@ -99,7 +87,7 @@ class BCConfig:
     the head only through the 32-wide LSTM / transformer"""
     image_size: int = G.DEFAULT_IMAGE_SIZE
     image_channels: int = 4
-    """channels of one camera's image (RGB-D)"""
+    """channels of the camera's image (RGB-D)"""
     log_std_range: tuple[float, float] = (-4.0, 1.0)
     """bounds of the predicted log standard deviation (normalised action units)"""
     alpha: float = 1e-3
@@ -138,26 +126,8 @@ class BCConfig:
         return self.images and self.first_frame
 
     @property
-    def uses_hand_camera(self) -> bool:
-        return self.images and self.hand_camera
-
-    @property
-    def uses_fovea(self) -> bool:
-        return self.images and self.fovea
-
-    @property
-    def extra_views(self) -> tuple[str, ...]:
-        """the views after the scene camera on the image input's channel axis (``policies.bc.env.VIEWS`` names)"""
-        return (("hand",) if self.uses_hand_camera else ()) + (("fovea",) if self.uses_fovea else ())
-
-    @property
     def uses_bottleneck(self) -> bool:
         return self.images and self.bottleneck
-
-    @property
-    def views(self) -> int:
-        """cameras in the image input: the scene camera, the hand camera with ``hand_camera``, the fovea with ``fovea``"""
-        return 1 + len(self.extra_views)
 
     @property
     def input_window(self) -> int:
@@ -169,6 +139,10 @@ class BCConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "BCConfig":
         d = dict(d)
+        for key in REMOVED_OPTIONS:  # options of earlier versions: a checkpoint with one of them off is the model without it
+            if d.pop(key, False):
+                raise ValueError(f"this BC checkpoint was trained with {key}=True, an option removed in the training-skeleton "
+                                 f"rework (git history at commit 5af99c0 has it); this version cannot run it")
         d["log_std_range"] = tuple(d.get("log_std_range", (-4.0, 1.0)))
         # checkpoints written before these options existed hold the earlier architecture
         d.setdefault("encoder", "conv")
@@ -177,9 +151,7 @@ class BCConfig:
         d.setdefault("aux_weight", 0.0)
         d.setdefault("first_frame", False)
         d.setdefault("nll_beta", 0.0)
-        d.setdefault("hand_camera", False)
         d.setdefault("bottleneck", False)
-        d.setdefault("fovea", False)
         return cls(**d)
 
 
@@ -283,9 +255,9 @@ class BCModel(nn.Module):
         self.cfg = cfg
         self.register_buffer("state_mean", torch.zeros(cfg.state_dim))
         self.register_buffer("state_std", torch.ones(cfg.state_dim))
-        self.register_buffer("image_mean", torch.zeros(cfg.image_channels * cfg.views))
-        self.register_buffer("image_std", torch.ones(cfg.image_channels * cfg.views))
-        feat = cfg.feature * cfg.views if cfg.images else cfg.state_dim
+        self.register_buffer("image_mean", torch.zeros(cfg.image_channels))
+        self.register_buffer("image_std", torch.ones(cfg.image_channels))
+        feat = cfg.feature if cfg.images else cfg.state_dim
         # the read-out of the scene state from the image feature (``aux``): modules draw their initial weights from
         # the seed in the order they are made, and each architecture keeps the order it was measured with
         aux_in = feat
@@ -294,10 +266,6 @@ class BCModel(nn.Module):
         if cfg.images:
             cnn = KeypointCNN if cfg.encoder == "keypoints" else ImageCNN
             self.cnn = cnn(cfg.image_channels * (2 if cfg.first_frame else 1), cfg.image_size, cfg.feature)
-            if cfg.uses_hand_camera:
-                self.hand_cnn = cnn(cfg.image_channels, cfg.image_size, cfg.feature)
-            if cfg.uses_fovea:
-                self.fovea_cnn = cnn(cfg.image_channels, G.FOVEA_CROP_SIZE, cfg.feature)
         if cfg.model in ("bc_lstm", "bc_cnn_lstm"):
             self.seq = LSTMEncoder(feat, cfg.lstm_hidden, cfg.lstm_layers, feat)
         elif cfg.model in ("bc_transformer", "bc_cnn_transformer"):
@@ -320,23 +288,17 @@ class BCModel(nn.Module):
             self.image_std.copy_(torch.as_tensor(image_std, dtype=torch.float32).clamp_min(1e-3))
 
     def _features(self, x: torch.Tensor, first: torch.Tensor | None = None) -> torch.Tensor:
-        """(n, D) states or (n, C, H, W) images (C = 4 per camera; and the episode's first images ``first``,
-        (n, C, H, W), with ``cfg.first_frame``: only its scene-camera part is used) -> (n, F); all-zero inputs
-        (padding) -> zeros."""
+        """(n, D) states or (n, C, H, W) images (C = 4, the scene camera's RGB-D; and the episode's first images
+        ``first``, (n, C, H, W), with ``cfg.first_frame``) -> (n, F); all-zero inputs (padding) -> zeros."""
         pad = x.flatten(1).abs().sum(1) == 0
         if self.cfg.images:
             c = self.cfg.image_channels
-            if x.shape[1] != c * self.cfg.views:
-                raise ValueError(f"{self.cfg.model}: image input has {x.shape[1]} channels, expected {c * self.cfg.views} "
-                                 f"({self.cfg.views} camera(s) x {c}: the scene camera, then {self.cfg.extra_views or 'no other view'})")
-            z = (x - self.image_mean[:, None, None]) / self.image_std[:, None, None]
-            scene = z[:, :c]
+            if x.shape[1] != c:
+                raise ValueError(f"{self.cfg.model}: image input has {x.shape[1]} channels, expected {c} (the scene camera's RGB-D)")
+            scene = (x - self.image_mean[:, None, None]) / self.image_std[:, None, None]
             if self.cfg.first_frame:
-                scene = torch.cat([scene, (first[:, :c] - self.image_mean[:c, None, None]) / self.image_std[:c, None, None]], dim=1)
+                scene = torch.cat([scene, (first - self.image_mean[:, None, None]) / self.image_std[:, None, None]], dim=1)
             f = self.cnn(scene)
-            more = [getattr(self, f"{v}_cnn")(z[:, c * (i + 1): c * (i + 2)]) for i, v in enumerate(self.cfg.extra_views)]
-            if more:
-                f = torch.cat([f] + more, dim=1)
             if self.cfg.uses_bottleneck:
                 f = self.aux(f)
         else:

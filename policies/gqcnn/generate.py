@@ -24,17 +24,24 @@ import multiprocessing as mp
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import tyro
 
 from hl_tasks import geometry as G
+from policies.gqcnn.scenes import (
+    HELD_NONE,
+    SCENES_DIR,
+    GraspDataError,
+    SceneGrasps,
+    grasp_depth_image,
+    read_scene,
+    write_scene,
+)
 
-SCENES_DIR = "scenes"
 DEFAULT_ENVS = ("HLPickPlaceRandom-v1", "HLPickPlaceRandom-v1", "HLRelocate-v1", "HLPickPlaceRandom-v1",
                 "HLRelocateObstacles-v1", "HLPlaceRoundBowl-v1")
-HELD_NONE = ""
 
 
 @dataclass
@@ -53,24 +60,6 @@ class Args:
     quiet: bool = False
 
 
-@dataclass
-class SceneGrasps:
-    scene: int
-    seed: int
-    env_id: str
-    depth: np.ndarray  # (H, W) float32 m
-    grasps: np.ndarray  # (n, 4) u, v, phi, depth
-    crops: np.ndarray  # (n, 32, 32) float32
-    labels: np.ndarray  # (n,) uint8
-    held: list[str] = field(default_factory=list)
-    unreachable: int = 0
-    seconds: float = 0.0
-
-
-def scene_path(out: str, scene: int) -> str:
-    return os.path.join(out, SCENES_DIR, f"scene_{scene:06d}.npz")
-
-
 def make_grasp_env(env_id: str):
     import gymnasium as gym
 
@@ -79,13 +68,6 @@ def make_grasp_env(env_id: str):
     return gym.make(env_id, obs_mode="none", control_mode="pd_joint_pos", reward_mode="none", sim_backend="physx_cpu",
                     render_goal_at_reset=False, view_camera_size=G.GRASP_IMAGE_SIZE,
                     sensor_configs={G.SCENE_CAMERA_UID: dict(width=G.DEFAULT_IMAGE_SIZE, height=G.DEFAULT_IMAGE_SIZE)})
-
-
-def grasp_depth_image(env) -> tuple[np.ndarray, G.CameraGeometry]:
-    """The grasp camera's depth image (m) and geometry."""
-    u = env.unwrapped
-    out = u.render_scene_camera(rgb=False, depth=True, camera_uid=G.VIEW_CAMERA_UID)
-    return G.depth_to_meters(out["depth"][0].cpu().numpy()).astype(np.float32), u.scene_camera_geometry(G.VIEW_CAMERA_UID)
 
 
 class SceneGenerator:
@@ -137,64 +119,6 @@ class SceneGenerator:
         grasps = np.asarray(rows, np.float64).reshape(-1, 4)
         return SceneGrasps(s, seed, env_id, depth, grasps, aligned_crops(depth, grasps), np.asarray(labels, np.uint8), held,
                            unreachable, time.perf_counter() - t0)
-
-
-def write_scene(out: str, sg: SceneGrasps) -> str:
-    path = scene_path(out, sg.scene)
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    tmp = path + f".{os.getpid()}.tmp.npz"
-    np.savez_compressed(
-        tmp, scene=sg.scene, seed=sg.seed, env_id=sg.env_id, depth=(sg.depth * 1000).round().astype(np.int16),
-        grasps=sg.grasps.astype(np.float32), crops=sg.crops.astype(np.float32), gripper_depth=sg.grasps[:, 3].astype(np.float32),
-        labels=sg.labels, held=np.asarray(sg.held, dtype="U16"), unreachable=sg.unreachable, seconds=sg.seconds,
-    )
-    os.replace(tmp, path)
-    return path
-
-
-# ----------------------------------------------------------------------------- reading
-class GraspDataError(RuntimeError):
-    pass
-
-
-SCENE_KEYS = ("scene", "seed", "env_id", "crops", "gripper_depth", "labels", "grasps", "held")
-
-
-def read_scene(path: str) -> dict:
-    """One scene file as a dict of arrays; raises ``GraspDataError`` naming the file if it is unreadable."""
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in SCENE_KEYS if k not in z.files]
-            if missing:
-                raise GraspDataError(f"{path}: missing arrays {missing}")
-            d = {k: z[k] for k in z.files}
-    except GraspDataError:
-        raise
-    except Exception as e:  # zip errors, truncation, bad headers
-        raise GraspDataError(f"{path}: cannot read scene file ({type(e).__name__}: {e})") from e
-    n = len(d["labels"])
-    if d["crops"].shape[0] != n or d["gripper_depth"].shape[0] != n or d["grasps"].shape[0] != n:
-        raise GraspDataError(f"{path}: {n} labels but {d['crops'].shape[0]} crops / {d['grasps'].shape[0]} grasps")
-    return d
-
-
-def scene_files(out: str) -> list[str]:
-    folder = os.path.join(out, SCENES_DIR)
-    if not os.path.isdir(folder):
-        raise GraspDataError(f"{out}: no '{SCENES_DIR}/' folder: not a grasp dataset (python -m policies.gqcnn.generate)")
-    return sorted(os.path.join(folder, n) for n in os.listdir(folder) if n.startswith("scene_") and n.endswith(".npz"))
-
-
-def load_dataset(out: str) -> dict:
-    """All scenes of a dataset concatenated: crops, gripper_depth, labels, held, scene (per grasp)."""
-    parts = [read_scene(p) for p in scene_files(out)]
-    if not parts:
-        raise GraspDataError(f"{out}: the dataset has no scenes")
-    cat = lambda k: np.concatenate([p[k] for p in parts])  # noqa: E731
-    scene = np.concatenate([np.full(len(p["labels"]), int(p["scene"])) for p in parts])
-    env_id = np.concatenate([np.full(len(p["labels"]), str(p["env_id"])) for p in parts])
-    return dict(crops=cat("crops"), gripper_depth=cat("gripper_depth"), labels=cat("labels"), held=cat("held"),
-                grasps=cat("grasps"), scene=scene, env_id=env_id)
 
 
 # ----------------------------------------------------------------------------- generation

@@ -10,7 +10,6 @@ which travel with the weights in ``state_dict`` buffers.
 
 from __future__ import annotations
 
-import os
 from dataclasses import asdict, dataclass
 
 import torch
@@ -18,10 +17,8 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from hl_tasks import geometry as G
-from policies.checkpoint_io import load_typed, save_model
+from policies.train.checkpoint_io import load_typed, save_model
 
-SHIPPED_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "checkpoints")
-SHIPPED = {"gqcnn": "gqcnn.pt"}
 
 
 @dataclass(frozen=True)
@@ -100,4 +97,4 @@ save_checkpoint = save_model
 
 def load_model(name_or_path: str = "gqcnn") -> tuple[GQCNN, dict]:
     """A GQ-CNN from a checkpoint path or the shipped name ``gqcnn`` (weights may be stored as float16)."""
-    return load_typed(name_or_path, GQCNN, GQCNNConfig, SHIPPED, SHIPPED_DIR, "hl-tasks GQ-CNN")
+    return load_typed(name_or_path, GQCNN, GQCNNConfig, "hl-tasks GQ-CNN")

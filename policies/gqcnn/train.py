@@ -1,15 +1,15 @@
-"""Train the GQ-CNN on a generated grasp dataset; report held-out classification accuracy.
+"""Train the GQ-CNN on a generated grasp dataset (``python -m policies.gqcnn.generate``) with the shared loop;
+report held-out classification accuracy.
 
     python -m policies.gqcnn.train --data runs/grasps/main --out runs/gqcnn/main --steps 6000
     python -m policies.gqcnn.train --data runs/grasps/main --out runs/gqcnn/main --steps 6000 --auto-resume
 
-Split by scene (all grasps of a scene on one side): test = scene % 10 == 0, validation = scene % 10 == 5,
-training = the rest. The input statistics (depth-crop and gripper-depth mean and standard deviation)
-come from the training split and are saved in the checkpoint. Augmentation: the crop turned by a
-half turn and/or mirrored across the grasp axis (a parallel-jaw grasp is unchanged by both) and
-Gaussian depth noise. Writes ``OUT/last.pt`` (with the optimizer, for ``--auto-resume``),
-``OUT/best.pt`` (best validation accuracy), ``OUT/metrics.jsonl`` and ``OUT/result.json``
-(test accuracy of ``best.pt``, with its precision and recall).
+Split by scene (all grasps of a scene on one side, ``policies.train.seeds``): test = scene % 10 == 0,
+validation = scene % 10 == 5 (its accuracy chooses ``best.pt``), training = the rest. The input statistics
+(depth-crop and gripper-depth mean and standard deviation) come from the training split and are saved in the
+checkpoint. Augmentation: the crop turned by a half turn and/or mirrored across the grasp axis (a parallel-jaw
+grasp is unchanged by both) and Gaussian depth noise. ``OUT/result.json`` holds the test accuracy of ``best.pt``
+with its precision and recall.
 """
 
 from __future__ import annotations
@@ -17,22 +17,20 @@ from __future__ import annotations
 import json
 import os
 import sys
-import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 import tyro
 
-from policies.gqcnn.network import GQCNN, PRESETS, load_model, save_checkpoint
+from policies.gqcnn.network import GQCNN, PRESETS, load_model
+from policies.train import TrainArgs, fit
+from policies.train.seeds import data_entry, merge_entries, split_of
 
 
 @dataclass
-class Args:
-    data: str
-    """grasp dataset folder (python -m policies.gqcnn.generate)"""
-    out: str
+class Args(TrainArgs):
     preset: str = "dexnet"
     """network size: dexnet (the published widths) or tiny (tests)"""
     steps: int = 6000
@@ -40,19 +38,9 @@ class Args:
     lr: float = 3e-4
     weight_decay: float = 5e-4
     """L2 on the weights, as Dex-Net's 0.0005"""
+    eval_every: int = 500
     depth_noise: float = 0.001
     """standard deviation (m) of the Gaussian noise added to training crops"""
-    eval_every: int = 500
-    seed: int = 0
-    threads: int = 1
-    auto_resume: bool = False
-    quiet: bool = False
-
-
-def split_of(scene: np.ndarray) -> np.ndarray:
-    """0 train, 1 validation, 2 test, by scene index."""
-    s = np.asarray(scene) % 10
-    return np.where(s == 0, 2, np.where(s == 5, 1, 0))
 
 
 def augment(crops: torch.Tensor, gen: torch.Generator, noise: float) -> torch.Tensor:
@@ -69,10 +57,9 @@ def augment(crops: torch.Tensor, gen: torch.Generator, noise: float) -> torch.Te
 
 @torch.no_grad()
 def evaluate_split(model: GQCNN, crops: torch.Tensor, depth: torch.Tensor, labels: torch.Tensor) -> dict:
-    model.eval()
-    q = model.quality(crops, depth)
+    q = model.quality(crops, depth).cpu()
     pred = q >= 0.5
-    y = labels.bool()
+    y = labels.bool().cpu()
     tp = int((pred & y).sum())
     fp = int((pred & ~y).sum())
     fn = int((~pred & y).sum())
@@ -84,77 +71,77 @@ def evaluate_split(model: GQCNN, crops: torch.Tensor, depth: torch.Tensor, label
                 positive_rate=float(y.float().mean()) if len(y) else 0.0)
 
 
+class GQCNNFamily:
+    name = "gqcnn"
+    select_metric = "accuracy"
+    select_mode = "max"
+
+    def __init__(self, args: Args):
+        from policies.gqcnn.scenes import load_dataset
+
+        if args.preset not in PRESETS:
+            raise SystemExit(f"error: unknown preset {args.preset!r}; choose from {sorted(PRESETS)}")
+        if len(args.data) != 1:
+            raise SystemExit(f"error: --data takes one grasp dataset folder (got {len(args.data)})")
+        self.args = args
+        data = load_dataset(args.data[0])
+        split = np.array([split_of(s) for s in data["scene"]])
+        self.crops = torch.as_tensor(data["crops"], dtype=torch.float32)
+        self.depth = torch.as_tensor(data["gripper_depth"], dtype=torch.float32)
+        self.labels = torch.as_tensor(data["labels"].astype(np.int64))
+        self.idx = {k: torch.as_tensor(np.nonzero(split == k)[0]) for k in ("train", "val", "test")}
+        if len(self.idx["train"]) == 0:
+            raise SystemExit(f"error: {args.data[0]}: no training grasps (every scene is in the validation or test split)")
+        scenes = {}
+        for env, seed in zip(data["env_id"], data["seed"]):
+            scenes.setdefault(str(env), set()).add(int(seed))
+        self.entries = merge_entries([data_entry(args.data[0], env, sorted(seeds)) for env, seeds in scenes.items()])
+
+    def sub(self, k: str):
+        i = self.idx[k]
+        return self.crops[i], self.depth[i], self.labels[i]
+
+    def build_model(self) -> GQCNN:
+        tr = self.idx["train"]
+        model = GQCNN(PRESETS[self.args.preset])
+        c, d = self.crops[tr], self.depth[tr]
+        model.set_normalization(float(c.mean()), float(c.std()), float(d.mean()), float(d.std().clamp_min(1e-4)))
+        return model
+
+    def batch(self, step: int, gen: torch.Generator, rng: np.random.Generator) -> dict:
+        tr = self.idx["train"]
+        b = tr[torch.randint(len(tr), (self.args.batch_size,), generator=gen)]
+        return dict(x=augment(self.crops[b], gen, self.args.depth_noise), d=self.depth[b], y=self.labels[b])
+
+    def loss(self, model: GQCNN, b: dict):
+        loss = F.cross_entropy(model(b["x"], b["d"]), b["y"])
+        return loss, {}
+
+    def validate(self, model: GQCNN, device: torch.device) -> dict:
+        if len(self.idx["val"]) == 0:
+            return {}
+        c, d, y = self.sub("val")
+        return evaluate_split(model, c.to(device), d.to(device), y)
+
+    def data_card(self) -> list[dict]:
+        return self.entries
+
+
 def train(args: Args) -> dict:
-    from tqdm import tqdm
-
-    from policies.gqcnn.generate import load_dataset
-
-    torch.set_num_threads(args.threads)
-    if args.preset not in PRESETS:
-        raise SystemExit(f"error: unknown preset {args.preset!r}; choose from {sorted(PRESETS)}")
-    data = load_dataset(args.data)
-    split = split_of(data["scene"])
-    crops = torch.as_tensor(data["crops"], dtype=torch.float32)
-    depth = torch.as_tensor(data["gripper_depth"], dtype=torch.float32)
-    labels = torch.as_tensor(data["labels"].astype(np.int64))
-    idx = {k: torch.as_tensor(np.nonzero(split == i)[0]) for i, k in enumerate(("train", "val", "test"))}
-    if len(idx["train"]) == 0:
-        raise SystemExit(f"error: {args.data}: no training grasps (every scene is in the validation or test split)")
-    os.makedirs(args.out, exist_ok=True)
-    tr = idx["train"]
-    model = GQCNN(PRESETS[args.preset])
-    model.set_normalization(float(crops[tr].mean()), float(crops[tr].std()), float(depth[tr].mean()), float(depth[tr].std().clamp_min(1e-4)))
-    opt = torch.optim.Adam(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
-    step, best_acc = 0, -1.0
-    last = os.path.join(args.out, "last.pt")
-    if args.auto_resume and os.path.exists(last):
-        m, d = load_model(last)
-        model.load_state_dict(m.state_dict())
-        opt.load_state_dict(d["optimizer"])
-        step, best_acc = int(d["step"]), float(d["extra"].get("best_val_accuracy", -1.0))
-    gen = torch.Generator().manual_seed(args.seed + step)
-    metrics_path = os.path.join(args.out, "metrics.jsonl")
-    sub = lambda k: (crops[idx[k]], depth[idx[k]], labels[idx[k]])  # noqa: E731
-    bar = tqdm(total=args.steps, initial=step, desc="GQ-CNN", disable=args.quiet, dynamic_ncols=True)
-    t0, steps0 = time.perf_counter(), step
-    ema = None
-    while step < args.steps:
-        model.train()
-        b = tr[torch.randint(len(tr), (args.batch_size,), generator=gen)]
-        x = augment(crops[b], gen, args.depth_noise)
-        loss = F.cross_entropy(model(x, depth[b]), labels[b])
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        step += 1
-        ema = float(loss) if ema is None else 0.98 * ema + 0.02 * float(loss)
-        bar.update(1)
-        bar.set_postfix(loss=f"{ema:.3f}")
-        if step % args.eval_every == 0 or step == args.steps:
-            val = evaluate_split(model, *sub("val")) if len(idx["val"]) else {}
-            rec = dict(step=step, train_loss=ema, val=val, seconds=time.perf_counter() - t0)
-            with open(metrics_path, "a") as f:
-                f.write(json.dumps(rec) + "\n")
-            acc = val.get("accuracy", -ema)
-            if acc > best_acc:
-                best_acc = acc
-                save_checkpoint(os.path.join(args.out, "best.pt"), model, step=step, extra=dict(val=val))
-            save_checkpoint(last, model, opt, step, extra=dict(best_val_accuracy=best_acc, args=asdict(args)))
-    bar.close()
-    best, _ = load_model(os.path.join(args.out, "best.pt"))
-    res = dict(args=asdict(args), steps=step, train_grasps=len(tr), val_grasps=len(idx["val"]), test_grasps=len(idx["test"]),
-               test=evaluate_split(best, *sub("test")) if len(idx["test"]) else {}, best_val_accuracy=best_acc,
-               params=sum(p.numel() for p in model.parameters()),
-               steps_per_second_this_run=(step - steps0) / max(1e-9, time.perf_counter() - t0))
     from demos.writer import write_json_atomic
 
+    fam = GQCNNFamily(args)
+    res = fit(fam, args)
+    best, _ = load_model(os.path.join(args.out, "best.pt"))
+    res.update(train_grasps=len(fam.idx["train"]), val_grasps=len(fam.idx["val"]), test_grasps=len(fam.idx["test"]),
+               test=evaluate_split(best, *fam.sub("test")) if len(fam.idx["test"]) else {})
     write_json_atomic(os.path.join(args.out, "result.json"), res)
     return res
 
 
 def main(args: Args) -> int:
     res = train(args)
-    print(json.dumps({k: res[k] for k in ("steps", "train_grasps", "test_grasps", "test", "params")}, indent=1))
+    print(json.dumps({k: res.get(k) for k in ("steps", "train_grasps", "test_grasps", "test", "params", "best_step")}, indent=1))
     return 0
 
 

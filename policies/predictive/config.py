@@ -33,16 +33,6 @@ class PredictiveConfig:
     transport_mask: bool = False
     """with ``transport``: the window also masks out the transported pixels that look like the table, so only
     the grasped object is moved (``Transport(mask_objects=True)``); no parameters"""
-    grasp_cond: bool = False
-    """the predictor's conditioning also holds the grasp's poses at every step (``model.normalize_grasp``: where the
-    held object was picked and where it is now, computed from s0 and the low-level actions like the transport),
-    the predictor's form of the pick and place that condition the CVAE; off = the study's conditioning"""
-    direct_path: bool = False
-    """the decoder's input is the predictor's output plus a CVAE-style fuse network of [Enc(I_0), z_t, c_{t-1}]
-    (``SVGPredictor.direct``, as wide as the CVAE's): beside the recurrent path, the one-shot path from I_0's encoding
-    and the step's conditioning that the CVAE decodes its last frame through. Its last layer starts at zero, so a
-    model grown with it (``SVGPredictor.grow_direct_path``) first predicts what the model it came from did; off = the
-    study's architecture"""
     beta: float = 1.0
     """weight of KL(posterior || prior) against the squared error summed over pixels and frames (SVG-LP's
     1e-4 is against the error averaged over pixels: 1e-4 x 64 x 64 x 3 is about 1; far smaller, the KL is
@@ -55,11 +45,6 @@ class PredictiveConfig:
     as the rollout does at test time, instead of the true previous frame (teacher forcing, the study's
     training); the posterior still sees the true frames. The last frame of a test rollout is predicted from
     19 predicted frames, a state teacher-forced training never visits (predictor only)"""
-    change_weight: float = 0.0
-    """extra weight of the pixels that differ from I_0 in the target frame (``networks.weighted_sq_error``:
-    each pixel's squared error times 1 + change_weight where the target's mean absolute RGB difference from
-    I_0 exceeds ``CHANGE_THRESHOLD``). A moved object covers a few dozen of the 4,096 pixels: with the
-    plain sum the loss hardly cares whether it is drawn (0 = the study's loss)"""
     lr: float = 5e-4
     batch_size: int = 16
 
@@ -74,10 +59,10 @@ class PredictiveConfig:
             d["xy_center"] = tuple(d["xy_center"])
         d.setdefault("self_feed", False)
         d.setdefault("transport", False)
-        d.setdefault("change_weight", 0.0)
         d.setdefault("transport_mask", False)
-        d.setdefault("grasp_cond", False)
-        d.setdefault("direct_path", False)
+        for k in REMOVED_FIELDS:  # options of earlier versions, all off in the checkpoints that still load
+            if d.pop(k, None):
+                raise ValueError(f"a predictive checkpoint with {k} on: removed in the training-skeleton rework (the code is at commit 5af99c0)")
         return cls(**d)
 
     def architecture(self) -> dict:
@@ -92,7 +77,8 @@ class PredictiveConfig:
         return self.image_size // (2 ** len(self.enc_channels))
 
 
-TRAINING_FIELDS = ("beta", "last_weight", "self_feed", "change_weight", "lr", "batch_size")
+TRAINING_FIELDS = ("beta", "last_weight", "self_feed", "lr", "batch_size")
+REMOVED_FIELDS = ("grasp_cond", "direct_path", "change_weight")
 
 PRESETS = {
     "tiny": PredictiveConfig(enc_channels=(8, 16, 16), hidden=16, z_channels=2, batch_size=4),

@@ -8,7 +8,7 @@ import torch
 from torch import nn
 
 from policies.predictive.config import PredictiveConfig
-from policies.predictive.networks import CompositingDecoder, Encoder, coords, fuse_network, kl_gaussians, tile, weighted_sq_error
+from policies.predictive.networks import CompositingDecoder, Encoder, coords, fuse_network, kl_gaussians, tile
 from policies.predictive.transport import Transport, wrap_half_pi
 
 HIGH_COND_DIM = 8 + 2  # pick and place (x, y, sin, cos) normalised, coordinates
@@ -60,12 +60,11 @@ class CVAE(nn.Module):
         c = self._cond(a_high)
         mu, lv = self.posterior(torch.cat([h0, hT, c], 1)).chunk(2, 1)
         lv = lv.clamp(-10, 10)
-        z = mu + torch.randn_like(mu) * (0.5 * lv).exp()
+        z = mu + torch.randn(mu.shape, dtype=mu.dtype).to(mu.device) * (0.5 * lv).exp()  # CPU draws on any device
         x = self._decode(f0, h0, skips, z, c, a_high)
         mse = ((x - fT) ** 2).flatten(1).sum(1)
-        wmse = weighted_sq_error(x, fT, f0, self.cfg.change_weight) if self.cfg.change_weight else mse
         kl = kl_gaussians(mu, lv, torch.zeros_like(mu), torch.zeros_like(lv))
-        loss = (wmse + self.cfg.beta * kl).mean()
+        loss = (mse + self.cfg.beta * kl).mean()
         return dict(loss=loss, mse=mse.mean() / fT[0].numel(), kl=kl.mean(), preds=x[:, None])
 
     @torch.no_grad()
@@ -74,5 +73,5 @@ class CVAE(nn.Module):
         B = frame0.shape[0]
         h0, skips = self.encoder(frame0)
         if noise is None:
-            noise = torch.randn(B, self.cfg.z_channels, self.F, self.F, generator=generator, device=frame0.device)
+            noise = torch.randn(B, self.cfg.z_channels, self.F, self.F, generator=generator).to(frame0.device)
         return self._decode(frame0, h0, skips, noise, self._cond(a_high), a_high)

@@ -3,14 +3,13 @@
 Per step t = 1..T, with h_t = Enc(I_t) (an 8x8 feature map at 64x64) and c_{t-1} the conditioning map
 (the decomposer's low-level action a_{t-1} and the gripper state s_{t-1} = s0 + sum a_0..t-2, broadcast
 over the map, plus two coordinate channels so a convolution can relate the gripper's xy to places on
-the map; with ``cfg.grasp_cond`` also the grasp's poses, ``normalize_grasp``):
+the map):
 
 * posterior ``q(z_t | I_0..t, a_0..t-1)``: ConvLSTM over [h_t, c_{t-1}]
 * learned prior ``p(z_t | I_0..t-1, a_0..t-1)``: ConvLSTM over [h_{t-1}, c_{t-1}]
 * predictor: ConvLSTM over [h_{t-1}, z_t, c_{t-1}] -> g_t, and I_t = Dec(g_t, skips of I_0) composited
   over I_0 (``CompositingDecoder``); with ``cfg.transport`` also over I_0 moved by the grasp
-  (``policies.predictive.transport``); with ``cfg.direct_path`` the decoder's input is g_t plus the CVAE's
-  fuse network over [h_0, z_t, c_{t-1}]
+  (``policies.predictive.transport``)
 
 Loss: per-frame squared error summed over pixels and predicted frames (the last frame weighted by
 ``cfg.last_weight``, 1 by default), plus beta times KL(posterior || prior). Training is teacher-forced (the
@@ -25,8 +24,7 @@ import torch
 from torch import nn
 
 from policies.predictive.config import PredictiveConfig
-from policies.predictive.networks import (CompositingDecoder, ConvLSTM, Encoder, GaussianConvLSTM, coords, fuse_network, kl_gaussians,
-                                         tile, weighted_sq_error)
+from policies.predictive.networks import CompositingDecoder, ConvLSTM, Encoder, GaussianConvLSTM, coords, kl_gaussians, tile
 from policies.predictive.transport import Transport, grasp_poses
 
 
@@ -47,14 +45,6 @@ def normalize_conditioning(cfg: PredictiveConfig, a: torch.Tensor, s: torch.Tens
 
 
 COND_DIM = 5 + 6 + 2  # action, normalised state (theta as sin/cos), coordinates
-GRASP_DIM = 4 + 4 + 1  # with cfg.grasp_cond: the latest grasp's pose and the held object's pose now (xy, sin/cos theta), held
-
-
-def normalize_grasp(cfg: PredictiveConfig, src: torch.Tensor, dst: torch.Tensor, held: torch.Tensor) -> torch.Tensor:
-    """``grasp_poses``' (..., 3) poses and (...) flag -> (..., GRASP_DIM) at network scale."""
-    c = torch.tensor(cfg.xy_center, dtype=src.dtype, device=src.device)
-    pose = lambda p: torch.cat([(p[..., :2] - c) / cfg.xy_scale, torch.sin(p[..., 2:3]), torch.cos(p[..., 2:3])], -1)  # noqa: E731
-    return torch.cat([pose(src), pose(dst), held[..., None].to(src.dtype)], -1)
 
 
 class SVGPredictor(nn.Module):
@@ -64,7 +54,7 @@ class SVGPredictor(nn.Module):
         super().__init__()
         self.cfg = cfg
         C, H, Z, F = cfg.enc_channels[-1], cfg.hidden, cfg.z_channels, cfg.feat_size
-        D = COND_DIM + (GRASP_DIM if cfg.grasp_cond else 0)  # the grasp channels come last (``grow_grasp_cond``)
+        D = COND_DIM
         self.encoder = Encoder(cfg.enc_channels)
         self.decoder = CompositingDecoder(cfg.enc_channels, C, transport=cfg.transport)
         self.transport = Transport(cfg.image_size, cfg.transport_mask) if cfg.transport else None
@@ -72,30 +62,21 @@ class SVGPredictor(nn.Module):
         Hz = max(8, H // 2)  # the latent networks are smaller than the predictor, as in SVG-LP
         self.posterior = GaussianConvLSTM(C + D, Hz, Z)
         self.prior = GaussianConvLSTM(C + D, Hz, Z)
-        self.direct = None
-        if cfg.direct_path:  # the CVAE's fuse network over [Enc(I_0), z_t, c_{t-1}], added to the predictor's output
-            self.direct = fuse_network(C + Z + D, 2 * H, C)
-            nn.init.zeros_(self.direct[-1].weight)
-            nn.init.zeros_(self.direct[-1].bias)
         self.F = F
 
     def _grasps(self, s0: torch.Tensor, a_low: torch.Tensor):
-        """``grasp_poses`` (src, dst, held) of frames 1..T, once for the transport and the grasp conditioning;
-        None when neither is on."""
-        if self.transport is None and not self.cfg.grasp_cond:
+        """``grasp_poses`` (src, dst, held) of frames 1..T for the transport; None without it."""
+        if self.transport is None:
             return None
         with torch.no_grad():  # data inputs only: nothing to differentiate
             return grasp_poses(s0, a_low)
 
     def _conds(self, s0: torch.Tensor, a_low: torch.Tensor, grasps) -> torch.Tensor:
         """The conditioning maps of steps 1..T, (B, T, D, F, F): the low-level action and the gripper state before
-        it, broadcast, two coordinate channels, and with ``cfg.grasp_cond`` the grasp's poses (``grasp_poses``:
-        where the held object was picked and where it is now, the predictor's view of the CVAE's pick and place)."""
+        it, broadcast, and two coordinate channels."""
         B, T = a_low.shape[:2]
         v = normalize_conditioning(self.cfg, a_low, gripper_states(s0, a_low)).flatten(0, 1)
         parts = [tile(v, self.F), coords(B * T, self.F, v)]
-        if self.cfg.grasp_cond:
-            parts.append(tile(normalize_grasp(self.cfg, *grasps).flatten(0, 1), self.F))
         return torch.cat(parts, 1).unflatten(0, (B, T))
 
     def _transported(self, frame0: torch.Tensor, grasps):
@@ -110,16 +91,6 @@ class SVGPredictor(nn.Module):
             table = rep(self.transport.table_colour(frame0)) if self.transport.mask_objects else None  # once, not per frame
             warped, window = self.transport(rep(frame0), src.flatten(0, 1), dst.flatten(0, 1), held.flatten(0, 1), table)
             return warped.unflatten(0, (B, T)), window.unflatten(0, (B, T))
-
-    def _with_direct(self, g: torch.Tensor, h0: torch.Tensor, z: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-        """The decoder's input: the predictor's output g (N, C, F, F), plus with ``cfg.direct_path`` the direct
-        network of [Enc(I_0), z, c]; ``h0`` (B, C, F, F) may have a batch B that divides N (frames b*r .. b*r + r - 1
-        come from I_0 number b)."""
-        if self.direct is None:
-            return g
-        if h0.shape[0] != g.shape[0]:
-            h0 = h0[:, None].expand(-1, g.shape[0] // h0.shape[0], *h0.shape[1:]).flatten(0, 1)
-        return g + self.direct(torch.cat([h0, z, c], 1))
 
     @staticmethod
     def _at(moved, t: int) -> tuple:
@@ -144,7 +115,8 @@ class SVGPredictor(nn.Module):
         f0 = frames[:, 0]
         moved = self._transported(f0, grasps)
         # the posterior's noise, one draw per step in step order: (B, T, Z, F, F)
-        noise = torch.randn(T, B, self.cfg.z_channels, self.F, self.F, dtype=frames.dtype, device=frames.device).transpose(0, 1)
+        # drawn on the CPU whatever the device, so a seed gives the same noise everywhere
+        noise = torch.randn(T, B, self.cfg.z_channels, self.F, self.F, dtype=frames.dtype).to(frames.device).transpose(0, 1)
         if stepwise or self.cfg.self_feed:
             preds, kl = self._stepwise(feats, skips, f0, moved, conds, noise)
         else:
@@ -155,14 +127,10 @@ class SVGPredictor(nn.Module):
             kl = kl_gaussians(mu_q, lv_q, mu_p, lv_p)  # summed over the steps too
             extra = [m.flatten(0, 1) for m in moved] if moved is not None else []
             background = f0[:, None].expand(-1, T, -1, -1, -1).flatten(0, 1)
-            g = self._with_direct(g.flatten(0, 1), feats[:, 0], z.flatten(0, 1), conds.flatten(0, 1))
-            preds = self.decoder(g, None, background, *extra, context=self.decoder.context(skips)).unflatten(0, (B, T))
+            preds = self.decoder(g.flatten(0, 1), None, background, *extra, context=self.decoder.context(skips)).unflatten(0, (B, T))
         target = frames[:, 1:]
         err = ((preds - target) ** 2).flatten(2).sum(2)  # (B, T)
         mse = err.sum(1)
-        if self.cfg.change_weight:
-            err = weighted_sq_error(preds.flatten(0, 1), target.flatten(0, 1), f0[:, None].expand_as(target).flatten(0, 1),
-                                    self.cfg.change_weight).view(B, T)
         w = torch.ones(T, dtype=err.dtype, device=err.device)
         w[-1] = self.cfg.last_weight
         loss = ((err * w).sum(1) + self.cfg.beta * kl).mean()
@@ -183,36 +151,16 @@ class SVGPredictor(nn.Module):
             z = mu_q + noise[:, t - 1] * (0.5 * lv_q).exp()
             g, sg = self.predictor(torch.cat([h_prev, z, c], 1), sg)
             kl = kl + kl_gaussians(mu_q, lv_q, mu_p, lv_p)
-            x = self.decoder(self._with_direct(g, feats[0], z, c), None, f0, *self._at(moved, t - 1), context=ctx)
+            x = self.decoder(g, None, f0, *self._at(moved, t - 1), context=ctx)
             preds.append(x)
             # the next step's input: the true frame (teacher forcing) or this prediction (cfg.self_feed)
             h_prev = self.encoder(x)[0] if self.cfg.self_feed and t < T else feats[t]
         return torch.stack(preds, 1), kl
 
-    @staticmethod
-    def grow_grasp_cond(old: dict, new: dict) -> dict:
-        """Weights of a model without ``grasp_cond`` placed into one with it (``new``, freshly initialised): the
-        grasp channels, the last of every recurrent network's input, start with zero weights, so the grown model
-        first predicts exactly what the old one did."""
-        out = dict(old)
-        for k in ("posterior.embed.weight", "prior.embed.weight", "predictor.embed.weight"):
-            w = torch.zeros_like(new[k])
-            w[:, :old[k].shape[1]] = old[k]
-            out[k] = w
-        return out
-
-    @staticmethod
-    def grow_direct_path(old: dict, new: dict) -> dict:
-        """Weights of a model without ``direct_path`` placed into one with it (``new``, freshly initialised): the
-        direct network keeps its fresh weights, whose last layer is zero, so the grown model first predicts exactly
-        what the old one did, and its gradients still reach every layer of the new network."""
-        out = dict(old)
-        out.update({k: v for k, v in new.items() if k.startswith("direct.")})
-        return out
-
     def sample_noise(self, batch: int, T: int, generator: torch.Generator | None = None, device=None) -> torch.Tensor:
-        """Standard-normal noise (B, T, Z, F, F) for ``rollout`` (one draw per sample and step)."""
-        return torch.randn(batch, T, self.cfg.z_channels, self.F, self.F, generator=generator, device=device)
+        """Standard-normal noise (B, T, Z, F, F) for ``rollout`` (one draw per sample and step), drawn on the CPU
+        (``generator`` is a CPU generator) and moved to ``device``: the same draws on every device."""
+        return torch.randn(batch, T, self.cfg.z_channels, self.F, self.F, generator=generator).to(device or "cpu")
 
     @torch.no_grad()
     def rollout(self, frame0: torch.Tensor, s0: torch.Tensor, a_low: torch.Tensor, noise: torch.Tensor | None = None,
@@ -229,7 +177,6 @@ class SVGPredictor(nn.Module):
         grasps = self._grasps(s0, a_low)
         conds = self._conds(s0, a_low, grasps)
         h, skips = self.encoder(frame0)
-        h0 = h
         out = [frame0]
         sp = sg = None
         x = frame0
@@ -240,7 +187,7 @@ class SVGPredictor(nn.Module):
             mu_p, lv_p, sp = self.prior(torch.cat([h, c], 1), sp)
             z = mu_p + noise[:, t - 1] * (0.5 * lv_p).exp()
             g, sg = self.predictor(torch.cat([h, z, c], 1), sg)
-            x = self.decoder(self._with_direct(g, h0, z, c), None, frame0, *self._at(moved, t - 1), context=ctx)
+            x = self.decoder(g, None, frame0, *self._at(moved, t - 1), context=ctx)
             if not last_only:
                 out.append(x)
             if t < T:

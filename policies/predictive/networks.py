@@ -195,7 +195,7 @@ class ConvLSTMCell(nn.Module):
         w = self.conv.weight
         zx = nn.functional.conv2d(xs.flatten(0, 1), w[:, :n], self.conv.bias, padding=1).unflatten(0, (B, T))
         c = xs.new_zeros(B, self.c_hidden, *xs.shape[3:])
-        outs = []
+        outs, h = [], None
         for t in range(T):  # at t = 0 the state is zero, and so is its convolution
             z = zx[:, t] if t == 0 else zx[:, t] + nn.functional.conv2d(h, w[:, n:], None, padding=1)
             h, (_, c) = self._gates(z, c)
@@ -247,24 +247,11 @@ class GaussianConvLSTM(ConvLSTM):
         return mu, logvar.clamp(-10, 10)
 
 
-CHANGE_THRESHOLD = 0.1
-"""mean absolute RGB difference (0..1) from I_0 that marks a target pixel as changed"""
-
-
 def fuse_network(c_in: int, width: int, c_out: int) -> nn.Sequential:
     """Three 3x3 convolutions at the feature resolution (c_in -> width -> width -> c_out, leaky ReLUs between): the
-    CVAE's fuse of I_0's encoding, z and the conditioning, and the predictor's direct path (``cfg.direct_path``)."""
+    CVAE's fuse of I_0's encoding, z and the conditioning."""
     return nn.Sequential(nn.Conv2d(c_in, width, 3, 1, 1), nn.LeakyReLU(0.2), nn.Conv2d(width, width, 3, 1, 1), nn.LeakyReLU(0.2),
                          nn.Conv2d(width, c_out, 3, 1, 1))
-
-
-def weighted_sq_error(x: torch.Tensor, target: torch.Tensor, f0: torch.Tensor, change_weight: float) -> torch.Tensor:
-    """(B,) squared error summed over pixels, each changed pixel of ``target`` (against ``f0``) weighted 1 + change_weight."""
-    err = (x - target) ** 2
-    if change_weight:
-        changed = ((target - f0).abs().mean(1, keepdim=True) > CHANGE_THRESHOLD).to(err.dtype)
-        err = err * (1.0 + change_weight * changed)
-    return err.flatten(1).sum(1)
 
 
 def kl_gaussians(mu_q, logvar_q, mu_p, logvar_p) -> torch.Tensor:

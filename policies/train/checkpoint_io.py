@@ -23,18 +23,6 @@ def save_model(path: str, model, optimizer=None, step: int = 0, extra: dict | No
     save_state(path, data)
 
 
-def resolve_shipped(name_or_path: str, shipped: dict[str, str], shipped_dir: str) -> str:
-    """A shipped name (``shipped``: name -> file in ``shipped_dir``) or an existing path -> a path."""
-    if name_or_path in shipped:
-        path = os.path.join(shipped_dir, shipped[name_or_path])
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"shipped checkpoint {name_or_path!r} not found at {path}")
-        return path
-    if not os.path.exists(name_or_path):
-        raise FileNotFoundError(f"checkpoint {name_or_path!r}: no such file (shipped names: {sorted(shipped)})")
-    return name_or_path
-
-
 def load_state(path: str, required=("kind", "config", "state_dict"), what: str = "hl-tasks", map_location="cpu") -> dict:
     if not os.path.exists(path):
         raise FileNotFoundError(f"checkpoint {path!r}: no such file")
@@ -48,10 +36,13 @@ def load_state(path: str, required=("kind", "config", "state_dict"), what: str =
     return data
 
 
-def load_typed(name_or_path: str, model_cls, config_cls, shipped: dict[str, str], shipped_dir: str, what: str):
+def load_typed(name_or_path: str, model_cls, config_cls, what: str, map_location="cpu"):
     """A model of ``model_cls`` (with ``kind``) built from ``config_cls.from_dict`` and its weights (float16
-    weights are cast back to float32), in eval mode, and the checkpoint's dict."""
-    data = load_state(resolve_shipped(name_or_path, shipped, shipped_dir), what=what)
+    weights are cast back to float32), in eval mode, and the checkpoint's dict; ``name_or_path`` is a shipped
+    name (``policies.train.zoo``) or a file."""
+    from policies.train.zoo import resolve
+
+    data = load_state(resolve(name_or_path), what=what, map_location=map_location)
     if data["kind"] != model_cls.kind:
         raise ValueError(f"{name_or_path}: a {data['kind']!r} checkpoint, not a {what} one")
     model = model_cls(config_cls.from_dict(data["config"]))

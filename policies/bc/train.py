@@ -1,0 +1,186 @@
+"""Train a behaviour-cloning model on converted demos (``python -m policies.bc.convert``), with the shared loop.
+
+    python -m policies.bc.train --model bc_state --data runs/bc/relocate --out runs/bc_train/state
+    python -m policies.bc.train --model bc_cnn_lstm --data runs/bc/relocate --out runs/bc_train/cnn_lstm --steps 40000
+    python -m policies.bc.train --model bc_state --data runs/bc/relocate --out runs/bc_train/state --select-by rollouts
+    python -m policies.bc.train ... --auto-resume      # continue OUT/last.pt
+
+Models: bc_state, bc_lstm, bc_transformer, bc_cnn, bc_cnn_lstm, bc_cnn_transformer (``policies.bc.models``).
+The study's loss and batch size are the defaults (Gaussian NLL minus 1e-3 times the entropy plus 1e-6 times
+the L2 of the weights, batch 32); the shared loop adds the warm-up and cosine schedule and the EMA of the
+weights. Split by episode index (``policies.train.seeds``): index % 10 == 5 validates (the error of the mean
+action, which is what the policy executes, chooses ``best.pt`` unless ``--select-by rollouts``), index % 10 == 0
+is the test split, the rest train.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import tyro
+
+from policies.bc import env as E
+from policies.bc.models import MODELS, BCConfig, BCModel, num_params
+from policies.train import TrainArgs, fit
+from policies.train.seeds import data_entry, merge_entries, split_of
+
+
+@dataclass
+class Args(TrainArgs):
+    model: str = "bc_state"
+    """one of bc_state, bc_lstm, bc_transformer, bc_cnn, bc_cnn_lstm, bc_cnn_transformer"""
+    steps: int = 40000
+    batch_size: int = 32
+    lr: float = 1e-3
+    eval_every: int = 2000
+    head_hidden: int = 256
+    """width of the head's hidden layer (the latent is half of it; the study's is 64)"""
+    ignore_velocities: bool = True
+    """drop the joint velocities from the state input (their normalisation makes them zero): cloned policies
+    that see them copy the expert's speed instead of its decisions"""
+    toggle_weight: float = 10.0
+    """draw the rows where the expert's gripper command flips (and the row after) this many times more often
+    than the others (1: uniform, the study's setting); the decision to close or open happens in one or two
+    states of a demo, and a Gaussian head otherwise explains those labels as noise around keep-open"""
+    encoder: str = BCConfig.encoder
+    """image models' encoder: keypoints (spatial soft-argmax) or conv (the study's plain CNN)"""
+    proprio: bool = BCConfig.proprio
+    """image models also see the robot's joint positions and TCP pose (not the object, goal or kind)"""
+    aux_weight: float = BCConfig.aux_weight
+    """image models: weight of the auxiliary read-out of the goal, object pose and kind from the image
+    feature (a training target, never an input; 0: off)"""
+    nll_beta: float = BCConfig.nll_beta
+    """beta-NLL: weight each action dimension's NLL by its predicted variance^beta (no gradient through the
+    weight); 0: the study's plain NLL, 1: the mean learns as under a squared error"""
+    first_frame: bool = BCConfig.first_frame
+    """image models also see the episode's first image (where the goal is not yet covered by the arm)"""
+    bottleneck: bool = BCConfig.bottleneck
+    """image models: the head sees the auxiliary read-out of the scene state (goal, object, relative vectors, yaw,
+    kind) instead of the image feature, beside the robot state (needs --aux-weight > 0)"""
+    residual: bool = BCConfig.residual
+    """sequence models add their window encoding to the current step's feature (False: the study's form)"""
+    max_episodes: int | None = None
+    """train on the first N episode indices of the training split only (the dataset-size study)"""
+    val_batches: int = 20
+    """validation batches (of --batch-size rows, drawn with a fixed seed) per evaluation"""
+
+
+class BCFamily:
+    name = "bc"
+    select_metric = "mse"
+    select_mode = "min"
+
+    def __init__(self, args: Args):
+        from policies.bc.data import BCDataset, bc_episode_paths, read_bc_episode
+
+        if args.model not in MODELS:
+            raise SystemExit(f"error: unknown model {args.model!r}; choose from {', '.join(MODELS)}")
+        if len(args.data) != 1:
+            raise SystemExit(f"error: --data takes one converted folder (got {len(args.data)}); join several with python -m policies.bc.merge")
+        probe = BCConfig(model=args.model)
+        if args.bottleneck and not probe.images:
+            raise SystemExit(f"error: --bottleneck is for image models; {args.model} sees the state itself")
+        if args.bottleneck and args.aux_weight <= 0:
+            raise SystemExit("error: --bottleneck feeds the head the auxiliary read-out of the scene state; it needs --aux-weight > 0")
+        self.args = args
+        folder = args.data[0]
+        eps = [read_bc_episode(p, load_images=False) for p in bc_episode_paths(folder)]
+        self.entries = merge_entries([data_entry(folder, e["attrs"]["env_id"], [e["seed"]]) for e in eps])
+        idx = [e["episode_index"] for e in eps]
+        train_idx = [i for i in idx if split_of(i) == "train"]
+        val_idx = [i for i in idx if split_of(i) == "val"]
+        if args.max_episodes is not None:
+            train_idx = train_idx[: args.max_episodes]
+        self.ds = BCDataset(folder, train_idx, images=probe.images, window=probe.input_window)
+        self.val = BCDataset(folder, val_idx, images=probe.images, window=probe.input_window) if val_idx else None
+        self.cfg = BCConfig(model=args.model, state_dim=self.ds.states.shape[1], head_hidden=args.head_hidden, latent=args.head_hidden // 2,
+                            encoder=args.encoder, proprio=args.proprio, residual=args.residual, aux_weight=args.aux_weight,
+                            first_frame=args.first_frame, nll_beta=args.nll_beta, bottleneck=args.bottleneck)
+        self.weights = self.ds.sampling_weights(args.toggle_weight) if args.toggle_weight != 1.0 else None
+
+    def build_model(self) -> BCModel:
+        model = BCModel(self.cfg)
+        st = self.ds.states
+        if self.cfg.images:
+            sample = self.ds.image_sample(max(1, len(self.ds) // 2000))
+            model.set_normalization(st.mean(0), st.std(0), sample.mean((0, 2, 3)), sample.std((0, 2, 3)))
+        else:
+            model.set_normalization(st.mean(0), st.std(0))
+        if self.args.ignore_velocities:
+            with torch.no_grad():
+                model.state_std[E.VELOCITY_SLICE] = 1e6
+                model.state_mean[E.VELOCITY_SLICE] = 0.0
+        return model
+
+    def _rows_batch(self, ds, rows) -> dict:
+        x, a = ds.batch(rows)
+        cfg = self.cfg
+        return dict(x=x, a=a, proprio=ds.proprio(rows) if cfg.uses_proprio else None,
+                    state=ds.states[torch.as_tensor(rows)] if cfg.images and cfg.aux_weight > 0 else None,
+                    first=ds.first_images(rows) if cfg.uses_first_frame else None)
+
+    def batch(self, step: int, gen: torch.Generator, rng: np.random.Generator) -> dict:
+        n = self.args.batch_size
+        if self.weights is None:
+            rows = torch.randint(len(self.ds), (n,), generator=gen)
+        else:
+            rows = torch.multinomial(self.weights, n, replacement=True, generator=gen)
+        return self._rows_batch(self.ds, rows)
+
+    def loss(self, model: BCModel, b: dict):
+        return model.loss(b["x"], b["a"], b["proprio"], b["state"], b["first"])
+
+    def validate(self, model: BCModel, device: torch.device) -> dict:
+        from policies.train.device import to_device
+
+        if self.val is None:
+            return {}
+        g = torch.Generator().manual_seed(12345)
+        out = []
+        for _ in range(self.args.val_batches):
+            rows = torch.randint(len(self.val), (self.args.batch_size,), generator=g)
+            loss, parts = self.loss(model, to_device(self._rows_batch(self.val, rows), device))
+            out.append(dict(loss=float(loss), **parts))
+        return {k: float(np.mean([o[k] for o in out])) for k in out[0]}
+
+    def data_card(self) -> list[dict]:
+        return self.entries
+
+    # --select-by rollouts: the harness's policy and task for a snapshot
+    def rollout_policy(self) -> tuple[str, str]:
+        envs = sorted({e["env_id"] for e in self.entries})
+        if len(envs) != 1:
+            raise SystemExit(f"error: --select-by rollouts needs training data of one task, got {envs}")
+        return self.cfg.model, envs[0]
+
+
+def train(args: Args) -> dict:
+    fam = BCFamily(args)
+    res = fit(fam, args)
+    if args.select_by == "rollouts" and res["steps"] == args.steps:
+        from policies.selection import select_by_rollouts
+
+        policy, env_id = fam.rollout_policy()
+        res["selection"] = select_by_rollouts(args.out, policy, env_id, args.select_episodes, args.select_last, args.threads, args.quiet)
+    res.update(model=args.model, train_episodes=fam.ds.num_episodes, train_samples=len(fam.ds),
+               val_episodes=fam.val.num_episodes if fam.val is not None else 0, params_trainable=num_params(fam.build_model()))
+    import os
+
+    from demos.writer import write_json_atomic
+
+    write_json_atomic(os.path.join(args.out, "result.json"), res)
+    return res
+
+
+def main(args: Args) -> int:
+    res = train(args)
+    print(json.dumps({k: res.get(k) for k in ("model", "steps", "params", "train_episodes", "best_step", "best_val", "steps_per_second_this_run")}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(tyro.cli(Args, description=__doc__)))

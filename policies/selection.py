@@ -1,0 +1,78 @@
+"""Checkpoints chosen by rollouts: each saved snapshot of a training run evaluated through the harness on the
+selection seeds (2000 and up, never the test seeds), the best copied to ``best.pt`` with its numbers.
+
+    python -m policies.bc.train ... --select-by rollouts           # at the end of training
+    python -m policies.selection --run runs/bc_train/state --policy bc_state --env HLRelocate-v1 --episodes 20
+
+Ranks by success rate, then by the mean score (steps at the goal, for control policies), then the later step.
+The choice and every snapshot's numbers go to ``RUN/selection.json``; the rollouts to ``RUN/selection/``.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import sys
+from dataclasses import dataclass
+
+import tyro
+
+from policies.train.seeds import SELECT_SEEDS
+
+
+def select_by_rollouts(run: str, policy: str, env_id: str, episodes: int = 20, last: int = 4, threads: int = 1,
+                       quiet: bool = False) -> dict:
+    from demos.writer import write_json_atomic
+    from policies.evaluate import Args as EvalArgs
+    from policies.evaluate import evaluate
+    from policies.train.checkpoint_io import load_state, save_state
+
+    snaps = sorted(glob.glob(os.path.join(run, "snapshots", "step_*.pt")))[-max(1, last):]
+    if not snaps:
+        raise SystemExit(f"error: {run}/snapshots holds no step_*.pt (train with --select-by rollouts to keep them)")
+    rows = []
+    for path in snaps:
+        step = int(os.path.basename(path)[5:-3])
+        out = os.path.join(run, "selection", f"step_{step:07d}")
+        s = evaluate(EvalArgs(policy=policy, env=env_id, out=out, episodes=episodes, seed=SELECT_SEEDS.start,
+                              opt=[f"ckpt={path}"], resume=True, videos=False, strips=False, threads=threads, quiet=quiet))
+        rows.append(dict(step=step, path=path, success_rate=s["success_rate"], avg_score=s.get("avg_score"),
+                         episodes=s["episodes"], seeds=[SELECT_SEEDS.start, SELECT_SEEDS.start + episodes - 1]))
+    best = max(rows, key=lambda r: (r["success_rate"], r["avg_score"] or 0.0, r["step"]))
+    d = load_state(best["path"])
+    card = d["extra"].get("card", {})
+    card.update(selected_by=f"rollouts: success {best['success_rate']:.2f} on {env_id} seeds {best['seeds'][0]}-{best['seeds'][1]}",
+                selection=rows)
+    d["extra"]["card"] = card
+    save_state(os.path.join(run, "best.pt"), d)
+    res = dict(policy=policy, env_id=env_id, chosen_step=best["step"], candidates=rows)
+    write_json_atomic(os.path.join(run, "selection.json"), res)
+    return res
+
+
+@dataclass
+class Args:
+    run: str
+    """a training run's folder (its snapshots/ hold the candidates)"""
+    policy: str
+    """the registered policy that runs a snapshot (e.g. bc_state)"""
+    env: str
+    """task id"""
+    episodes: int = 20
+    """episodes per snapshot, seeds 2000 and up"""
+    last: int = 4
+    """compare the last this many snapshots"""
+    threads: int = 1
+    quiet: bool = False
+
+
+def main(args: Args) -> int:
+    res = select_by_rollouts(args.run, args.policy, args.env, args.episodes, args.last, args.threads, args.quiet)
+    for r in res["candidates"]:
+        print(f"step {r['step']:>7}: success {r['success_rate']:.2f}  score {r['avg_score']}")
+    print(f"chosen: step {res['chosen_step']} -> {os.path.join(args.run, 'best.pt')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(tyro.cli(Args, description=__doc__)))
