@@ -350,3 +350,44 @@ def test_an_offset_conversion_merges_with_the_first_and_colliding_indices_are_re
     run(Args(src=demos, out=unshifted, images=False, quiet=True), log=lambda *_: None)
     with pytest.raises(SystemExit, match="same episode index"):
         merge(MergeArgs(out=merged, src=(unshifted,)), log=lambda *_: None)
+
+
+def test_temporal_ensembling_of_constant_chunks_gives_the_chunks_action_and_weights_sum_to_one():
+    from policies.bc.chunking import TemporalEnsemble, ensemble_weights
+
+    for n, decay in ((1, 0.01), (5, 0.01), (8, 0.5)):
+        w = ensemble_weights(n, decay)
+        assert w.sum() == pytest.approx(1.0) and np.all(np.diff(w) <= 0)  # the oldest prediction weighs most
+    ens = TemporalEnsemble(4, decay=0.3)
+    for t in range(6):
+        ens.add(t, np.tile([0.2, -0.5, 1.0], (4, 1)))
+        np.testing.assert_allclose(ens.action(t), [0.2, -0.5, 1.0])
+    ens.reset()
+    ens.add(0, np.arange(8.0).reshape(4, 2))  # one chunk: its own predictions, step by step
+    np.testing.assert_allclose(ens.action(2), [4.0, 5.0])
+    ens.add(1, np.zeros((4, 2)))
+    w = ensemble_weights(2, 0.3)
+    np.testing.assert_allclose(ens.action(2), w[0] * np.array([4.0, 5.0]))
+    with pytest.raises(ValueError, match="no chunk covers step 9"):
+        ens.action(9)
+
+
+def test_a_chunking_model_masks_the_steps_past_the_demo_and_chunk_1_is_the_single_action_loss():
+    torch.manual_seed(0)
+    x, a = torch.randn(6, 46), torch.rand(6, 3, 7) * 2 - 1
+    m = BCModel(BCConfig(model="bc_state", chunk=3))
+    mask = torch.ones(6, 3, dtype=torch.bool)
+    mask[:, 2] = False
+    base, _ = m.loss(x, a, mask=mask)
+    a2 = a.clone()
+    a2[:, 2] = 5.0  # what lies past the end of the demo does not count
+    assert torch.equal(m.loss(x, a2, mask=mask)[0], base)
+    assert not torch.equal(m.loss(x, a2)[0], base)
+    assert m.act(x).shape == (6, 3, 7)
+    torch.manual_seed(0)
+    single = BCModel(BCConfig(model="bc_state"))
+    loss, parts = single.loss(x, a[:, 0])
+    mu, log_std = single(x)
+    dist = torch.distributions.Normal(mu, log_std.exp())
+    assert parts["nll"] == pytest.approx(float(-dist.log_prob(a[:, 0]).sum(-1).mean()), rel=1e-6)
+    assert single.act(x).shape == (6, 7)

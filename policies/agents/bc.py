@@ -6,6 +6,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from policies.bc.models import MODELS
@@ -17,6 +18,8 @@ from policies.registry import Decision, Policy, register
 class BCOptions:
     ckpt: str | None = opt(None, "checkpoint of python -m policies.bc.train (default: the shipped bc_state, bc_transformer or bc_image holding this model)")
     binary_gripper: bool = opt(True, "snap the gripper command to open / closed, as the expert's always is (False: the raw mean)")
+    ensemble_decay: float = opt(0.01, "chunking models: weight exp(-decay * i) of the i-th oldest prediction for a step (ACT's 0.01)")
+    temporal_ensemble: bool = opt(True, "chunking models: execute the ensemble of the overlapping chunks (False: each chunk's first action)")
 
 
 class BCPolicy(Policy):
@@ -43,11 +46,17 @@ class BCPolicy(Policy):
         self.binary_gripper = self.opts.binary_gripper
         self.window: deque = deque(maxlen=self.model.cfg.input_window)
         self.first = None
+        from policies.bc.chunking import TemporalEnsemble
+
+        self.ensemble = TemporalEnsemble(self.model.cfg.chunk, self.opts.ensemble_decay)
+        self.t = 0
 
     def reset(self, env, seed: int) -> None:
         super().reset(env, seed)
         self.window.clear()
         self.first = None
+        self.ensemble.reset()
+        self.t = 0
 
     def _input(self, obs) -> torch.Tensor:
         if self.model.cfg.images:
@@ -77,6 +86,10 @@ class BCPolicy(Policy):
             p = proprio(obs["state"])[None]
         first = self.first[None] if self.model.cfg.uses_first_frame else None
         a = self.model.act(x, p, first)[0].numpy()
+        if self.model.cfg.chunk > 1:
+            self.ensemble.add(self.t, a)
+            a = self.ensemble.action(self.t).astype(np.float32) if self.opts.temporal_ensemble else a[0]
+        self.t += 1
         if self.binary_gripper:  # the expert's gripper command is open (1) or closed (-1), never between
             a[-1] = 1.0 if a[-1] >= 0 else -1.0
         return Decision(a, plan_seconds=time.perf_counter() - t0)

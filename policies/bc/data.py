@@ -168,6 +168,8 @@ class BCDataset(torch.utils.data.Dataset):
         self.gripper_toggle[1:] |= changed[:-1] & (self.step_in_episode[1:] > 0)
         self.num_episodes = len(eps)
         self._starts = starts
+        self.last_row = torch.as_tensor(np.repeat(starts[1:] - 1, [len(e["actions"]) for e in eps]))
+        """the row of each row's episode's last action"""
 
     def sampling_weights(self, toggle_weight: float) -> torch.Tensor:
         """Per-row sampling weights: ``toggle_weight`` for the gripper-toggle rows, 1 for the others."""
@@ -201,6 +203,14 @@ class BCDataset(torch.utils.data.Dataset):
         x = x.reshape(len(rows), self.window, *x.shape[1:])
         x = x * valid.reshape(len(rows), self.window, *([1] * (x.dim() - 2))).to(x.dtype)  # zeros before the start
         return x, self.actions[rows]
+
+    def chunk_actions(self, rows, chunk: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """The expert's next ``chunk`` actions from each row, (n, chunk, A), and the mask (n, chunk) of those inside the
+        row's episode (past its end the last action is repeated and masked out)."""
+        rows = torch.as_tensor(rows)
+        idx = rows[:, None] + torch.arange(chunk)[None]
+        end = self.last_row[rows][:, None]
+        return self.actions[torch.minimum(idx, end)], idx <= end
 
     def first_images(self, rows) -> torch.Tensor:
         """The first image (n, 4, H, W) of the episode of each row (``BCConfig.first_frame``)."""

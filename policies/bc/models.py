@@ -100,12 +100,18 @@ class BCConfig:
     head is most certain of and the auxiliary read-out's gradient is ~1,000 times weaker than the action's"""
     l2: float = 1e-6
     """weight of the squared L2 norm of the weights"""
+    chunk: int = 1
+    """actions predicted per step (action chunking, Zhao et al. 2023): the head's Gaussian is over the next ``chunk``
+    actions of the demo; steps past the demo's end are masked out of the loss. The policy executes the temporal
+    ensemble of the overlapping chunks (``policies.bc.chunking``); 1 is the study's single action"""
 
     def __post_init__(self):
         if self.model not in MODELS:
             raise ValueError(f"unknown BC model {self.model!r}; choose from {MODELS}")
         if self.encoder not in ENCODERS:
             raise ValueError(f"unknown image encoder {self.encoder!r}; choose from {ENCODERS}")
+        if self.chunk < 1:
+            raise ValueError(f"chunk must be at least 1, got {self.chunk}")
         if self.bottleneck and self.images and self.aux_weight <= 0:
             raise ValueError("bottleneck=True feeds the head the auxiliary read-out of the scene state: it needs aux_weight > 0")
 
@@ -152,6 +158,7 @@ class BCConfig:
         d.setdefault("first_frame", False)
         d.setdefault("nll_beta", 0.0)
         d.setdefault("bottleneck", False)
+        d.setdefault("chunk", 1)
         return cls(**d)
 
 
@@ -277,8 +284,8 @@ class BCModel(nn.Module):
         self.head = nn.Sequential(nn.Linear(head_in, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, cfg.latent), nn.ReLU())
         if cfg.images and cfg.aux_weight > 0 and not cfg.uses_bottleneck:
             self.aux = nn.Linear(aux_in, len(E.AUX_INDEX))
-        self.mu = nn.Linear(cfg.latent, cfg.action_dim)
-        self.log_std = nn.Linear(cfg.latent, cfg.action_dim)
+        self.mu = nn.Linear(cfg.latent, cfg.action_dim * cfg.chunk)
+        self.log_std = nn.Linear(cfg.latent, cfg.action_dim * cfg.chunk)
 
     def set_normalization(self, state_mean, state_std, image_mean=None, image_std=None) -> None:
         self.state_mean.copy_(torch.as_tensor(state_mean, dtype=torch.float32))
@@ -339,17 +346,32 @@ class BCModel(nn.Module):
         return self.mu(h), self.log_std(h).clamp(lo, hi), now
 
     def loss(self, x: torch.Tensor, a: torch.Tensor, proprio: torch.Tensor | None = None,
-             state: torch.Tensor | None = None, first: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
-        """Training loss of a batch; ``state`` (n, D), the current policy state, is the auxiliary target of
-        image models with ``aux_weight`` > 0 (required by them, unused by the others)."""
+             state: torch.Tensor | None = None, first: torch.Tensor | None = None,
+             mask: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
+        """Training loss of a batch; ``a`` is (n, A), or (n, chunk, A) with ``mask`` (n, chunk) marking the steps
+        inside the demo for chunking models; ``state`` (n, D), the current policy state, is the auxiliary target of
+        image models with ``aux_weight`` > 0 (required by them, unused by the others). ``mse`` is the error of the
+        first (executed) action's mean."""
         mu, log_std, now = self._forward(x, proprio, first)
+        K, A = self.cfg.chunk, self.cfg.action_dim
+        a = a.reshape(len(a), K, A)
+        w = torch.ones(len(a), K, dtype=mu.dtype, device=mu.device) if mask is None else mask.to(mu.dtype)
+        w = w / w.sum(1, keepdim=True).clamp_min(1.0)  # a row's valid steps share one sample's weight (1 with no chunks)
+        mu, log_std = mu.reshape(-1, K, A), log_std.reshape(-1, K, A)
         dist = torch.distributions.Normal(mu, log_std.exp())
-        nll = -dist.log_prob(a).sum(-1).mean()
-        fit = nll if self.cfg.nll_beta == 0 else beta_nll(mu, log_std, a, self.cfg.nll_beta)
-        ent = dist.entropy().sum(-1).mean()
+        nll_steps = -dist.log_prob(a).sum(-1)  # (n, K)
+        nll = (nll_steps * w).sum(1).mean()
+        if self.cfg.nll_beta == 0:
+            fit = nll
+        else:
+            fit = (beta_nll_terms(mu, log_std, a, self.cfg.nll_beta) * w).sum(1).mean()
+        ent = (dist.entropy().sum(-1) * w).sum(1).mean()
         l2 = sum((p ** 2).sum() for n, p in self.named_parameters() if p.dim() > 1)
         loss = fit - self.cfg.alpha * ent + self.cfg.l2 * l2
-        parts = dict(nll=float(nll.detach()), entropy=float(ent.detach()), mse=float(F.mse_loss(mu.detach(), a)))
+        parts = dict(nll=float(nll.detach()), entropy=float(ent.detach()), mse=float(F.mse_loss(mu[:, 0].detach(), a[:, 0])))
+        if K > 1:
+            sq = ((mu.detach() - a) ** 2).mean(-1)
+            parts["chunk_mse"] = float((sq * (w > 0)).sum() / (w > 0).sum().clamp_min(1))
         if hasattr(self, "aux"):
             if state is None:
                 raise ValueError(f"{self.cfg.model} with aux_weight > 0 needs the policy state as its training target")
@@ -362,9 +384,17 @@ class BCModel(nn.Module):
 
     @torch.no_grad()
     def act(self, x: torch.Tensor, proprio: torch.Tensor | None = None, first: torch.Tensor | None = None) -> torch.Tensor:
-        """The mean action, clipped to the normalised action box."""
+        """The mean action (n, A), or the mean chunk (n, chunk, A) of a chunking model, clipped to the normalised
+        action box."""
         mu, _ = self(x, proprio, first)
-        return mu.clamp(-1.0, 1.0)
+        mu = mu.clamp(-1.0, 1.0)
+        return mu if self.cfg.chunk == 1 else mu.reshape(len(mu), self.cfg.chunk, self.cfg.action_dim)
+
+
+def beta_nll_terms(mu: torch.Tensor, log_std: torch.Tensor, a: torch.Tensor, beta: float) -> torch.Tensor:
+    """``beta_nll`` per step of a chunk: (n, K) from (n, K, A) inputs."""
+    nll = -torch.distributions.Normal(mu, log_std.exp()).log_prob(a)
+    return (nll * (2 * beta * log_std).exp().detach()).sum(-1)
 
 
 def beta_nll(mu: torch.Tensor, log_std: torch.Tensor, a: torch.Tensor, beta: float) -> torch.Tensor:

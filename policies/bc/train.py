@@ -63,6 +63,8 @@ class Args(TrainArgs):
     kind) instead of the image feature, beside the robot state (needs --aux-weight > 0)"""
     residual: bool = BCConfig.residual
     """sequence models add their window encoding to the current step's feature (False: the study's form)"""
+    chunk: int = 1
+    """actions predicted per step (action chunking; the policy executes their temporal ensemble); 1: single actions"""
     max_episodes: int | None = None
     """train on the first N episode indices of the training split only (the dataset-size study)"""
     val_batches: int = 20
@@ -99,7 +101,7 @@ class BCFamily:
         self.val = BCDataset(folder, val_idx, images=probe.images, window=probe.input_window) if val_idx else None
         self.cfg = BCConfig(model=args.model, state_dim=self.ds.states.shape[1], head_hidden=args.head_hidden, latent=args.head_hidden // 2,
                             encoder=args.encoder, proprio=args.proprio, residual=args.residual, aux_weight=args.aux_weight,
-                            first_frame=args.first_frame, nll_beta=args.nll_beta, bottleneck=args.bottleneck)
+                            first_frame=args.first_frame, nll_beta=args.nll_beta, bottleneck=args.bottleneck, chunk=args.chunk)
         self.weights = self.ds.sampling_weights(args.toggle_weight) if args.toggle_weight != 1.0 else None
 
     def build_model(self) -> BCModel:
@@ -119,7 +121,10 @@ class BCFamily:
     def _rows_batch(self, ds, rows) -> dict:
         x, a = ds.batch(rows)
         cfg = self.cfg
-        return dict(x=x, a=a, proprio=ds.proprio(rows) if cfg.uses_proprio else None,
+        mask = None
+        if cfg.chunk > 1:
+            a, mask = ds.chunk_actions(rows, cfg.chunk)
+        return dict(x=x, a=a, mask=mask, proprio=ds.proprio(rows) if cfg.uses_proprio else None,
                     state=ds.states[torch.as_tensor(rows)] if cfg.images and cfg.aux_weight > 0 else None,
                     first=ds.first_images(rows) if cfg.uses_first_frame else None)
 
@@ -132,7 +137,7 @@ class BCFamily:
         return self._rows_batch(self.ds, rows)
 
     def loss(self, model: BCModel, b: dict):
-        return model.loss(b["x"], b["a"], b["proprio"], b["state"], b["first"])
+        return model.loss(b["x"], b["a"], b["proprio"], b["state"], b["first"], b["mask"])
 
     def validate(self, model: BCModel, device: torch.device) -> dict:
         from policies.train.device import to_device
