@@ -42,14 +42,30 @@ def _extras(m, ds, rows):
     return p, first
 
 
-AUX_NAMES = ["goal_x", "goal_y", "obj_x", "obj_y", "obj_z", "tcp2obj_x", "tcp2obj_y", "tcp2obj_z", "obj2goal_x", "obj2goal_y",
-             "obj2goal_len", "yaw_diff", "sin2yaw", "cos2yaw", "kind_sponge", "kind_football"]
+AUX_NAMES = [
+    "goal_x",
+    "goal_y",
+    "obj_x",
+    "obj_y",
+    "obj_z",
+    "tcp2obj_x",
+    "tcp2obj_y",
+    "tcp2obj_z",
+    "obj2goal_x",
+    "obj2goal_y",
+    "obj2goal_len",
+    "yaw_diff",
+    "sin2yaw",
+    "cos2yaw",
+    "kind_sponge",
+    "kind_football",
+]
 
 
 def readout(args) -> None:
     from policies.bc import env as E
-    from policies.bc.data import BCDataset
     from policies.bc.checkpoint import load_bc
+    from policies.bc.data import BCDataset
 
     m, _ = load_bc(args.ckpt)
     if not hasattr(m, "aux"):
@@ -88,7 +104,9 @@ def closed_loop(args) -> None:
     pol = make_policy("bc_cnn", ckpt=args.ckpt)
     m = pol.model
     if not hasattr(m, "aux") or m.cfg.sequence:
-        raise SystemExit(f"error: {args.ckpt}: closed_loop probes a single-step image model with a read-out (bc_cnn, aux_weight > 0)")
+        raise SystemExit(
+            f"error: {args.ckpt}: closed_loop probes a single-step image model with a read-out (bc_cnn, aux_weight > 0)"
+        )
     w = E.ControlWrapper("HLRelocate-v1", images=True)
     errs = {"before the grasp": [], "after the grasp": []}
     successes = 0
@@ -101,8 +119,12 @@ def closed_loop(args) -> None:
             for _ in range(E.EPISODE_STEPS):
                 d = pol.act(obs, w.env)
                 with torch.no_grad():
-                    pred = _readout(m, pol.window[-1][None], E.proprio(obs["state"])[None],
-                                    pol.first[None] if m.cfg.uses_first_frame else None)[0]
+                    pred = _readout(
+                        m,
+                        pol.window[-1][None],
+                        E.proprio(obs["state"])[None],
+                        pol.first[None] if m.cfg.uses_first_frame else None,
+                    )[0]
                 true = E.policy_state(obs["state"], E.kind_index(obs["target_kind"]))[E.AUX_INDEX]
                 held = held or float(d.action[-1]) < 0
                 errs["after the grasp" if held else "before the grasp"].append((pred - true).numpy())
@@ -125,8 +147,8 @@ PHASES = ((0, 5), (5, 15), (15, 30), (30, 45), (45, 60), (60, 80), (80, 1000))
 
 
 def actions(args) -> None:
-    from policies.bc.data import BCDataset
     from policies.bc.checkpoint import load_bc
+    from policies.bc.data import BCDataset
 
     m, _ = load_bc(args.ckpt)
     tr, val = _split(args.data)
@@ -145,8 +167,10 @@ def actions(args) -> None:
         for lo, hi in PHASES:
             r = (s >= lo) & (s < hi)
             if r.any():
-                print(f"  steps {lo}-{hi}: n={int(r.sum())} xy {float(e[r][:, :2].mean()):.4f} z {float(e[r][:, 2].mean()):.4f} "
-                      f"rz {float(e[r][:, 5].mean()):.4f} gripper {float(e[r][:, 6].mean()):.4f}")
+                print(
+                    f"  steps {lo}-{hi}: n={int(r.sum())} xy {float(e[r][:, :2].mean()):.4f} z {float(e[r][:, 2].mean()):.4f} "
+                    f"rz {float(e[r][:, 5].mean()):.4f} gripper {float(e[r][:, 6].mean()):.4f}"
+                )
 
 
 def localize(args) -> None:
@@ -183,8 +207,11 @@ def localize(args) -> None:
             with torch.no_grad():
                 p, y = run(dva, torch.arange(0, len(dva), 7))
                 cm = (((p - y) * ts) ** 2).mean(0).sqrt() * 100
-            print(f"step {step}: held-out rms (cm) goal x {cm[0]:.2f} y {cm[1]:.2f}, object x {cm[2]:.2f} y {cm[3]:.2f} "
-                  f"({step / (time.time() - t0):.1f} steps/s)", flush=True)
+            print(
+                f"step {step}: held-out rms (cm) goal x {cm[0]:.2f} y {cm[1]:.2f}, object x {cm[2]:.2f} y {cm[3]:.2f} "
+                f"({step / (time.time() - t0):.1f} steps/s)",
+                flush=True,
+            )
 
 
 def main(argv=None) -> int:

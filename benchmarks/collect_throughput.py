@@ -63,8 +63,10 @@ def hl_throughput(env_id: str, n: int, procs: int, pin: bool) -> dict:
     ctx = mp.get_context("spawn")
     barrier, queue = ctx.Barrier(procs), ctx.Queue()
     cpus = sorted(os.sched_getaffinity(0))
-    ps = [ctx.Process(target=_worker, args=(env_id, n, 1000 * k, cpus[k % len(cpus)] if pin else None, barrier, queue))
-          for k in range(procs)]
+    ps = [
+        ctx.Process(target=_worker, args=(env_id, n, 1000 * k, cpus[k % len(cpus)] if pin else None, barrier, queue))
+        for k in range(procs)
+    ]
     for p in ps:
         p.start()
     res = [queue.get() for _ in ps]
@@ -72,14 +74,30 @@ def hl_throughput(env_id: str, n: int, procs: int, pin: bool) -> dict:
         p.join()
     total = sum(r[0] for r in res)
     wall = max(r[1] for r in res)
-    return dict(processes=procs, pinned_one_core_each=pin, episodes=total, seconds=wall, episodes_per_second=total / wall,
-                success_rate=sum(r[2] for r in res) / total)
+    return dict(
+        processes=procs,
+        pinned_one_core_each=pin,
+        episodes=total,
+        seconds=wall,
+        episodes_per_second=total / wall,
+        success_rate=sum(r[2] for r in res) / total,
+    )
 
 
 def maniskill_tool_seconds(n: int) -> float:
     with tempfile.TemporaryDirectory() as d:
-        cmd = [sys.executable, "-m", "mani_skill.examples.motionplanning.panda.run", "-e", "PickCube-v1", "--obs-mode", "rgb",
-               "--record-dir", d, "-n"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "mani_skill.examples.motionplanning.panda.run",
+            "-e",
+            "PickCube-v1",
+            "--obs-mode",
+            "rgb",
+            "--record-dir",
+            d,
+            "-n",
+        ]
         env = dict(os.environ, OMP_NUM_THREADS="1")
         t = time.perf_counter()
         subprocess.run(cmd + [str(n)], check=True, capture_output=True, env=env)
@@ -96,16 +114,28 @@ def main(args: Args) -> dict:
     ours_per_ep = 1.0 / free["episodes_per_second"]
     out = dict(
         machine=dict(cpus=os.cpu_count(), python=sys.version.split()[0]),
-        hl_tasks_1proc_unpinned=free, hl_tasks_1proc_one_core=one, hl_tasks_2proc_one_core_each=two,
+        hl_tasks_1proc_unpinned=free,
+        hl_tasks_1proc_one_core=one,
+        hl_tasks_2proc_one_core_each=two,
         episodes_per_second_per_core=two["episodes_per_second"] / 2,
         speedup_2proc=two["episodes_per_second"] / one["episodes_per_second"],
-        maniskill_tool=dict(env="PickCube-v1", obs_mode="rgb", seconds_per_episode=ms_per_ep, runs_seconds=(t1, tn),
-                            episodes=args.maniskill_episodes),
-        hl_seconds_per_episode=ours_per_ep, ratio_vs_maniskill=ms_per_ep / ours_per_ep,
+        maniskill_tool=dict(
+            env="PickCube-v1",
+            obs_mode="rgb",
+            seconds_per_episode=ms_per_ep,
+            runs_seconds=(t1, tn),
+            episodes=args.maniskill_episodes,
+        ),
+        hl_seconds_per_episode=ours_per_ep,
+        ratio_vs_maniskill=ms_per_ep / ours_per_ep,
     )
-    print(f"hl-tasks {args.env} oracle, 64x64 keyframes, 1 process: {free['episodes_per_second']:.2f} ep/s "
-          f"({ours_per_ep:.2f} s/ep, success {free['success_rate']:.0%}); pinned to one core: {one['episodes_per_second']:.2f} ep/s")
-    print(f"2 processes, one core each: {two['episodes_per_second']:.2f} ep/s ({out['episodes_per_second_per_core']:.2f} ep/s per core)")
+    print(
+        f"hl-tasks {args.env} oracle, 64x64 keyframes, 1 process: {free['episodes_per_second']:.2f} ep/s "
+        f"({ours_per_ep:.2f} s/ep, success {free['success_rate']:.0%}); pinned to one core: {one['episodes_per_second']:.2f} ep/s"
+    )
+    print(
+        f"2 processes, one core each: {two['episodes_per_second']:.2f} ep/s ({out['episodes_per_second_per_core']:.2f} ep/s per core)"
+    )
     print(f"ManiSkill motion-planning tool, PickCube-v1 --obs-mode rgb: {ms_per_ep:.2f} s/ep")
     print(f"per-episode speed ratio (ManiSkill s/ep / hl-tasks s/ep, both one process): {out['ratio_vs_maniskill']:.2f}x")
     print(f"speed-up 1 -> 2 processes (one core each): {out['speedup_2proc']:.2f}x")

@@ -54,8 +54,9 @@ def main(argv: list[str] | None = None) -> int:
         target = G.world_to_base(env.target_centre()[0].numpy()[None])[0, :2]
         goal_xy = env._goal_xy_tensor()[0].numpy()
         goal = G.world_to_base(np.array([[goal_xy[0], goal_xy[1], 0.0]]))[0, :2]
-        parts = GraspableParts(cam.depth_to_heightmap(obs["depth"]) > ProposalConfig().object_min_height, cam,
-                               ProposalConfig(snap_picks=True))
+        parts = GraspableParts(
+            cam.depth_to_heightmap(obs["depth"]) > ProposalConfig().object_min_height, cam, ProposalConfig(snap_picks=True)
+        )
         if not parts.parts:
             print(f"seed {seed}: no graspable object in the depth image; skipped")
             continue
@@ -66,8 +67,12 @@ def main(argv: list[str] | None = None) -> int:
         ratios = [float(c(pred, g)[0]) / max(float(c(cur, g)[0]), 1e-12) for c in costs]
         wins += np.array(ratios) < 1.0
         print(f"seed {seed:3d} {env.target_kind(0):8s} " + " ".join(f"{r:5.2f}" for r in ratios), flush=True)
-    print("right action cheaper than nothing, episodes of", len(seeds), ":",
-          ", ".join(f"tolerance {t}: {int(w)}" for t, w in zip(tols, wins)))
+    print(
+        "right action cheaper than nothing, episodes of",
+        len(seeds),
+        ":",
+        ", ".join(f"tolerance {t}: {int(w)}" for t, w in zip(tols, wins)),
+    )
     return 0
 
 

@@ -21,11 +21,11 @@ RELEASE = 3  # index of the release stage in ``frame_stage``
 
 
 def _stats(path: str) -> dict:
+    import h5py
+
     from demos.reader import episode_paths
     from hl_tasks import geometry as G
     from hl_tasks.objects import BOWL_KINDS, OBJECT_SPECS
-
-    import h5py
 
     rows = defaultdict(lambda: dict(episodes=0, held=0, rolls=[], into_bowl=0))
     for p in episode_paths(path):
@@ -55,9 +55,13 @@ def _stats(path: str) -> dict:
     out = {}
     for kind, r in sorted(rows.items()):
         rolls = np.asarray(r["rolls"])
-        out[kind] = dict(episodes=r["episodes"], held=r["held"], into_bowl=r["into_bowl"],
-                         roll_median_cm=round(float(np.median(rolls)) * 100, 2) if len(rolls) else None,
-                         roll_over_3cm=round(float((rolls > 0.03).mean()), 3) if len(rolls) else None)
+        out[kind] = dict(
+            episodes=r["episodes"],
+            held=r["held"],
+            into_bowl=r["into_bowl"],
+            roll_median_cm=round(float(np.median(rolls)) * 100, 2) if len(rolls) else None,
+            roll_over_3cm=round(float((rolls > 0.03).mean()), 3) if len(rolls) else None,
+        )
     return out
 
 
@@ -70,7 +74,9 @@ def main(argv=None) -> int:
         print(d)
         print("  kind      episodes  held  into a bowl  roll after release: median cm, share > 3 cm")
         for kind, s in per.items():
-            print(f"  {kind:9s} {s['episodes']:8d} {s['held']:5d} {s['into_bowl']:12d}  {s['roll_median_cm']!s:>8}  {s['roll_over_3cm']!s:>6}")
+            print(
+                f"  {kind:9s} {s['episodes']:8d} {s['held']:5d} {s['into_bowl']:12d}  {s['roll_median_cm']!s:>8}  {s['roll_over_3cm']!s:>6}"
+            )
     print(json.dumps(res))
     return 0
 

@@ -27,15 +27,13 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
 
     import torch
-
-    from demos.torch_dataset import KeyframeDataset
     import torch.nn.functional as F
 
     from demos.reader import read_episode
-    from policies.predictive.checkpoint import load_model
-    from policies.predictive.metrics import psnr
-    from policies.predictive.metrics import WINDOW, ssim_map
+    from demos.torch_dataset import KeyframeDataset
     from policies.predictive.batches import batch_of, predict, split_indices
+    from policies.predictive.checkpoint import load_model
+    from policies.predictive.metrics import WINDOW, psnr, ssim_map
 
     ds = KeyframeDataset(a.data)
     ids = split_indices(ds)[2]
@@ -50,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
         n = n_win = 0
         per = []  # (psnr, ssim) of each example's last frame
         for k in range(0, len(ids), a.batch_size):
-            b = batch_of(ds, ids[k:k + a.batch_size])
+            b = batch_of(ds, ids[k : k + a.batch_size])
             with torch.no_grad():
                 pred = predict(model, b, g)
             y, x0 = b["frames"][:, -1], b["frames"][:, 0]
@@ -67,12 +65,16 @@ def main(argv: list[str] | None = None) -> int:
             s_frac += float(win.float().sum())
             n_win += loss.numel()
             per += list(zip(psnr(pred[:, -1], y).tolist(), (1 - loss).flatten(1).mean(1).tolist()))  # SSIM: the map's mean
-        print(f"{name}: MSE {(changed + static) / n:.6f} = changed {changed / n:.6f} + static {static / n:.6f} "
-              f"(changed pixels: {100 * frac / n:.1f}% of the image); 1 - SSIM {(s_changed + s_static) / n_win:.4f} = "
-              f"changed windows {s_changed / n_win:.4f} + static {s_static / n_win:.4f} ({100 * s_frac / n_win:.1f}% of the windows)")
+        print(
+            f"{name}: MSE {(changed + static) / n:.6f} = changed {changed / n:.6f} + static {static / n:.6f} "
+            f"(changed pixels: {100 * frac / n:.1f}% of the image); 1 - SSIM {(s_changed + s_static) / n_win:.4f} = "
+            f"changed windows {s_changed / n_win:.4f} + static {s_static / n_win:.4f} ({100 * s_frac / n_win:.1f}% of the windows)"
+        )
         for st in sorted(set(status)):
             v = [p for p, s_ in zip(per, status) if s_ == st]
-            print(f"  {st}: {len(v)} examples, last frame PSNR {sum(p for p, _ in v) / len(v):.2f}, SSIM {sum(q for _, q in v) / len(v):.3f}")
+            print(
+                f"  {st}: {len(v)} examples, last frame PSNR {sum(p for p, _ in v) / len(v):.2f}, SSIM {sum(q for _, q in v) / len(v):.3f}"
+            )
     return 0
 
 

@@ -153,8 +153,9 @@ def main(args: Args) -> dict:
     torch.manual_seed(0)
     if args.transport_mask and not args.transport:
         raise SystemExit("error: --transport-mask needs --transport (the mask is part of the transport source)")
-    ours = SVGPredictor(replace(PRESETS[args.config], transport=args.transport, transport_mask=args.transport_mask,
-                                self_feed=args.self_feed))
+    ours = SVGPredictor(
+        replace(PRESETS[args.config], transport=args.transport, transport_mask=args.transport_mask, self_feed=args.self_feed)
+    )
     ref = SVGLPReference()
     ref_step = lambda m, f, s, a: m(f, torch.cat([a, s[:, None].expand(-1, a.shape[1], -1)], -1))  # noqa: E731
     runs = {k: [] for k in ("ours_train", "ref_train", "ours_roll", "ref_roll")}
@@ -166,20 +167,39 @@ def main(args: Args) -> dict:
         ours.eval()
         ref.eval()
         runs["ours_roll"].append(rollout_seconds(lambda f, s, a: ours.rollout(f, s, a)))
-        runs["ref_roll"].append(rollout_seconds(lambda f, s, a: ref.rollout(f, torch.cat([a, s[:, None].expand(-1, a.shape[1], -1)], -1))))
+        runs["ref_roll"].append(
+            rollout_seconds(lambda f, s, a: ref.rollout(f, torch.cat([a, s[:, None].expand(-1, a.shape[1], -1)], -1)))
+        )
     med = {k: float(np.median(v)) for k, v in runs.items()}
     ours_train, ref_train, ours_roll, ref_roll = med["ours_train"], med["ref_train"], med["ours_roll"], med["ref_roll"]
-    out = dict(threads=args.threads, config=args.config, transport=args.transport, transport_mask=args.transport_mask, self_feed=args.self_feed, repeats=args.repeats, ours_params=params(ours),
-               reference_params=params(ref), ours_train_seq_per_s=ours_train, reference_train_seq_per_s=ref_train,
-               train_ratio=ours_train / ref_train, ours_rollout_200x20_s=ours_roll, reference_rollout_200x20_s=ref_roll,
-               rollout_ratio=ours_roll / ref_roll, all_runs=runs,
-               # the machine's speed drifts during a run: each repeat's ours / reference, measured back to back
-               train_ratio_paired=[o / r for o, r in zip(runs["ours_train"], runs["ref_train"])])
+    out = dict(
+        threads=args.threads,
+        config=args.config,
+        transport=args.transport,
+        transport_mask=args.transport_mask,
+        self_feed=args.self_feed,
+        repeats=args.repeats,
+        ours_params=params(ours),
+        reference_params=params(ref),
+        ours_train_seq_per_s=ours_train,
+        reference_train_seq_per_s=ref_train,
+        train_ratio=ours_train / ref_train,
+        ours_rollout_200x20_s=ours_roll,
+        reference_rollout_200x20_s=ref_roll,
+        rollout_ratio=ours_roll / ref_roll,
+        all_runs=runs,
+        # the machine's speed drifts during a run: each repeat's ours / reference, measured back to back
+        train_ratio_paired=[o / r for o, r in zip(runs["ours_train"], runs["ref_train"])],
+    )
     print(f"parameters: ours {out['ours_params']:,}, SVG-LP reference {out['reference_params']:,}")
-    print(f"training (batch 16, 21 frames; median of {args.repeats}): ours {ours_train:.1f} seq/s, reference {ref_train:.1f} seq/s, "
-          f"ratio {out['train_ratio']:.2f} (per repeat: median {np.median(out['train_ratio_paired']):.2f}, "
-          f"range {min(out['train_ratio_paired']):.2f}-{max(out['train_ratio_paired']):.2f})")
-    print(f"rollout 200 x 20 frames (median of {args.repeats}): ours {ours_roll:.2f} s, reference {ref_roll:.2f} s, ratio {out['rollout_ratio']:.2f}")
+    print(
+        f"training (batch 16, 21 frames; median of {args.repeats}): ours {ours_train:.1f} seq/s, reference {ref_train:.1f} seq/s, "
+        f"ratio {out['train_ratio']:.2f} (per repeat: median {np.median(out['train_ratio_paired']):.2f}, "
+        f"range {min(out['train_ratio_paired']):.2f}-{max(out['train_ratio_paired']):.2f})"
+    )
+    print(
+        f"rollout 200 x 20 frames (median of {args.repeats}): ours {ours_roll:.2f} s, reference {ref_roll:.2f} s, ratio {out['rollout_ratio']:.2f}"
+    )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=2)

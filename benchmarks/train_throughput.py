@@ -46,12 +46,43 @@ def commands(fam: str, data: str, out: str, steps: int) -> tuple[list[str], list
     """(before, after) argument lists of one family's trainer, validation at the end only."""
     big = str(10 * steps)
     if fam == "bc":
-        old = ["policies.train_bc", "--model", "bc_state", "--data", data, "--head-hidden", "256", "--lr", "1e-3",
-               "--ignore-velocities", "--toggle-weight", "10", "--eval-every", big]
+        old = [
+            "policies.train_bc",
+            "--model",
+            "bc_state",
+            "--data",
+            data,
+            "--head-hidden",
+            "256",
+            "--lr",
+            "1e-3",
+            "--ignore-velocities",
+            "--toggle-weight",
+            "10",
+            "--eval-every",
+            big,
+        ]
         new = ["policies.bc.train", "--model", "bc_state", "--data", data, "--eval-every", big]
     elif fam == "predictive":
-        old = ["policies.train_predictive", "--data", data, "--config", "small", "--transport", "True", "--transport-mask", "True",
-               "--self-feed", "True", "--last-weight", "10", "--val-every", big, "--val-examples", "8"]
+        old = [
+            "policies.train_predictive",
+            "--data",
+            data,
+            "--config",
+            "small",
+            "--transport",
+            "True",
+            "--transport-mask",
+            "True",
+            "--self-feed",
+            "True",
+            "--last-weight",
+            "10",
+            "--val-every",
+            big,
+            "--val-examples",
+            "8",
+        ]
         new = ["policies.predictive.train", "--data", data, "--config", "small", "--eval-every", big, "--val-examples", "8"]
     elif fam == "gqcnn":
         old = ["policies.gqcnn.train", "--data", data, "--eval-every", big]
@@ -79,8 +110,11 @@ def main(args: Args) -> int:
     before = os.path.abspath(args.before)
     if not os.path.isdir(os.path.join(before, "policies")):
         raise SystemExit(f"error: {before} is not a checkout of this project")
-    fams = {k: os.path.abspath(v) for k, v in dict(bc=args.bc, predictive=args.predictive, gqcnn=args.gqcnn,
-                                                   transporter=args.transporter).items() if v}
+    fams = {
+        k: os.path.abspath(v)
+        for k, v in dict(bc=args.bc, predictive=args.predictive, gqcnn=args.gqcnn, transporter=args.transporter).items()
+        if v
+    }
     if not fams:
         raise SystemExit("error: give at least one dataset (--bc, --predictive, --gqcnn, --transporter)")
     res = {}
@@ -97,8 +131,14 @@ def main(args: Args) -> int:
         b, a = max(rates["before"]), max(rates["after"])
         res[fam] = dict(before_steps_per_s=b, after_steps_per_s=a, ratio=a / b, all=rates)
         print(f"{fam:12s} before {b:8.2f} steps/s   after {a:8.2f} steps/s   ratio {a / b:.3f}", flush=True)
-    out = dict(steps=args.steps, repeats=args.repeats, machine=f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.processor()}",
-               threads=1, results=res, command="python benchmarks/train_throughput.py " + " ".join(sys.argv[1:]))
+    out = dict(
+        steps=args.steps,
+        repeats=args.repeats,
+        machine=f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.processor()}",
+        threads=1,
+        results=res,
+        command="python benchmarks/train_throughput.py " + " ".join(sys.argv[1:]),
+    )
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w") as f:
         json.dump(out, f, indent=1)

@@ -46,8 +46,18 @@ HL_FIELDS = {
 }
 
 REQUIRED_ATTRS = (
-    "format", "format_version", "env_id", "episode_index", "seed", "source", "success", "status",
-    "completed", "T", "image_size", "meta_json",
+    "format",
+    "format_version",
+    "env_id",
+    "episode_index",
+    "seed",
+    "source",
+    "success",
+    "status",
+    "completed",
+    "T",
+    "image_size",
+    "meta_json",
 )
 
 

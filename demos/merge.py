@@ -41,15 +41,24 @@ def write_maniskill_trajectory(dataset_dir: str, source_desc: str = "hl-tasks mo
                 if env_info is None:
                     env_info = info
                 elif info["env_id"] != env_info["env_id"]:
-                    raise DatasetError(f"{path}: env {info['env_id']} differs from {env_info['env_id']}: one ManiSkill file holds one env")
+                    raise DatasetError(
+                        f"{path}: env {info['env_id']} differs from {env_info['env_id']}: one ManiSkill file holds one env"
+                    )
                 sources.add(ep.source)
                 with h5py.File(path, "r") as f:
                     f.copy(f["traj"], out, name=f"traj_{ep.episode_index}")
-                episodes.append(dict(
-                    episode_id=ep.episode_index, episode_seed=ep.seed, reset_kwargs=dict(seed=ep.seed),
-                    control_mode=meta["env_kwargs"]["control_mode"], elapsed_steps=ep.num_env_steps,
-                    success=ep.success, hl_status=ep.status, hl_source=ep.source,
-                ))
+                episodes.append(
+                    dict(
+                        episode_id=ep.episode_index,
+                        episode_seed=ep.seed,
+                        reset_kwargs=dict(seed=ep.seed),
+                        control_mode=meta["env_kwargs"]["control_mode"],
+                        elapsed_steps=ep.num_env_steps,
+                        success=ep.success,
+                        hl_status=ep.status,
+                        hl_source=ep.source,
+                    )
+                )
         os.replace(tmp_h5, out_h5)
     finally:
         if os.path.exists(tmp_h5):

@@ -59,10 +59,20 @@ def read_episode(path: str, load_images: bool = True) -> Episode:
                 hl[key] = f["hl"][key][()]
             a = dict(f.attrs)
             return Episode(
-                path=path, env_id=str(a["env_id"]), episode_index=int(a["episode_index"]), seed=int(a["seed"]),
-                source=str(a["source"]), success=bool(a["success"]), status=str(a["status"]), completed=bool(a["completed"]),
-                T=int(a["T"]), image_size=int(a["image_size"]), meta=json.loads(a["meta_json"]), hl=hl,
-                actions=f["traj"]["actions"][()], num_env_steps=int(f["traj"]["actions"].shape[0]),
+                path=path,
+                env_id=str(a["env_id"]),
+                episode_index=int(a["episode_index"]),
+                seed=int(a["seed"]),
+                source=str(a["source"]),
+                success=bool(a["success"]),
+                status=str(a["status"]),
+                completed=bool(a["completed"]),
+                T=int(a["T"]),
+                image_size=int(a["image_size"]),
+                meta=json.loads(a["meta_json"]),
+                hl=hl,
+                actions=f["traj"]["actions"][()],
+                num_env_steps=int(f["traj"]["actions"].shape[0]),
             )
     except DatasetError:
         raise

@@ -18,7 +18,12 @@ import numpy as np
 import tyro
 
 from demos.format import (
-    ACTION_DIM, HL_FIELDS, MANIFEST_JSON, SOURCES, TRAJECTORY_H5, TRAJECTORY_JSON,
+    ACTION_DIM,
+    HL_FIELDS,
+    MANIFEST_JSON,
+    SOURCES,
+    TRAJECTORY_H5,
+    TRAJECTORY_JSON,
 )
 from demos.reader import DatasetError, episode_index_of, episode_paths, load_manifest, read_episode
 
@@ -122,13 +127,17 @@ def validate_dataset(path: str, report: Report) -> None:
             with h5py.File(th5, "r") as f:
                 ids = [e["episode_id"] for e in js["episodes"]]
                 if len(ids) != len(paths):
-                    report.problems.append(f"{tjs}: {len(ids)} episodes, but {len(paths)} episode files (run python -m demos.merge {path})")
+                    report.problems.append(
+                        f"{tjs}: {len(ids)} episodes, but {len(paths)} episode files (run python -m demos.merge {path})"
+                    )
                 for e in js["episodes"]:
                     key = f"traj_{e['episode_id']}"
                     if key not in f:
                         report.problems.append(f"{th5}: missing group {key}")
                     elif f[key]["actions"].shape[0] != e["elapsed_steps"]:
-                        report.problems.append(f"{th5}: {key} has {f[key]['actions'].shape[0]} actions, json says {e['elapsed_steps']}")
+                        report.problems.append(
+                            f"{th5}: {key} has {f[key]['actions'].shape[0]} actions, json says {e['elapsed_steps']}"
+                        )
         except (OSError, KeyError, ValueError) as e:
             report.problems.append(f"{th5}: cannot read ({type(e).__name__}: {e})")
 

@@ -94,9 +94,18 @@ def write_episode(out_dir: str, rec: EpisodeRecord) -> str:
             big = arr.ndim >= 2 and arr.size > 4096
             hl.create_dataset(key, data=arr, compression="gzip" if big else None, compression_opts=4 if big else None)
         attrs = dict(
-            format=FORMAT_NAME, format_version=FORMAT_VERSION, env_id=rec.env_id, episode_index=rec.episode_index,
-            seed=rec.seed, source=rec.source, success=bool(rec.success), status=rec.status, completed=bool(rec.completed),
-            T=rec.T, image_size=rec.image_size, meta_json=json.dumps(rec.meta, sort_keys=True, default=_json_default),
+            format=FORMAT_NAME,
+            format_version=FORMAT_VERSION,
+            env_id=rec.env_id,
+            episode_index=rec.episode_index,
+            seed=rec.seed,
+            source=rec.source,
+            success=bool(rec.success),
+            status=rec.status,
+            completed=bool(rec.completed),
+            T=rec.T,
+            image_size=rec.image_size,
+            meta_json=json.dumps(rec.meta, sort_keys=True, default=_json_default),
         )
         for k, v in attrs.items():
             f.attrs[k] = v

@@ -111,12 +111,17 @@ def surface_height(heightmap: np.ndarray, cam: G.CameraGeometry, xy_base, window
         raise ActionError(f"point {np.asarray(xy_base).tolist()} projects outside the image")
     r = max(1, int(round(window_m / cam.meters_per_pixel_at_table)))
     i, j = int(np.floor(u)), int(np.floor(v))
-    win = heightmap[max(0, j - r + 1): j + r, max(0, i - r + 1): i + r]
+    win = heightmap[max(0, j - r + 1) : j + r, max(0, i - r + 1) : i + r]
     return float(win.max()) if win.size else 0.0
 
 
-def resolve_heights(action: HighLevelAction, depth_m: np.ndarray | None, cam: G.CameraGeometry, cfg: HeightConfig = HeightConfig(),
-                    heightmap: np.ndarray | None = None) -> tuple[float, float]:
+def resolve_heights(
+    action: HighLevelAction,
+    depth_m: np.ndarray | None,
+    cam: G.CameraGeometry,
+    cfg: HeightConfig = HeightConfig(),
+    heightmap: np.ndarray | None = None,
+) -> tuple[float, float]:
     """TCP heights (base frame z) of the grasp at the pick and of the release at the place.
 
     The grasp closes ``min(max_grasp_depth, h/2)`` below the top ``h`` seen at the pick; the object

@@ -69,8 +69,9 @@ class CollectError(RuntimeError):
 
 # ----------------------------------------------------------------------------- checks
 def check_args(args: Args) -> str:
-    import hl_tasks
     from mani_skill.utils.registration import REGISTERED_ENVS
+
+    import hl_tasks
 
     if args.env not in hl_tasks.TASK_IDS:
         known = ", ".join(hl_tasks.TASK_IDS)
@@ -127,8 +128,10 @@ def scan_existing(out: str, args: Args, log=print) -> set[int]:
         was = {k: manifest["args"].get(k, MANIFEST_DEFAULTS.get(k)) for k in MANIFEST_KEYS}
         diff = {k: (was[k], getattr(args, k)) for k in MANIFEST_KEYS if was[k] != getattr(args, k)}
         if diff:
-            raise CollectError(f"--resume with other settings than {out}/{MANIFEST_JSON}: " + ", ".join(
-                f"{k}: was {a!r}, now {b!r}" for k, (a, b) in diff.items()))
+            raise CollectError(
+                f"--resume with other settings than {out}/{MANIFEST_JSON}: "
+                + ", ".join(f"{k}: was {a!r}, now {b!r}" for k, (a, b) in diff.items())
+            )
     done = set()
     for p in paths:
         idx = episode_index_of(p)
@@ -157,8 +160,11 @@ def _worker(args_dict: dict, out: str, indices: list[int], queue) -> None:
         from hl_tasks.collection import CollectConfig, EpisodeCollector
 
         args = Args(**args_dict)
-        col = EpisodeCollector(CollectConfig(args.env, args.policy, args.image_size, args.T, args.pick_object_prob,
-                                            args.pick_jitter, args.place_in_bowl_prob))
+        col = EpisodeCollector(
+            CollectConfig(
+                args.env, args.policy, args.image_size, args.T, args.pick_object_prob, args.pick_jitter, args.place_in_bowl_prob
+            )
+        )
         for i in indices:
             rec = col.collect(i, args.seed + i)
             write_episode(out, rec)
@@ -179,8 +185,15 @@ def run_collection(args: Args, log=print) -> dict:
     done = scan_existing(out, args, log)
     todo = [i for i in range(args.num_episodes) if i not in done]
     manifest_path = os.path.join(out, MANIFEST_JSON)
-    manifest = dict(args=asdict(args), out=os.path.abspath(out), seed=args.seed, num_episodes=args.num_episodes,
-                    env_id=args.env, policy=args.policy, complete=False)
+    manifest = dict(
+        args=asdict(args),
+        out=os.path.abspath(out),
+        seed=args.seed,
+        num_episodes=args.num_episodes,
+        env_id=args.env,
+        policy=args.policy,
+        complete=False,
+    )
     write_json_atomic(manifest_path, manifest)
     if done:
         log(f"resuming {out}: {len(done)} episode(s) kept, {len(todo)} to collect")
@@ -244,9 +257,14 @@ def run_collection(args: Args, log=print) -> dict:
     complete = len([i for i in indices if i < args.num_episodes]) == args.num_episodes
     eps = [read_episode(p, load_images=False) for p in paths]
     manifest.update(
-        complete=complete, episodes_found=len(eps), success_rate=(sum(e.success for e in eps) / len(eps)) if eps else 0.0,
-        status_counts=dict(Counter(e.status for e in eps)), collected_now=len(results), seconds_now=elapsed,
-        episodes_per_second_now=(len(results) / elapsed) if elapsed > 0 and results else 0.0, num_procs=procs,
+        complete=complete,
+        episodes_found=len(eps),
+        success_rate=(sum(e.success for e in eps) / len(eps)) if eps else 0.0,
+        status_counts=dict(Counter(e.status for e in eps)),
+        collected_now=len(results),
+        seconds_now=elapsed,
+        episodes_per_second_now=(len(results) / elapsed) if elapsed > 0 and results else 0.0,
+        num_procs=procs,
         errors=errors,
     )
     if complete:

@@ -41,7 +41,10 @@ class CollectConfig:
     def env_kwargs(self) -> dict:
         """The kwargs of ``gym.make`` (also stored in the ManiSkill json, for replays)."""
         kw = dict(
-            obs_mode="none", control_mode="pd_joint_pos", reward_mode="sparse", sim_backend="physx_cpu",
+            obs_mode="none",
+            control_mode="pd_joint_pos",
+            reward_mode="sparse",
+            sim_backend="physx_cpu",
             sensor_configs={G.SCENE_CAMERA_UID: dict(width=self.image_size, height=self.image_size)},
         )
         if self.view_camera_size:
@@ -110,7 +113,9 @@ class EpisodeCollector:
                 keys = babbling_keyframes(rng, BabblingConfig(T=cfg.T))
                 # move (recorded in the trajectory, not as a frame) to the babbling start
                 self.executor.motion.sync_base_pose()
-                self.executor.motion.move_to_pose(G.tcp_down_matrix(G.base_to_world(keys[0][:3]), keys[0][3]), collision_aware=False)
+                self.executor.motion.move_to_pose(
+                    G.tcp_down_matrix(G.base_to_world(keys[0][:3]), keys[0][3]), collision_aware=False
+                )
                 steps_before = len(self._traj)  # control steps recorded before I_0
                 res = self.executor.execute(keys, None, check_grasp=False)
                 s0, a_low = actions_from_keyframes(keys)
@@ -121,9 +126,19 @@ class EpisodeCollector:
             else:
                 first = self.executor.render()
                 if action is None:
-                    action = oracle_action(env) if cfg.policy == "oracle" else random_pick_place(
-                        env, rng, RandomPickPlaceConfig(
-                        pick_object_prob=cfg.pick_object_prob, pick_jitter=cfg.pick_jitter, place_in_bowl_prob=cfg.place_in_bowl_prob))
+                    action = (
+                        oracle_action(env)
+                        if cfg.policy == "oracle"
+                        else random_pick_place(
+                            env,
+                            rng,
+                            RandomPickPlaceConfig(
+                                pick_object_prob=cfg.pick_object_prob,
+                                pick_jitter=cfg.pick_jitter,
+                                place_in_bowl_prob=cfg.place_in_bowl_prob,
+                            ),
+                        )
+                    )
                 plan = plan_pick_place(action, first[1], cam, self.hl_cfg)
                 res = self.executor.execute_decomposition(plan.decomposition, first_frame=first)
                 dec = plan.decomposition
@@ -132,10 +147,17 @@ class EpisodeCollector:
                 a_world = a_base.copy()
                 a_world[[0, 1]] = G.base_to_world(np.r_[a_base[:2], 0.0])[:2]
                 a_world[[3, 4]] = G.base_to_world(np.r_[a_base[3:5], 0.0])[:2]
-                hl.update(action_base=a_base, action_world=a_world, action_pixels=action.to_pixels(cam),
-                          heights=np.array([plan.pick_z, plan.place_z]))
-                hl.update(step_stage=dec.step_stage.astype(np.int8), step_primitive=dec.step_primitive.astype(np.int8),
-                          frame_stage=dec.frame_stage.astype(np.int8))
+                hl.update(
+                    action_base=a_base,
+                    action_world=a_world,
+                    action_pixels=action.to_pixels(cam),
+                    heights=np.array([plan.pick_z, plan.place_z]),
+                )
+                hl.update(
+                    step_stage=dec.step_stage.astype(np.int8),
+                    step_primitive=dec.step_primitive.astype(np.int8),
+                    frame_stage=dec.frame_stage.astype(np.int8),
+                )
                 frame_steps = res.frame_env_steps
         except ActionError as e:
             raise ActionError(f"episode {index} (seed {seed}): {e}") from e
@@ -143,21 +165,44 @@ class EpisodeCollector:
         success = bool(info["success"][0])
         goal = u.get_goal_images()
         hl.update(
-            s0=np.asarray(s0, np.float64), a_low=np.asarray(a_low, np.float64), keyframes=np.asarray(keys, np.float64),
-            rgb=res.rgb, depth=res.depth.astype(np.int16), keyframe_env_step=np.asarray(frame_steps, np.int32),
-            goal_rgb=goal["rgb"][0].cpu().numpy(), goal_depth=goal["depth"][0, ..., 0].cpu().numpy().astype(np.int16),
+            s0=np.asarray(s0, np.float64),
+            a_low=np.asarray(a_low, np.float64),
+            keyframes=np.asarray(keys, np.float64),
+            rgb=res.rgb,
+            depth=res.depth.astype(np.int16),
+            keyframe_env_step=np.asarray(frame_steps, np.int32),
+            goal_rgb=goal["rgb"][0].cpu().numpy(),
+            goal_depth=goal["depth"][0, ..., 0].cpu().numpy().astype(np.int16),
         )
         traj, self._traj = self._traj, None
         meta = dict(
-            env_kwargs=cfg.env_kwargs(), max_episode_steps=int(env.spec.max_episode_steps or 0), policy=cfg.policy,
-            collect_config=asdict(cfg), decomposer=asdict(self.hl_cfg.decomposer), heights=asdict(self.hl_cfg.heights),
-            obstacle_aware=self.executor.cfg.obstacle_aware, message=res.message, events=res.events,
-            seconds=time.perf_counter() - t0, plan_seconds=res.plan_seconds, env_steps=res.env_steps,
-            layout_kinds=u.active_kinds(), target=u.target_kind(0),
+            env_kwargs=cfg.env_kwargs(),
+            max_episode_steps=int(env.spec.max_episode_steps or 0),
+            policy=cfg.policy,
+            collect_config=asdict(cfg),
+            decomposer=asdict(self.hl_cfg.decomposer),
+            heights=asdict(self.hl_cfg.heights),
+            obstacle_aware=self.executor.cfg.obstacle_aware,
+            message=res.message,
+            events=res.events,
+            seconds=time.perf_counter() - t0,
+            plan_seconds=res.plan_seconds,
+            env_steps=res.env_steps,
+            layout_kinds=u.active_kinds(),
+            target=u.target_kind(0),
             camera=dict(K=cam.K.tolist(), extrinsic=cam.extrinsic.tolist()),
         )
         return EpisodeRecord(
-            env_id=cfg.env_id, episode_index=index, seed=seed, source=self.source, success=success,
-            status=res.status, completed=res.completed, T=cfg.T, image_size=cfg.image_size,
-            trajectory=traj, hl=hl, meta=meta,
+            env_id=cfg.env_id,
+            episode_index=index,
+            seed=seed,
+            source=self.source,
+            success=success,
+            status=res.status,
+            completed=res.completed,
+            T=cfg.T,
+            image_size=cfg.image_size,
+            trajectory=traj,
+            hl=hl,
+            meta=meta,
         )

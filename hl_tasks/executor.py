@@ -115,7 +115,10 @@ class KeyframeExecutor:
         return np.concatenate(cols)
 
     def execute(
-        self, keyframes: np.ndarray, primitives: np.ndarray | None = None, check_grasp: bool = True,
+        self,
+        keyframes: np.ndarray,
+        primitives: np.ndarray | None = None,
+        check_grasp: bool = True,
         first_frame: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> ExecutionResult:
         """Reach ``keyframes[1:]`` in order (``keyframes[0]`` is the current state ``s0``).
@@ -141,8 +144,10 @@ class KeyframeExecutor:
                 frames.flush()
         depths = frames.depth
         if cfg.obstacle_aware and primitives is not None:
-            keep = [keyframes[int(np.argmax(primitives == PRIMITIVES.index("descend_pick"))) + 1][:2],
-                    keyframes[int(np.argmax(primitives == PRIMITIVES.index("descend_place"))) + 1][:2]]
+            keep = [
+                keyframes[int(np.argmax(primitives == PRIMITIVES.index("descend_pick"))) + 1][:2],
+                keyframes[int(np.argmax(primitives == PRIMITIVES.index("descend_place"))) + 1][:2],
+            ]
             m.set_obstacle_points(self._obstacle_points(depths[0], keep))
         else:
             m.set_obstacle_points(None)
@@ -156,8 +161,11 @@ class KeyframeExecutor:
         prims = primitives if primitives is not None else np.arange(len(keyframes) - 1)
         runs = []
         for t in range(1, len(keyframes)):
-            if runs and primitives is not None and prims[t - 1] == prims[runs[-1][-1] - 1] and _collinear(
-                keyframes[runs[-1][-1]] - keyframes[runs[-1][-1] - 1], keyframes[t] - keyframes[t - 1]
+            if (
+                runs
+                and primitives is not None
+                and prims[t - 1] == prims[runs[-1][-1] - 1]
+                and _collinear(keyframes[runs[-1][-1]] - keyframes[runs[-1][-1] - 1], keyframes[t] - keyframes[t - 1])
             ):
                 runs[-1].append(t)
             else:
@@ -205,11 +213,18 @@ class KeyframeExecutor:
             except MotionError as e:
                 events.append(f"recovery: {e}")
         return ExecutionResult(
-            status=status, completed=completed, message=message,
+            status=status,
+            completed=completed,
+            message=message,
             rgb=np.stack(frames.rgb) if frames.rgb and cfg.render else None,
             depth=np.stack(frames.depth) if frames.depth and cfg.render else None,
-            keyframes_reached=reached, frame_env_steps=np.asarray(frames.steps, dtype=np.int32), env_steps=m.steps, plan_seconds=m.plan_seconds,
-            seconds=time.perf_counter() - t_start, events=events, held_kind=held_kind,
+            keyframes_reached=reached,
+            frame_env_steps=np.asarray(frames.steps, dtype=np.int32),
+            env_steps=m.steps,
+            plan_seconds=m.plan_seconds,
+            seconds=time.perf_counter() - t_start,
+            events=events,
+            held_kind=held_kind,
         )
 
     def execute_decomposition(self, dec: Decomposition, first_frame=None) -> ExecutionResult:

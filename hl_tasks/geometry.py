@@ -89,7 +89,7 @@ def crop_window(img: np.ndarray, row: int, col: int, size: int) -> np.ndarray:
     out = np.zeros((size, size) + img.shape[2:], img.dtype)
     r0, c0, r1, c1 = max(row, 0), max(col, 0), min(row + size, h), min(col + size, w)
     if r0 < r1 and c0 < c1:
-        out[r0 - row: r1 - row, c0 - col: c1 - col] = img[r0:r1, c0:c1]
+        out[r0 - row : r1 - row, c0 - col : c1 - col] = img[r0:r1, c0:c1]
     return out
 
 
@@ -259,16 +259,22 @@ class WorkspaceGrid:
     def base_to_pixel(self, xy_base) -> np.ndarray:
         """Base-frame xy (..., 2) -> continuous (row, col) (..., 2); pixel centres at integers + 0.5."""
         xy = np.asarray(xy_base, dtype=np.float64)
-        return np.stack([(WORKSPACE_HIGH_BASE[0] - xy[..., 0]) / self.pixel_size, (WORKSPACE_HIGH_BASE[1] - xy[..., 1]) / self.pixel_size], -1)
+        return np.stack(
+            [(WORKSPACE_HIGH_BASE[0] - xy[..., 0]) / self.pixel_size, (WORKSPACE_HIGH_BASE[1] - xy[..., 1]) / self.pixel_size], -1
+        )
 
     def pixel_to_base(self, rc) -> np.ndarray:
         """(row, col) (..., 2) -> base xy: integer indices are taken at pixel centres, floats as continuous."""
         if np.issubdtype(np.asarray(rc).dtype, np.integer):
             rc = np.asarray(rc) + 0.5
         rc = np.asarray(rc, dtype=np.float64)
-        return np.stack([WORKSPACE_HIGH_BASE[0] - rc[..., 0] * self.pixel_size, WORKSPACE_HIGH_BASE[1] - rc[..., 1] * self.pixel_size], -1)
+        return np.stack(
+            [WORKSPACE_HIGH_BASE[0] - rc[..., 0] * self.pixel_size, WORKSPACE_HIGH_BASE[1] - rc[..., 1] * self.pixel_size], -1
+        )
 
-    def heightmap(self, rgb: np.ndarray, depth_m: np.ndarray, cam: "CameraGeometry", supersample: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    def heightmap(
+        self, rgb: np.ndarray, depth_m: np.ndarray, cam: "CameraGeometry", supersample: int = 2
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Reproject a camera's RGB-D into the grid: (size, size) heights above the table (m, the highest
         point per cell) and (size, size, 3) uint8 colours of those points. Each camera pixel is sampled
         ``supersample``^2 times so that the grid has no holes."""

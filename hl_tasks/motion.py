@@ -49,15 +49,20 @@ class PandaMotionPlanner:
         self.env = env
         self.base_env = env.unwrapped
         if self.base_env.control_mode != "pd_joint_pos":
-            raise ValueError(f"the motion planner drives control_mode='pd_joint_pos', the env uses {self.base_env.control_mode!r}")
+            raise ValueError(
+                f"the motion planner drives control_mode='pd_joint_pos', the env uses {self.base_env.control_mode!r}"
+            )
         self.cfg = cfg
         self.on_step = on_step
         agent = self.base_env.agent
         links = [link.get_name() for link in self.robot.get_links()]
         joints = [j.get_name() for j in self.robot.get_active_joints()]
         self.planner = mplib.Planner(
-            urdf=agent.urdf_path, srdf=agent.urdf_path.replace(".urdf", ".srdf"),
-            user_link_names=links, user_joint_names=joints, move_group=self.MOVE_GROUP,
+            urdf=agent.urdf_path,
+            srdf=agent.urdf_path.replace(".urdf", ".srdf"),
+            user_link_names=links,
+            user_joint_names=joints,
+            move_group=self.MOVE_GROUP,
         )
         self.planner.joint_vel_limits = np.asarray(self.planner.joint_vel_limits) * cfg.joint_vel_scale
         self.planner.joint_acc_limits = np.asarray(self.planner.joint_acc_limits) * cfg.joint_acc_scale
@@ -122,7 +127,12 @@ class PandaMotionPlanner:
         res = self.planner.plan_screw(target, q0, time_step=dt, use_point_cloud=use_pc)
         if res["status"] != "Success":
             res = self.planner.plan_qpos_to_pose(
-                target, q0, time_step=dt, use_point_cloud=use_pc, planning_time=self.cfg.rrt_planning_time, wrt_world=True,
+                target,
+                q0,
+                time_step=dt,
+                use_point_cloud=use_pc,
+                planning_time=self.cfg.rrt_planning_time,
+                wrt_world=True,
             )
         self.plan_seconds += time.perf_counter() - t0
         status = str(res["status"])

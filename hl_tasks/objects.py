@@ -47,12 +47,20 @@ OBJECT_SPECS: dict[str, ObjectSpec] = {
     "plush": ObjectSpec("plush", (0.036, 0.044), 0.128, 0.07),
     "hammer": ObjectSpec("hammer", (0.083, 0.04), 0.04, 0.024),
     "round_bowl": ObjectSpec(
-        "round_bowl", (ROUND_BOWL_RADIUS,) * 2, BOWL_HEIGHT, BOWL_WALL_T,
-        inner_half_extent=(ROUND_BOWL_RADIUS - BOWL_WALL_T,) * 2, floor_top=BOWL_FLOOR_T,
+        "round_bowl",
+        (ROUND_BOWL_RADIUS,) * 2,
+        BOWL_HEIGHT,
+        BOWL_WALL_T,
+        inner_half_extent=(ROUND_BOWL_RADIUS - BOWL_WALL_T,) * 2,
+        floor_top=BOWL_FLOOR_T,
     ),
     "rect_bowl": ObjectSpec(
-        "rect_bowl", RECT_BOWL_HALF, BOWL_HEIGHT, BOWL_WALL_T,
-        inner_half_extent=(RECT_BOWL_HALF[0] - BOWL_WALL_T, RECT_BOWL_HALF[1] - BOWL_WALL_T), floor_top=BOWL_FLOOR_T,
+        "rect_bowl",
+        RECT_BOWL_HALF,
+        BOWL_HEIGHT,
+        BOWL_WALL_T,
+        inner_half_extent=(RECT_BOWL_HALF[0] - BOWL_WALL_T, RECT_BOWL_HALF[1] - BOWL_WALL_T),
+        floor_top=BOWL_FLOOR_T,
     ),
 }
 
@@ -84,7 +92,7 @@ def build_sponge(scene, name: str = "sponge"):
 
 
 def _icosahedron_vertices() -> np.ndarray:
-    phi = (1 + 5 ** 0.5) / 2
+    phi = (1 + 5**0.5) / 2
     v = []
     for a in (-1, 1):
         for c in (-phi, phi):

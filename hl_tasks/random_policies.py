@@ -78,7 +78,9 @@ def random_pick_place(env, rng: np.random.RandomState, cfg: RandomPickPlaceConfi
     else:
         place_xy = rng.uniform(lo + cfg.place_margin, hi - cfg.place_margin)
     place_yaw = pick_yaw + rng.uniform(-np.pi / 2, np.pi / 2)
-    return HighLevelAction(float(pick_xy[0]), float(pick_xy[1]), float(pick_yaw), float(place_xy[0]), float(place_xy[1]), float(place_yaw))
+    return HighLevelAction(
+        float(pick_xy[0]), float(pick_xy[1]), float(pick_yaw), float(place_xy[0]), float(place_xy[1]), float(place_yaw)
+    )
 
 
 @dataclass(frozen=True)

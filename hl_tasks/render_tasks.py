@@ -28,8 +28,9 @@ class Args:
 
 
 def render_task(env_id: str, seed: int = 0, image_size: int = 256) -> np.ndarray:
-    import hl_tasks  # noqa: F401  (registers the tasks)
     from PIL import Image
+
+    import hl_tasks  # noqa: F401  (registers the tasks)
 
     env = gym.make(env_id, obs_mode="rgb", render_mode="rgb_array", sensor_configs=dict(width=image_size, height=image_size))
     try:
@@ -46,8 +47,9 @@ def render_task(env_id: str, seed: int = 0, image_size: int = 256) -> np.ndarray
 
 
 def main(args: Args) -> None:
-    import hl_tasks
     from PIL import Image
+
+    import hl_tasks
 
     os.makedirs(args.out, exist_ok=True)
     for env_id in args.tasks or hl_tasks.TASK_IDS:

@@ -10,8 +10,9 @@ is imported; this module imports it (also in the tool's worker processes, which 
 
 import multiprocessing as mp
 
-import hl_tasks  # noqa: F401  (registers the envs, here and in spawned workers)
 from mani_skill.trajectory.replay_trajectory import main, parse_args
+
+import hl_tasks  # noqa: F401  (registers the envs, here and in spawned workers)
 
 if __name__ == "__main__":
     mp.set_start_method("spawn")

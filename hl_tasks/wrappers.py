@@ -37,8 +37,15 @@ class PlannedPickPlace:
     decomposition: Decomposition
 
 
-def plan_pick_place(action: HighLevelAction, depth_mm: np.ndarray | None, cam: G.CameraGeometry, cfg: HighLevelConfig, s0=None,
-                    heightmap: np.ndarray | None = None, pick_z: float | None = None) -> PlannedPickPlace:
+def plan_pick_place(
+    action: HighLevelAction,
+    depth_mm: np.ndarray | None,
+    cam: G.CameraGeometry,
+    cfg: HighLevelConfig,
+    s0=None,
+    heightmap: np.ndarray | None = None,
+    pick_z: float | None = None,
+) -> PlannedPickPlace:
     """Resolve the heights of an action from a depth image (or its ``heightmap``) and decompose it.
 
     ``pick_z`` (base-frame TCP height of the grasp, e.g. a grasp planner's gripper depth) replaces the
@@ -50,8 +57,12 @@ def plan_pick_place(action: HighLevelAction, depth_mm: np.ndarray | None, cam: G
     pz, qz = resolve_heights(action, depth_m, cam, cfg.heights, heightmap=heightmap)
     if pick_z is not None:
         qz, pz = qz + (float(pick_z) - pz), float(pick_z)
-    dec = decompose((action.pick_x, action.pick_y, pz, action.pick_theta), (action.place_x, action.place_y, qz, action.place_theta),
-                    s0=DEFAULT_S0 if s0 is None else s0, cfg=cfg.decomposer)
+    dec = decompose(
+        (action.pick_x, action.pick_y, pz, action.pick_theta),
+        (action.place_x, action.place_y, qz, action.place_theta),
+        s0=DEFAULT_S0 if s0 is None else s0,
+        cfg=cfg.decomposer,
+    )
     return PlannedPickPlace(action, pz, qz, dec)
 
 
@@ -92,8 +103,10 @@ class HighLevelActionWrapper(gym.Wrapper):
         goal = u.get_goal_images()
         self._last = (rgb, depth_mm)
         return dict(
-            rgb=rgb, depth=G.depth_to_meters(depth_mm).astype(np.float32),
-            goal_rgb=goal["rgb"][0].cpu().numpy(), goal_depth=G.depth_to_meters(goal["depth"][0].cpu().numpy()).astype(np.float32),
+            rgb=rgb,
+            depth=G.depth_to_meters(depth_mm).astype(np.float32),
+            goal_rgb=goal["rgb"][0].cpu().numpy(),
+            goal_depth=G.depth_to_meters(goal["depth"][0].cpu().numpy()).astype(np.float32),
         )
 
     def reset(self, **kwargs):
@@ -191,4 +204,11 @@ def _scalar(v):
     return v
 
 
-__all__ = ["ActionError", "HighLevelActionWrapper", "LowLevelActionWrapper", "HighLevelConfig", "plan_pick_place", "PlannedPickPlace"]
+__all__ = [
+    "ActionError",
+    "HighLevelActionWrapper",
+    "LowLevelActionWrapper",
+    "HighLevelConfig",
+    "plan_pick_place",
+    "PlannedPickPlace",
+]

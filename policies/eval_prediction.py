@@ -93,7 +93,7 @@ def evaluate(args: Args) -> dict:
     stage_vals = {s: dict(psnr=[], ssim=[]) for s in STAGES}
     strips = []
     for k in range(0, len(ids), args.batch_size):
-        b = batch_of(ds, ids[k:k + args.batch_size])
+        b = batch_of(ds, ids[k : k + args.batch_size])
         gt = b["frames"]
         acc = None
         for _ in range(args.samples):
@@ -122,13 +122,25 @@ def evaluate(args: Args) -> dict:
             for i in range(min(args.strips - len(strips), gt.shape[0])):
                 strips.append((gt[i], pred[i]))
     res = dict(
-        ckpt=args.ckpt, kind=model.kind, config=model.cfg.to_dict() if model.cfg else None, step=int(ck.get("step", 0)), data=args.data,
-        examples=len(ids), split=args.split, samples=args.samples, seed=args.seed, z="prior mean" if args.z_mean else "prior sample",
-        psnr_last=_mean_se(per["psnr_last"]), ssim_last=_mean_se(per["ssim_last"]),
+        ckpt=args.ckpt,
+        kind=model.kind,
+        config=model.cfg.to_dict() if model.cfg else None,
+        step=int(ck.get("step", 0)),
+        data=args.data,
+        examples=len(ids),
+        split=args.split,
+        samples=args.samples,
+        seed=args.seed,
+        z="prior mean" if args.z_mean else "prior sample",
+        psnr_last=_mean_se(per["psnr_last"]),
+        ssim_last=_mean_se(per["ssim_last"]),
         psnr_seq=_mean_se(per["psnr_seq"]) if per["psnr_seq"] else None,
         ssim_seq=_mean_se(per["ssim_seq"]) if per["ssim_seq"] else None,
-        per_stage={n: dict(psnr=_mean_se(v["psnr"]), ssim=_mean_se(v["ssim"])) for n, v in stage_vals.items()} if per["psnr_seq"] else None,
-        lpips=None, lpips_note="not computed: LPIPS needs pretrained AlexNet/VGG weights, which cannot be downloaded on this machine",
+        per_stage={n: dict(psnr=_mean_se(v["psnr"]), ssim=_mean_se(v["ssim"])) for n, v in stage_vals.items()}
+        if per["psnr_seq"]
+        else None,
+        lpips=None,
+        lpips_note="not computed: LPIPS needs pretrained AlexNet/VGG weights, which cannot be downloaded on this machine",
     )
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w") as f:

@@ -119,9 +119,15 @@ def make_env(env_id: str, policy_kind: str, max_steps: int, env_kwargs: dict | N
     from hl_tasks import geometry as G
     from hl_tasks.wrappers import HighLevelActionWrapper, HighLevelConfig, LowLevelActionWrapper
 
-    env = gym.make(env_id, obs_mode="none", control_mode="pd_joint_pos", reward_mode="sparse", sim_backend="physx_cpu",
-                   sensor_configs={G.SCENE_CAMERA_UID: dict(width=G.DEFAULT_IMAGE_SIZE, height=G.DEFAULT_IMAGE_SIZE)},
-                   **(env_kwargs or {}))
+    env = gym.make(
+        env_id,
+        obs_mode="none",
+        control_mode="pd_joint_pos",
+        reward_mode="sparse",
+        sim_backend="physx_cpu",
+        sensor_configs={G.SCENE_CAMERA_UID: dict(width=G.DEFAULT_IMAGE_SIZE, height=G.DEFAULT_IMAGE_SIZE)},
+        **(env_kwargs or {}),
+    )
     if policy_kind == "low_level":
         return LowLevelActionWrapper(env, max_steps=max_steps)
     return HighLevelActionWrapper(env, HighLevelConfig(clip_actions=True, max_high_level_steps=max_steps))
@@ -149,10 +155,23 @@ def run_control_episode(policy, wenv, seed: int, video_every: int = 5) -> tuple[
             frames.append(obs["rgb"] if "rgb" in obs else wenv.frame())
         if done:
             break
-    rec = dict(seed=seed, success=bool(success), success_at_end=bool(success_end), score=score, steps=wenv.t, iterations=0,
-               seconds=time.perf_counter() - t0, plan_seconds=float(np.sum(plan_s)),
-               avg_plan_seconds=float(np.mean(plan_s)) if plan_s else 0.0, failure_reason="" if success else reason, picks=0,
-               picks_held=0, picks_target=0, pick_outcomes=[], last_status=None)
+    rec = dict(
+        seed=seed,
+        success=bool(success),
+        success_at_end=bool(success_end),
+        score=score,
+        steps=wenv.t,
+        iterations=0,
+        seconds=time.perf_counter() - t0,
+        plan_seconds=float(np.sum(plan_s)),
+        avg_plan_seconds=float(np.mean(plan_s)) if plan_s else 0.0,
+        failure_reason="" if success else reason,
+        picks=0,
+        picks_held=0,
+        picks_target=0,
+        pick_outcomes=[],
+        last_status=None,
+    )
     return rec, [], frames
 
 
@@ -201,11 +220,23 @@ def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
             reason = "max_steps"
         if terminated or truncated:
             break
-    rec = dict(seed=seed, success=success, steps=steps, iterations=iterations, seconds=time.perf_counter() - t0,
-               plan_seconds=float(np.sum(plan_s)), avg_plan_seconds=float(np.mean(plan_s)) if plan_s else 0.0,
-               failure_reason=reason, picks=len(picks), picks_held=sum(p != "missed" for p in picks),
-               picks_target=sum(p == "target" for p in picks), pick_outcomes=picks,
-               last_status=getattr(info.get("execution"), "status", None), actions=actions, costs=costs)
+    rec = dict(
+        seed=seed,
+        success=success,
+        steps=steps,
+        iterations=iterations,
+        seconds=time.perf_counter() - t0,
+        plan_seconds=float(np.sum(plan_s)),
+        avg_plan_seconds=float(np.mean(plan_s)) if plan_s else 0.0,
+        failure_reason=reason,
+        picks=len(picks),
+        picks_held=sum(p != "missed" for p in picks),
+        picks_target=sum(p == "target" for p in picks),
+        pick_outcomes=picks,
+        last_status=getattr(info.get("execution"), "status", None),
+        actions=actions,
+        costs=costs,
+    )
     return rec, rows, frames
 
 
@@ -245,8 +276,14 @@ def summarize(records: list[dict], args: Args, policy, options: dict) -> dict:
     picks = sum(r["picks"] for r in records)
     picks_target = sum(r.get("picks_target", 0) for r in records)
     s = dict(
-        policy=args.policy, options=options, env_id=args.env, episodes=n, seeds=sorted(r["seed"] for r in records),
-        success_rate=len(succ) / n if n else 0.0, successes=len(succ), success_ci95=list(wilson(len(succ), n)),
+        policy=args.policy,
+        options=options,
+        env_id=args.env,
+        episodes=n,
+        seeds=sorted(r["seed"] for r in records),
+        success_rate=len(succ) / n if n else 0.0,
+        successes=len(succ),
+        success_ci95=list(wilson(len(succ), n)),
         avg_steps=float(np.mean([r["steps"] for r in records])) if n else 0.0,
         avg_steps_solved=float(np.mean([r["steps"] for r in succ])) if succ else None,
         avg_cem_iterations=float(np.mean([r["iterations"] for r in records])) if policy.plans and n else None,
@@ -257,14 +294,20 @@ def summarize(records: list[dict], args: Args, policy, options: dict) -> dict:
         pick_success_ci95=list(wilson(picks_target, picks)) if picks else None,
         first_pick_success_rate=_first_pick_rate(records),
         pick_outcomes={k: sum(o == k for r in records for o in r.get("pick_outcomes", [])) for k in PICK_OUTCOMES},
-        failure_reasons={k: sum(1 for r in records if r["failure_reason"] == k) for k in sorted({r["failure_reason"] for r in records if not r["success"]})},
+        failure_reasons={
+            k: sum(1 for r in records if r["failure_reason"] == k)
+            for k in sorted({r["failure_reason"] for r in records if not r["success"]})
+        },
         max_steps=_max_steps(args, policy),
         machine=_machine(),
     )
     if policy.kind == "control":
         ends = sum(bool(r["success_at_end"]) for r in records)
-        s.update(avg_score=float(np.mean([r["score"] for r in records])) if n else 0.0,
-                 success_at_end_rate=ends / n if n else 0.0, success_at_end_ci95=list(wilson(ends, n)))
+        s.update(
+            avg_score=float(np.mean([r["score"] for r in records])) if n else 0.0,
+            success_at_end_rate=ends / n if n else 0.0,
+            success_at_end_ci95=list(wilson(ends, n)),
+        )
     return s
 
 
@@ -298,16 +341,20 @@ def _rate(s: dict, key: str) -> str:
 
 def _markdown(s: dict) -> str:
     if "avg_score" in s:
-        return ("| policy | task | episodes | score (steps at the goal) | success | success at end | s / decision |\n"
-                "|---|---|---|---|---|---|---|\n"
-                f"| {s['policy']} | {s['env_id']} | {s['episodes']} | {s['avg_score']:.1f} / {s['max_steps']} | "
-                f"{_rate(s, 'success')} | {_rate(s, 'success_at_end')} | {s['avg_plan_seconds']:.4f} |\n")
+        return (
+            "| policy | task | episodes | score (steps at the goal) | success | success at end | s / decision |\n"
+            "|---|---|---|---|---|---|---|\n"
+            f"| {s['policy']} | {s['env_id']} | {s['episodes']} | {s['avg_score']:.1f} / {s['max_steps']} | "
+            f"{_rate(s, 'success')} | {_rate(s, 'success_at_end')} | {s['avg_plan_seconds']:.4f} |\n"
+        )
     it = "n/a" if s["avg_cem_iterations"] is None else f"{s['avg_cem_iterations']:.2f}"
     pk = "n/a" if s["pick_success_rate"] is None else f"{100 * s['pick_success_rate']:.0f}%"
-    return ("| policy | task | episodes | success | avg CEM iterations | avg steps | plan s / decision | pick success |\n"
-            "|---|---|---|---|---|---|---|---|\n"
-            f"| {s['policy']} | {s['env_id']} | {s['episodes']} | {_rate(s, 'success')} | {it} | {s['avg_steps']:.2f} | "
-            f"{s['avg_plan_seconds']:.2f} | {pk} |\n")
+    return (
+        "| policy | task | episodes | success | avg CEM iterations | avg steps | plan s / decision | pick success |\n"
+        "|---|---|---|---|---|---|---|---|\n"
+        f"| {s['policy']} | {s['env_id']} | {s['episodes']} | {_rate(s, 'success')} | {it} | {s['avg_steps']:.2f} | "
+        f"{s['avg_plan_seconds']:.2f} | {pk} |\n"
+    )
 
 
 def evaluate(args: Args) -> dict:
@@ -327,8 +374,10 @@ def evaluate(args: Args) -> dict:
         from policies.train.seeds import describe_ranges
 
         what = "; ".join(f"{x['checkpoint']} was trained on {x['env_id']} seeds {describe_ranges(x['seeds'])}" for x in leaks)
-        raise SystemExit(f"error: evaluation seeds {seeds[0]}-{seeds[-1]} overlap the training data: {what}. Use the test seeds "
-                         "(--seed 1000), or pass --allow-train-seeds to run anyway (the summary records it)")
+        raise SystemExit(
+            f"error: evaluation seeds {seeds[0]}-{seeds[-1]} overlap the training data: {what}. Use the test seeds "
+            "(--seed 1000), or pass --allow-train-seeds to run anyway (the summary records it)"
+        )
     os.makedirs(args.out, exist_ok=True)
     ep_path = os.path.join(args.out, "episodes.jsonl")
     if os.path.exists(ep_path) and not args.resume:
@@ -340,8 +389,12 @@ def evaluate(args: Args) -> dict:
         if policy.kind == "control":
             from policies.bc.env import ControlWrapper
 
-            wenv = ControlWrapper(args.env, _max_steps(args, policy), images=getattr(policy, "needs_images", True),
-                                  views=getattr(policy, "needs_views", ()))
+            wenv = ControlWrapper(
+                args.env,
+                _max_steps(args, policy),
+                images=getattr(policy, "needs_images", True),
+                views=getattr(policy, "needs_views", ()),
+            )
             episode = lambda p, w, sd: run_control_episode(p, w, sd, video_every=5 if args.videos else 0)  # noqa: E731
         else:
             wenv = make_env(args.env, policy.kind, _max_steps(args, policy), policy.env_kwargs)

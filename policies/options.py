@@ -85,8 +85,10 @@ def parse_options(cls, raw: dict[str, Any], policy: str = "") -> Any:
     who = f"policy {policy!r}" if policy else cls.__name__
     if unknown:
         valid = ", ".join(fields) if fields else "none"
-        raise OptionError(f"unknown option(s) {', '.join(unknown)} for {who}; valid options: {valid} "
-                          f"(--list-opts shows their types and defaults)")
+        raise OptionError(
+            f"unknown option(s) {', '.join(unknown)} for {who}; valid options: {valid} "
+            f"(--list-opts shows their types and defaults)"
+        )
     values = {}
     for k, v in raw.items():
         try:

@@ -1,10 +1,10 @@
 """Markdown tables from result files, so that docs/RESULTS.md is pasted from outputs, not typed.
 
-    python -m policies.report prediction runs/eval/pred/*.json     # Tables 1-3 (eval_prediction JSONs)
-    python -m policies.report evaluation runs/eval/*/*/summary.json  # success / CEM iterations / time
-    python -m policies.report bc runs/bc_train/NAME ...              # BC Table 1 (pairs with runs/eval/bc/NAME)
-    python -m policies.report bc --eval-root runs/eval/bc3 runs/bc_train3/NAME ...
-    python -m policies.report picks runs/eval/gqcnn/*/summary.json   # Table 7: what each pick held
+python -m policies.report prediction runs/eval/pred/*.json     # Tables 1-3 (eval_prediction JSONs)
+python -m policies.report evaluation runs/eval/*/*/summary.json  # success / CEM iterations / time
+python -m policies.report bc runs/bc_train/NAME ...              # BC Table 1 (pairs with runs/eval/bc/NAME)
+python -m policies.report bc --eval-root runs/eval/bc3 runs/bc_train3/NAME ...
+python -m policies.report picks runs/eval/gqcnn/*/summary.json   # Table 7: what each pick held
 """
 
 from __future__ import annotations
@@ -23,8 +23,10 @@ def prediction(paths: list[str]) -> str:
     rows = [(p, json.load(open(p))) for p in paths]
     out = _head("model (file)", "examples", "last PSNR", "last SSIM", "seq PSNR", "seq SSIM")
     for p, d in rows:
-        out.append(f"| {d['kind']} `{p}` | {d['examples']} | {_ms(d['psnr_last'])} | {_ms(d['ssim_last'], digits=3)} | "
-                   f"{_ms(d['psnr_seq'])} | {_ms(d['ssim_seq'], digits=3)} |")
+        out.append(
+            f"| {d['kind']} `{p}` | {d['examples']} | {_ms(d['psnr_last'])} | {_ms(d['ssim_last'], digits=3)} | "
+            f"{_ms(d['psnr_seq'])} | {_ms(d['ssim_seq'], digits=3)} |"
+        )
     out += [""] + _head("model (file)", "approach PSNR / SSIM", "grasp", "move", "release")
     for p, d in rows:
         if not d.get("per_stage"):
@@ -45,8 +47,16 @@ def _episodes(summary: dict) -> str:
 
 
 def evaluation(paths: list[str]) -> str:
-    out = _head("policy", "task", "episodes (seeds)", "success", "avg CEM iterations (solved)", "avg decisions",
-                "plan s / decision", "pick success")
+    out = _head(
+        "policy",
+        "task",
+        "episodes (seeds)",
+        "success",
+        "avg CEM iterations (solved)",
+        "avg decisions",
+        "plan s / decision",
+        "pick success",
+    )
     for p in paths:
         s = json.load(open(p))
         it = "n/a"
@@ -58,8 +68,10 @@ def evaluation(paths: list[str]) -> str:
         name = f"{s['policy']} ({opts})" if opts else s["policy"]
         ci = s.get("success_ci95")
         rate = f"{100 * s['success_rate']:.0f}%" + (f" [{100 * ci[0]:.0f}, {100 * ci[1]:.0f}]" if ci else "")
-        out.append(f"| {name} | {s['env_id']} | {_episodes(s)} | {rate} | {it} | "
-                   f"{s['avg_steps']:.2f} | {s['avg_plan_seconds']:.2f} | {pk} |")
+        out.append(
+            f"| {name} | {s['env_id']} | {_episodes(s)} | {rate} | {it} | "
+            f"{s['avg_steps']:.2f} | {s['avg_plan_seconds']:.2f} | {pk} |"
+        )
     return "\n".join(out)
 
 
@@ -72,8 +84,16 @@ def bc(train_dirs: list[str], eval_root: str = "runs/eval/bc") -> str:
     """One row per BC run: its ``result.json`` (training) and ``EVAL_ROOT/<name>/summary.json`` (test episodes)."""
     import os
 
-    out = _head("model (run)", "train demos", "test episodes (seeds)", "score (of steps)", "success", "success at end",
-                "parameters", "batches/s")
+    out = _head(
+        "model (run)",
+        "train demos",
+        "test episodes (seeds)",
+        "score (of steps)",
+        "success",
+        "success at end",
+        "parameters",
+        "batches/s",
+    )
     for d in train_dirs:
         rp = os.path.join(d, "result.json")
         if not os.path.exists(rp):  # a run still training (or stopped before its end): say so, do not guess
@@ -83,21 +103,45 @@ def bc(train_dirs: list[str], eval_root: str = "runs/eval/bc") -> str:
         sp = os.path.join(eval_root, os.path.basename(d.rstrip("/")), "summary.json")
         s = json.load(open(sp)) if os.path.exists(sp) else None
         seeds = _episodes(s) if s else "not run"
-        cells = (f"{s['avg_score']:.1f} / {s['max_steps']}", f"{100 * s['success_rate']:.0f}%", f"{100 * s['success_at_end_rate']:.0f}%") if s else ("", "", "")
-        out.append(f"| {r['model']} (`{os.path.basename(d.rstrip('/'))}`, {r['steps']} steps) | {r['train_episodes']} | {seeds} | "
-                   + " | ".join(cells) + f" | {r['params']:,} | {_rate(r.get('steps_per_second_this_run', r.get('batches_per_second_this_run')))} |")
+        cells = (
+            (
+                f"{s['avg_score']:.1f} / {s['max_steps']}",
+                f"{100 * s['success_rate']:.0f}%",
+                f"{100 * s['success_at_end_rate']:.0f}%",
+            )
+            if s
+            else ("", "", "")
+        )
+        out.append(
+            f"| {r['model']} (`{os.path.basename(d.rstrip('/'))}`, {r['steps']} steps) | {r['train_episodes']} | {seeds} | "
+            + " | ".join(cells)
+            + f" | {r['params']:,} | {_rate(r.get('steps_per_second_this_run', r.get('batches_per_second_this_run')))} |"
+        )
     return "\n".join(out)
 
 
 def picks(paths: list[str]) -> str:
-    out = _head("policy", "task", "episodes (seeds)", "first-pick success", "target", "missed", "dropped", "bowl",
-                "distractor", "plan s / decision")
+    out = _head(
+        "policy",
+        "task",
+        "episodes (seeds)",
+        "first-pick success",
+        "target",
+        "missed",
+        "dropped",
+        "bowl",
+        "distractor",
+        "plan s / decision",
+    )
     for p in paths:
         s = json.load(open(p))
         o = s["pick_outcomes"]
         fp = "n/a" if s.get("first_pick_success_rate") is None else f"{100 * s['first_pick_success_rate']:.0f}%"
-        out.append(f"| {s['policy']} | {s['env_id']} | {_episodes(s)} | {fp} | "
-                   + " | ".join(str(o[k]) for k in ("target", "missed", "dropped", "bowl", "distractor")) + f" | {s['avg_plan_seconds']:.2f} |")
+        out.append(
+            f"| {s['policy']} | {s['env_id']} | {_episodes(s)} | {fp} | "
+            + " | ".join(str(o[k]) for k in ("target", "missed", "dropped", "bowl", "distractor"))
+            + f" | {s['avg_plan_seconds']:.2f} |"
+        )
     return "\n".join(out)
 
 
@@ -113,7 +157,7 @@ def main(argv: list[str]) -> int:
             print("error: --eval-root needs a folder", file=sys.stderr)
             return 2
         root = args[i + 1]
-        print(bc(args[:i] + args[i + 2:], eval_root=root))
+        print(bc(args[:i] + args[i + 2 :], eval_root=root))
         return 0
     print(tables[argv[0]](args))
     return 0

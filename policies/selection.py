@@ -20,29 +20,53 @@ import tyro
 from policies.train.seeds import SELECT_SEEDS
 
 
-def select_by_rollouts(run: str, policy: str, env_id: str, episodes: int = 20, last: int = 4, threads: int = 1,
-                       quiet: bool = False) -> dict:
+def select_by_rollouts(
+    run: str, policy: str, env_id: str, episodes: int = 20, last: int = 4, threads: int = 1, quiet: bool = False
+) -> dict:
     from demos.writer import write_json_atomic
     from policies.evaluate import Args as EvalArgs
     from policies.evaluate import evaluate
     from policies.train.checkpoint_io import load_state, save_state
 
-    snaps = sorted(glob.glob(os.path.join(run, "snapshots", "step_*.pt")))[-max(1, last):]
+    snaps = sorted(glob.glob(os.path.join(run, "snapshots", "step_*.pt")))[-max(1, last) :]
     if not snaps:
         raise SystemExit(f"error: {run}/snapshots holds no step_*.pt (train with --select-by rollouts to keep them)")
     rows = []
     for path in snaps:
         step = int(os.path.basename(path)[5:-3])
         out = os.path.join(run, "selection", f"step_{step:07d}")
-        s = evaluate(EvalArgs(policy=policy, env=env_id, out=out, episodes=episodes, seed=SELECT_SEEDS.start,
-                              opt=[f"ckpt={path}"], resume=True, videos=False, strips=False, threads=threads, quiet=quiet))
-        rows.append(dict(step=step, path=path, success_rate=s["success_rate"], avg_score=s.get("avg_score"),
-                         episodes=s["episodes"], seeds=[SELECT_SEEDS.start, SELECT_SEEDS.start + episodes - 1]))
+        s = evaluate(
+            EvalArgs(
+                policy=policy,
+                env=env_id,
+                out=out,
+                episodes=episodes,
+                seed=SELECT_SEEDS.start,
+                opt=[f"ckpt={path}"],
+                resume=True,
+                videos=False,
+                strips=False,
+                threads=threads,
+                quiet=quiet,
+            )
+        )
+        rows.append(
+            dict(
+                step=step,
+                path=path,
+                success_rate=s["success_rate"],
+                avg_score=s.get("avg_score"),
+                episodes=s["episodes"],
+                seeds=[SELECT_SEEDS.start, SELECT_SEEDS.start + episodes - 1],
+            )
+        )
     best = max(rows, key=lambda r: (r["success_rate"], r["avg_score"] or 0.0, r["step"]))
     d = load_state(best["path"])
     card = d["extra"].get("card", {})
-    card.update(selected_by=f"rollouts: success {best['success_rate']:.2f} on {env_id} seeds {best['seeds'][0]}-{best['seeds'][1]}",
-                selection=rows)
+    card.update(
+        selected_by=f"rollouts: success {best['success_rate']:.2f} on {env_id} seeds {best['seeds'][0]}-{best['seeds'][1]}",
+        selection=rows,
+    )
     d["extra"]["card"] = card
     save_state(os.path.join(run, "best.pt"), d)
     res = dict(policy=policy, env_id=env_id, chosen_step=best["step"], candidates=rows)

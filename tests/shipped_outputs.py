@@ -21,13 +21,22 @@ def fixed_output(name: str) -> list[float]:
         if model.kind == "bc":
             cfg = model.cfg
             if cfg.images:
-                x = torch.rand(2, *((cfg.input_window,) if cfg.sequence else ()), cfg.image_channels, cfg.image_size, cfg.image_size, generator=g)
+                x = torch.rand(
+                    2,
+                    *((cfg.input_window,) if cfg.sequence else ()),
+                    cfg.image_channels,
+                    cfg.image_size,
+                    cfg.image_size,
+                    generator=g,
+                )
             else:
                 x = torch.randn(2, *((cfg.input_window,) if cfg.sequence else ()), cfg.state_dim, generator=g)
             from policies.bc import env as E
 
             p = torch.randn(2, len(E.PROPRIO_INDEX), generator=g) if cfg.uses_proprio else None
-            first = torch.rand(2, cfg.image_channels, cfg.image_size, cfg.image_size, generator=g) if cfg.uses_first_frame else None
+            first = (
+                torch.rand(2, cfg.image_channels, cfg.image_size, cfg.image_size, generator=g) if cfg.uses_first_frame else None
+            )
             mu, log_std = model(x, p, first)
             out = torch.cat([mu.flatten(), log_std.flatten()])
         elif model.kind in ("svg", "cvae"):

@@ -50,7 +50,7 @@ def test_heights_come_from_the_depth_image():
     # a 4 cm tall box under the pick point: raise the surface there
     (u, v), _ = CAM.world_to_pixel(G.base_to_world([0.45, 0.0, 0.0]))
     d = depth.copy()
-    d[int(v) - 2: int(v) + 3, int(u) - 2: int(u) + 3] -= 0.04
+    d[int(v) - 2 : int(v) + 3, int(u) - 2 : int(u) + 3] -= 0.04
     cfg = HeightConfig()
     pz, qz = resolve_heights(a, d, CAM, cfg)
     assert pz == pytest.approx(0.04 - min(cfg.max_grasp_depth, 0.02), abs=2e-3)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from policies.bc.models import IMAGE_MODELS, MODELS, BCConfig, BCModel
 from policies.bc import env as E
+from policies.bc.models import IMAGE_MODELS, MODELS, BCConfig, BCModel
 
 
 @pytest.fixture(scope="module")
@@ -77,10 +77,11 @@ def test_policy_state_appends_the_object_to_goal_vector():
     x = E.policy_state(raw, [E.kind_index("football"), E.kind_index("sponge")])
     assert x.shape == (2, E.POLICY_STATE_DIM) and torch.equal(x[:, : E.RAW_STATE_DIM], torch.as_tensor(raw))
     d = x[:, E.RAW_STATE_DIM : E.RAW_STATE_DIM + 3]
-    assert torch.allclose(d[0], torch.tensor([-0.3, 0.4, 0.5])) and torch.allclose(d[1], torch.tensor([0.1, 0.2, 0.05 ** 0.5]))
+    assert torch.allclose(d[0], torch.tensor([-0.3, 0.4, 0.5])) and torch.allclose(d[1], torch.tensor([0.1, 0.2, 0.05**0.5]))
     onehot = x[:, E.RAW_STATE_DIM + 6 :]
     assert onehot[0, E.kind_index("football")] == 1 and onehot[1, E.kind_index("sponge")] == 1 and torch.all(onehot.sum(1) == 1)
     assert torch.equal(E.policy_state(raw[0], E.kind_index("football")), x[0])  # one state, one kind
+
     # yaw of the object relative to the hand, folded by the gripper's half-turn symmetry
     def quat(yaw):
         return [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
@@ -146,7 +147,9 @@ def test_first_frame_models_see_the_episode_start(name):
     assert not torch.allclose(m(x, p, torch.rand(2, 4, 64, 64))[0], mu)  # the first image is an input
     with pytest.raises(ValueError, match="first image"):
         m(x, p)
-    assert BCConfig.from_dict({k: v for k, v in BCConfig(model=name).to_dict().items() if k != "first_frame"}).first_frame is False
+    assert (
+        BCConfig.from_dict({k: v for k, v in BCConfig(model=name).to_dict().items() if k != "first_frame"}).first_frame is False
+    )
 
 
 def test_first_images_are_each_rows_episode_start(bc_data):
@@ -204,7 +207,11 @@ def test_keypoint_encoder_finds_a_bright_spot():
 
 
 def test_configs_of_earlier_checkpoints_keep_their_architecture():
-    old = {k: v for k, v in BCConfig(model="bc_cnn_lstm").to_dict().items() if k not in ("encoder", "proprio", "residual", "aux_weight")}
+    old = {
+        k: v
+        for k, v in BCConfig(model="bc_cnn_lstm").to_dict().items()
+        if k not in ("encoder", "proprio", "residual", "aux_weight")
+    }
     cfg = BCConfig.from_dict(old)
     assert (cfg.encoder, cfg.proprio, cfg.residual, cfg.aux_weight) == ("conv", False, False, 0.0)
     with pytest.raises(ValueError, match="encoder"):
@@ -259,24 +266,62 @@ def test_train_cli_and_harness(bc_data, tmp_path, name, first_frame):
     from policies.evaluate import evaluate
 
     _, out, _ = bc_data
-    res = train(Args(model=name, data=[out], out=str(tmp_path / "m"), steps=30, eval_every=15, warmup=0, quiet=True,
-                     first_frame=first_frame))
+    res = train(
+        Args(
+            model=name,
+            data=[out],
+            out=str(tmp_path / "m"),
+            steps=30,
+            eval_every=15,
+            warmup=0,
+            quiet=True,
+            first_frame=first_frame,
+        )
+    )
     assert res["params"] > 0 and res["steps"] == 30 and res["steps_per_second_this_run"] > 0
     model, _ = load_bc(str(tmp_path / "m" / "best.pt"))
     assert model.cfg.model == name and model.cfg.uses_first_frame == first_frame
     with pytest.raises(SystemExit, match="auto-resume"):  # OUT/last.pt exists: continuing it must be asked for
-        train(Args(model=name, data=[out], out=str(tmp_path / "m"), steps=30, eval_every=15, warmup=0, quiet=True,
-                   first_frame=first_frame))
+        train(
+            Args(
+                model=name,
+                data=[out],
+                out=str(tmp_path / "m"),
+                steps=30,
+                eval_every=15,
+                warmup=0,
+                quiet=True,
+                first_frame=first_frame,
+            )
+        )
     ev = str(tmp_path / "ev")
     # the test seeds (1000 on), outside the fixture's demo seeds: the harness refuses seeds the checkpoint trained on
-    s = evaluate(EvalArgs(policy=name, env="HLRelocate-v1", out=ev, episodes=2, seed=1000, max_control_steps=12, quiet=True,
-                          opt=[f"ckpt={tmp_path / 'm' / 'last.pt'}"]))
+    s = evaluate(
+        EvalArgs(
+            policy=name,
+            env="HLRelocate-v1",
+            out=ev,
+            episodes=2,
+            seed=1000,
+            max_control_steps=12,
+            quiet=True,
+            opt=[f"ckpt={tmp_path / 'm' / 'last.pt'}"],
+        )
+    )
     assert s["episodes"] == 2 and s["max_steps"] == 12 and "avg_score" in s
     recs = [json.loads(line) for line in open(os.path.join(ev, "episodes.jsonl"))]
     assert all(r["steps"] == 12 and 0 <= r["score"] <= 12 for r in recs)
     with pytest.raises(SystemExit, match="not bc_state"):
-        evaluate(EvalArgs(policy="bc_state", env="HLRelocate-v1", out=str(tmp_path / "ev2"), episodes=1, seed=1000,
-                          opt=[f"ckpt={tmp_path / 'm' / 'last.pt'}"]))
+        evaluate(
+            EvalArgs(
+                policy="bc_state",
+                env="HLRelocate-v1",
+                out=str(tmp_path / "ev2"),
+                episodes=1,
+                seed=1000,
+                opt=[f"ckpt={tmp_path / 'm' / 'last.pt'}"],
+            )
+        )
 
 
 @pytest.mark.parametrize("name", ["bc_state", "bc_transformer", "bc_image"])

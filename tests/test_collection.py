@@ -9,8 +9,8 @@ import time
 import h5py
 import numpy as np
 import pytest
-
 from conftest import make_env
+
 from demos.reader import episode_paths, read_episode
 from demos.validate import validate
 
@@ -22,9 +22,15 @@ def _run(*args, timeout=600):
     return subprocess.run([PY, "-m", *args], capture_output=True, text=True, timeout=timeout, env=ENV)
 
 
-@pytest.mark.parametrize("env_id,seeds", [
-    ("HLRelocate-v1", (0, 1)), ("HLRelocateObstacles-v1", (0, 1)), ("HLPlaceRoundBowl-v1", (0, 1)), ("HLPlaceRectBowl-v1", (0, 1)),
-])
+@pytest.mark.parametrize(
+    "env_id,seeds",
+    [
+        ("HLRelocate-v1", (0, 1)),
+        ("HLRelocateObstacles-v1", (0, 1)),
+        ("HLPlaceRoundBowl-v1", (0, 1)),
+        ("HLPlaceRectBowl-v1", (0, 1)),
+    ],
+)
 def test_oracle_action_solves_fixed_seeds(env_id, seeds):
     from hl_tasks.oracles import oracle_action
     from hl_tasks.wrappers import HighLevelActionWrapper
@@ -108,8 +114,18 @@ def test_random_and_babbling_datasets_share_one_format(tmp_path):
 
     for policy in ("random", "babbling"):
         out = tmp_path / policy
-        r = _run("hl_tasks.collect_demos", "--env", "HLPickPlaceRandom-v1", "--policy", policy, "--num-episodes", "3",
-                 "--out", str(out), "--quiet")
+        r = _run(
+            "hl_tasks.collect_demos",
+            "--env",
+            "HLPickPlaceRandom-v1",
+            "--policy",
+            policy,
+            "--num-episodes",
+            "3",
+            "--out",
+            str(out),
+            "--quiet",
+        )
         assert r.returncode == 0, r.stderr[-3000:]
         assert validate(str(out)).ok
         ds = KeyframeDataset(str(out))
@@ -127,9 +143,26 @@ def test_killed_worker_then_resume_gives_exactly_n_valid_episodes(tmp_path):
 
     out = tmp_path / "killed"
     n = 6
-    proc = subprocess.Popen([PY, "-m", "hl_tasks.collect_demos", "--env", "HLRelocate-v1", "--num-episodes", str(n),
-                             "--num-procs", "2", "--out", str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=ENV)
+    proc = subprocess.Popen(
+        [
+            PY,
+            "-m",
+            "hl_tasks.collect_demos",
+            "--env",
+            "HLRelocate-v1",
+            "--num-episodes",
+            str(n),
+            "--num-procs",
+            "2",
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
     deadline = time.time() + 300
     while time.time() < deadline and len(list((out / "episodes").glob("ep_*.h5"))) < 1:
         time.sleep(0.5)
@@ -141,8 +174,19 @@ def test_killed_worker_then_resume_gives_exactly_n_valid_episodes(tmp_path):
     found_before = {os.path.basename(p) for p in episode_paths(str(out))}
     if proc.returncode != 0:
         assert "--resume" in err
-    r = _run("hl_tasks.collect_demos", "--env", "HLRelocate-v1", "--num-episodes", str(n), "--num-procs", "2",
-             "--out", str(out), "--quiet", "--resume")
+    r = _run(
+        "hl_tasks.collect_demos",
+        "--env",
+        "HLRelocate-v1",
+        "--num-episodes",
+        str(n),
+        "--num-procs",
+        "2",
+        "--out",
+        str(out),
+        "--quiet",
+        "--resume",
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     paths = episode_paths(str(out))
     names = [os.path.basename(p) for p in paths]

@@ -4,8 +4,17 @@ import numpy as np
 import pytest
 
 from hl_tasks.decomposer import (
-    DEFAULT_S0, GRIPPER_CLOSED, GRIPPER_OPEN, MIN_T, PRIMITIVES, STAGES, DecomposerConfig,
-    actions_from_keyframes, decompose, keyframes_from_actions, steps_per_primitive,
+    DEFAULT_S0,
+    GRIPPER_CLOSED,
+    GRIPPER_OPEN,
+    MIN_T,
+    PRIMITIVES,
+    STAGES,
+    DecomposerConfig,
+    actions_from_keyframes,
+    decompose,
+    keyframes_from_actions,
+    steps_per_primitive,
 )
 
 PICK = (0.45, -0.08, 0.0175, 0.3)

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from hl_tasks import geometry as G
-from policies.gqcnn.grasps import (AntipodalConfig, aligned_crop, base_to_grasp, grasp_to_base, sample_antipodal, table_depth)
+from policies.gqcnn.grasps import AntipodalConfig, aligned_crop, base_to_grasp, grasp_to_base, sample_antipodal, table_depth
 
 
 def _bar_image(angle: float, size: int = 128, centre=(70.3, 52.8), half_len: float = 30.0, half_width: float = 3.0):
@@ -138,7 +138,9 @@ def test_gqcnn_training_lowers_the_loss_and_checkpoints_keep_normalisation(tmp_p
     path = str(tmp_path / "g.pt")
     save_checkpoint(path, model, step=60)
     back, data = load_model(path)
-    assert float(back.im_mean) == pytest.approx(float(crops.mean())) and float(back.depth_std) == pytest.approx(float(depth.std()))
+    assert float(back.im_mean) == pytest.approx(float(crops.mean())) and float(back.depth_std) == pytest.approx(
+        float(depth.std())
+    )
     assert torch.allclose(back.quality(crops, depth), model.eval().quality(crops, depth), atol=1e-6)
     from policies.export_checkpoint import export
 
@@ -163,8 +165,18 @@ def test_train_cli_and_gqcnn_policy_in_the_harness(grasp_data, tmp_path):
     card = torch.load(tmp_path / "g" / "best.pt", weights_only=True)["extra"]["card"]
     assert card["family"] == "gqcnn" and {e["env_id"] for e in card["training_data"]} <= set(DEFAULT_ENVS)
     out = str(tmp_path / "ev")
-    s = evaluate(EvalArgs(policy="gqcnn", env="HLRelocate-v1", out=out, episodes=2, max_steps=1, quiet=True, videos=False,
-                          opt=[f"ckpt={tmp_path / 'g' / 'best.pt'}", "samples=20", "elites=5", "max_iters=2"]))
+    s = evaluate(
+        EvalArgs(
+            policy="gqcnn",
+            env="HLRelocate-v1",
+            out=out,
+            episodes=2,
+            max_steps=1,
+            quiet=True,
+            videos=False,
+            opt=[f"ckpt={tmp_path / 'g' / 'best.pt'}", "samples=20", "elites=5", "max_iters=2"],
+        )
+    )
     assert s["episodes"] == 2 and s["pick_success_rate"] is not None and s["avg_cem_iterations"] >= 1
     assert sum(s["pick_outcomes"].values()) >= 1
     recs = [json.loads(line) for line in open(os.path.join(out, "episodes.jsonl"))]

@@ -11,11 +11,28 @@ import os
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PACKAGES = ("demos", "hl_tasks", "policies", "transporter_baseline")
 LAYERS = [  # (module prefix, layer); the longest matching prefix wins
-    ("demos", 0), ("hl_tasks", 1), ("policies.train", 2), ("policies.options", 2), ("policies.stats", 2),
-    ("policies.predictive", 3), ("policies.gqcnn", 3), ("policies.bc", 3), ("transporter_baseline", 3),
-    ("policies.planning", 4), ("policies", 5), ("policies.registry", 5), ("policies.agents", 5), ("policies.models", 5),
-    ("policies.evaluate", 6), ("policies.selection", 6), ("policies.eval_prediction", 6), ("policies.report", 6),
-    ("policies.export_checkpoint", 6), ("policies.bc.train", 7), ("policies.predictive.train", 7), ("policies.gqcnn.train", 7),
+    ("demos", 0),
+    ("hl_tasks", 1),
+    ("policies.train", 2),
+    ("policies.options", 2),
+    ("policies.stats", 2),
+    ("policies.predictive", 3),
+    ("policies.gqcnn", 3),
+    ("policies.bc", 3),
+    ("transporter_baseline", 3),
+    ("policies.planning", 4),
+    ("policies", 5),
+    ("policies.registry", 5),
+    ("policies.agents", 5),
+    ("policies.models", 5),
+    ("policies.evaluate", 6),
+    ("policies.selection", 6),
+    ("policies.eval_prediction", 6),
+    ("policies.report", 6),
+    ("policies.export_checkpoint", 6),
+    ("policies.bc.train", 7),
+    ("policies.predictive.train", 7),
+    ("policies.gqcnn.train", 7),
     ("transporter_baseline.train", 7),
 ]
 FAMILIES = ("policies.predictive", "policies.gqcnn", "policies.bc", "transporter_baseline")

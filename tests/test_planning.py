@@ -39,8 +39,13 @@ def test_cem_stops_early_and_rejects_bad_configs():
 
 
 def test_gaussian_sampler_wraps_angles_and_stays_in_bounds():
-    s = GaussianSampler(mean=np.array([0.0, 3.0]), std=np.array([5.0, 1.0]), low=np.array([-1.0, -np.pi]),
-                        high=np.array([1.0, np.pi]), periodic=(1,))
+    s = GaussianSampler(
+        mean=np.array([0.0, 3.0]),
+        std=np.array([5.0, 1.0]),
+        low=np.array([-1.0, -np.pi]),
+        high=np.array([1.0, np.pi]),
+        periodic=(1,),
+    )
     x = s.sample(1000, np.random.default_rng(0))
     assert x.min(0)[0] >= -1 and x.max(0)[0] <= 1 and np.all(np.abs(x[:, 1]) <= np.pi)
     assert (x[:, 1] < 0).mean() > 0.2  # wrapped around, not piled up at +pi
@@ -88,11 +93,33 @@ def test_visual_planner_and_visual_mpc_run_in_the_harness(tmp_path):
 
     ck = tmp_path / "tiny.pt"
     save_checkpoint(str(ck), SVGPredictor(PRESETS["tiny"]))
-    for policy, opts, extra in (("visual_planner", ["samples=16", "elites=4", "cost=l1_tol", "tolerance=0.05"], ["--max-steps", "1"]),
-                                ("visual_mpc", ["samples=8", "elites=2", "horizon=3", "cost=l1_tol"], ["--max-low-level-steps", "2"])):
+    for policy, opts, extra in (
+        ("visual_planner", ["samples=16", "elites=4", "cost=l1_tol", "tolerance=0.05"], ["--max-steps", "1"]),
+        ("visual_mpc", ["samples=8", "elites=2", "horizon=3", "cost=l1_tol"], ["--max-low-level-steps", "2"]),
+    ):
         out = tmp_path / policy
-        cmd = [sys.executable, "-m", "policies.evaluate", "--policy", policy, "--env", "HLRelocate-v1", "--episodes", "2",
-               "--seed", "5", "--out", str(out), "--threads", "1", "--quiet", *extra, "--opt", f"ckpt={ck}", *opts]
+        cmd = [
+            sys.executable,
+            "-m",
+            "policies.evaluate",
+            "--policy",
+            policy,
+            "--env",
+            "HLRelocate-v1",
+            "--episodes",
+            "2",
+            "--seed",
+            "5",
+            "--out",
+            str(out),
+            "--threads",
+            "1",
+            "--quiet",
+            *extra,
+            "--opt",
+            f"ckpt={ck}",
+            *opts,
+        ]
         r = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=900)
         assert r.returncode == 0, r.stderr[-3000:]
         s = json.loads((out / "summary.json").read_text())
@@ -100,7 +127,9 @@ def test_visual_planner_and_visual_mpc_run_in_the_harness(tmp_path):
             assert key in s, key
         assert s["episodes"] == 2 and s["seeds"] == [5, 6] and s["avg_cem_iterations"] >= 1
         lines = (out / "episodes.jsonl").read_text().strip().splitlines()
-        assert len(lines) == 2 and {"seed", "success", "steps", "iterations", "seconds", "failure_reason"} <= set(json.loads(lines[0]))
+        assert len(lines) == 2 and {"seed", "success", "steps", "iterations", "seconds", "failure_reason"} <= set(
+            json.loads(lines[0])
+        )
         rec = json.loads(lines[0])  # every decision's action (and its predicted cost) is recorded, for tracing failures
         assert len(rec["actions"]) == len(rec["costs"]) == rec["steps"] >= 1
         assert {len(a) for a in rec["actions"]} == {6 if policy == "visual_planner" else 5} and all(c >= 0 for c in rec["costs"])
@@ -113,8 +142,13 @@ def test_visual_planner_and_visual_mpc_run_in_the_harness(tmp_path):
 
 
 def test_unknown_policy_lists_the_registered_ones(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "policies.evaluate", "--policy", "nope", "--env", "HLRelocate-v1", "--out", str(tmp_path / "x")],
-                       capture_output=True, text=True, env=ENV, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "policies.evaluate", "--policy", "nope", "--env", "HLRelocate-v1", "--out", str(tmp_path / "x")],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=300,
+    )
     assert r.returncode != 0 and "visual_planner" in r.stderr and "oracle" in r.stderr
 
 
@@ -131,7 +165,7 @@ def _synthetic_depth(cam, blocks):
         u = d[..., 0] * np.cos(yaw) + d[..., 1] * np.sin(yaw)
         v = -d[..., 0] * np.sin(yaw) + d[..., 1] * np.cos(yaw)
         if half[1] is None:  # a disc of radius half[0]
-            inside = u ** 2 + v ** 2 <= half[0] ** 2
+            inside = u**2 + v**2 <= half[0] ** 2
         else:
             inside = (np.abs(u) <= half[0]) & (np.abs(v) <= half[1])
         depth[inside] -= h
@@ -188,7 +222,9 @@ def test_tolerant_l1_ignores_a_blurred_background_but_not_a_misplaced_object():
     goal[:, 2:4, 2:4] = 1.0  # the ball at its goal
     current = table.clone()
     current[:, 10:12, 10:12] = 1.0  # the ball where it starts
-    right = goal + 0.04 * torch.sign(torch.randn(3, 16, 16, generator=torch.Generator().manual_seed(0)))  # right, slightly off everywhere
+    right = goal + 0.04 * torch.sign(
+        torch.randn(3, 16, 16, generator=torch.Generator().manual_seed(0))
+    )  # right, slightly off everywhere
     frames = torch.stack([current, right])
     l1 = make_cost("l1")(frames, goal)
     tol = make_cost("l1_tol", 0.05)(frames, goal)

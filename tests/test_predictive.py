@@ -11,9 +11,9 @@ import torch
 
 from policies.predictive import CVAE, PRESETS, SVGPredictor
 from policies.predictive.checkpoint import load_model
-from policies.train.checkpoint_io import save_model as save_checkpoint
 from policies.predictive.metrics import psnr, ssim
 from policies.predictive.model import gripper_states
+from policies.train.checkpoint_io import save_model as save_checkpoint
 
 CFG = PRESETS["tiny"]
 ENV = dict(os.environ, OMP_NUM_THREADS="1")
@@ -60,7 +60,7 @@ def test_batched_rollout_equals_one_by_one_under_fixed_noise(transport):
     noise = m.sample_noise(4, a.shape[1], torch.Generator().manual_seed(3))
     batched = m.rollout(frames[:, 0], s0, a, noise=noise)
     for i in range(4):
-        one = m.rollout(frames[i:i + 1, 0], s0[i:i + 1], a[i:i + 1], noise=noise[i:i + 1])
+        one = m.rollout(frames[i : i + 1, 0], s0[i : i + 1], a[i : i + 1], noise=noise[i : i + 1])
         torch.testing.assert_close(one[0], batched[i], atol=1e-5, rtol=1e-4)
 
 
@@ -182,8 +182,26 @@ def test_checkpoint_round_trip_resume_and_eval(tiny_dataset, tmp_path):
     with pytest.raises(FileNotFoundError, match="no such file"):
         load_model(str(tmp_path / "missing.pt"))
     out = tmp_path / "train"
-    base = [sys.executable, "-m", "policies.predictive.train", "--data", tiny_dataset, "--out", str(out), "--config", "tiny",
-            "--eval-every", "2", "--quiet", "--threads", "1", "--steps", "4", "--warmup", "1"]
+    base = [
+        sys.executable,
+        "-m",
+        "policies.predictive.train",
+        "--data",
+        tiny_dataset,
+        "--out",
+        str(out),
+        "--config",
+        "tiny",
+        "--eval-every",
+        "2",
+        "--quiet",
+        "--threads",
+        "1",
+        "--steps",
+        "4",
+        "--warmup",
+        "1",
+    ]
     r = subprocess.run(base + ["--stop-at", "2"], capture_output=True, text=True, env=ENV, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     r = subprocess.run(base, capture_output=True, text=True, env=ENV, timeout=600)
@@ -196,8 +214,25 @@ def test_checkpoint_round_trip_resume_and_eval(tiny_dataset, tmp_path):
     card = torch.load(out / "best.pt", weights_only=True)["extra"]["card"]
     assert card["family"] == "predictive" and card["training_data"][0]["env_id"] == "HLPickPlaceRandom-v1"
     res = tmp_path / "eval.json"
-    r = subprocess.run([sys.executable, "-m", "policies.eval_prediction", "--ckpt", str(out / "last.pt"), "--data", tiny_dataset,
-                        "--out", str(res), "--split", "all"], capture_output=True, text=True, env=ENV, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "policies.eval_prediction",
+            "--ckpt",
+            str(out / "last.pt"),
+            "--data",
+            tiny_dataset,
+            "--out",
+            str(res),
+            "--split",
+            "all",
+        ],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     d = json.loads(res.read_text())
     for key in ("psnr_last", "ssim_last", "psnr_seq", "ssim_seq", "per_stage"):
@@ -206,8 +241,27 @@ def test_checkpoint_round_trip_resume_and_eval(tiny_dataset, tmp_path):
     assert np.isfinite(d["psnr_last"]["mean"])
     assert (tmp_path / "eval_strips.png").exists()
     # the trivial "nothing moves" baseline goes through the same evaluation
-    r = subprocess.run([sys.executable, "-m", "policies.eval_prediction", "--ckpt", "copy", "--data", tiny_dataset,
-                        "--out", str(tmp_path / "copy.json"), "--split", "all", "--strips", "0"], capture_output=True, text=True, env=ENV, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "policies.eval_prediction",
+            "--ckpt",
+            "copy",
+            "--data",
+            tiny_dataset,
+            "--out",
+            str(tmp_path / "copy.json"),
+            "--split",
+            "all",
+            "--strips",
+            "0",
+        ],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     c = json.loads((tmp_path / "copy.json").read_text())
     assert c["kind"] == "copy" and c["psnr_seq"]["n"] == 3
@@ -260,13 +314,40 @@ def test_last_weight_adds_the_last_frames_error_and_keeps_the_architecture(tiny_
     # fine-tuning with another weight starts from a checkpoint of the same architecture; resuming keeps its own
     init = tmp_path / "init.pt"
     save_checkpoint(str(init), SVGPredictor(PRESETS["tiny"]), step=0)
-    base = [sys.executable, "-m", "policies.predictive.train", "--data", tiny_dataset, "--config", "tiny", "--no-transport",
-            "--no-transport-mask", "--eval-every", "2", "--quiet", "--threads", "1", "--steps", "2"]
-    r = subprocess.run(base + ["--out", str(tmp_path / "ft"), "--init", str(init), "--last-weight", "5"],
-                       capture_output=True, text=True, env=ENV, timeout=600)
+    base = [
+        sys.executable,
+        "-m",
+        "policies.predictive.train",
+        "--data",
+        tiny_dataset,
+        "--config",
+        "tiny",
+        "--no-transport",
+        "--no-transport-mask",
+        "--eval-every",
+        "2",
+        "--quiet",
+        "--threads",
+        "1",
+        "--steps",
+        "2",
+    ]
+    r = subprocess.run(
+        base + ["--out", str(tmp_path / "ft"), "--init", str(init), "--last-weight", "5"],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     assert load_model(str(tmp_path / "ft" / "last.pt"))[0].cfg.last_weight == 5.0
-    r = subprocess.run(base + ["--out", str(tmp_path / "ft"), "--auto-resume", "--last-weight", "2"], capture_output=True, text=True, env=ENV, timeout=600)
+    r = subprocess.run(
+        base + ["--out", str(tmp_path / "ft"), "--auto-resume", "--last-weight", "2"],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=600,
+    )
     assert r.returncode != 0 and "another config" in r.stderr
 
 
@@ -296,7 +377,7 @@ def test_self_feed_trains_on_the_models_own_previous_prediction(self_feed):
 def _blob_image(uv, size=64):
     img = torch.zeros(1, 3, size, size)
     u, v = int(uv[0]), int(uv[1])
-    img[0, 0, v - 1:v + 2, u - 1:u + 2] = 1.0
+    img[0, 0, v - 1 : v + 2, u - 1 : u + 2] = 1.0
     return img
 
 
@@ -334,12 +415,12 @@ def test_the_masked_transport_window_moves_the_object_and_not_the_table_around_i
     cam = G.CameraGeometry.scene_camera(64)
     img = torch.full((1, 3, 64, 64), 0.65)  # table grey
     u, v = (int(c) for c in _pixel(cam, [0.45, 0.05]))
-    img[0, :, v - 2:v + 3, u - 2:u + 3] = torch.tensor([0.95, 0.95, 0.95])[:, None, None]  # a 5x5 white object
+    img[0, :, v - 2 : v + 3, u - 2 : u + 3] = torch.tensor([0.95, 0.95, 0.95])[:, None, None]  # a 5x5 white object
     src, dst = torch.tensor([[0.45, 0.05, 0.0]]), torch.tensor([[0.55, -0.08, 0.0]])
     warped, plain = Transport(64)(img, src, dst, torch.tensor([True]))
     warped_m, masked = Transport(64, mask_objects=True)(img, src, dst, torch.tensor([True]))
     torch.testing.assert_close(warped_m, warped)  # the same image moved; only the window differs
-    obj = (warped[0].mean(0) > 0.8)
+    obj = warped[0].mean(0) > 0.8
     assert obj.sum() == 25
     near = torch.nn.functional.max_pool2d(obj[None, None].float(), 5, 1, 2)[0, 0].bool()  # its blurred edge + a margin
     ring = (plain[0, 0] > 0.3) & ~near
@@ -385,15 +466,41 @@ def test_a_model_grown_with_transport_starts_as_the_model_it_came_from(tiny_data
         new.decoder.out.bias.view(5, 4)[4] = -50.0  # the transported source switched off
         torch.testing.assert_close(new.rollout(frames[:, 0], s0, a, noise=noise), old.rollout(frames[:, 0], s0, a, noise=noise))
         new.decoder.out.bias.view(5, 4)[4] = 5.0  # and on: the prediction changes
-        assert not torch.allclose(new.rollout(frames[:, 0], s0, a, noise=noise), old.rollout(frames[:, 0], s0, a, noise=noise), atol=1e-3)
+        assert not torch.allclose(
+            new.rollout(frames[:, 0], s0, a, noise=noise), old.rollout(frames[:, 0], s0, a, noise=noise), atol=1e-3
+        )
     with pytest.raises(ValueError, match="transported image"):
         new.decoder(*new.encoder(frames[:, 0]), frames[:, 0])
     # the CLI grows a checkpoint without transport when --transport True starts from it
     init = tmp_path / "init.pt"
     save_checkpoint(str(init), old, step=0)
-    r = subprocess.run([sys.executable, "-m", "policies.predictive.train", "--data", tiny_dataset, "--config", "tiny", "--eval-every", "2",
-                        "--quiet", "--threads", "1", "--steps", "2", "--out", str(tmp_path / "grown"), "--init", str(init), "--transport"],
-                       capture_output=True, text=True, env=ENV, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "policies.predictive.train",
+            "--data",
+            tiny_dataset,
+            "--config",
+            "tiny",
+            "--eval-every",
+            "2",
+            "--quiet",
+            "--threads",
+            "1",
+            "--steps",
+            "2",
+            "--out",
+            str(tmp_path / "grown"),
+            "--init",
+            str(init),
+            "--transport",
+        ],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     grown, _ = load_model(str(tmp_path / "grown" / "last.pt"))
     assert grown.cfg.transport and grown.decoder.out.out_channels == 20

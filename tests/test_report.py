@@ -11,12 +11,23 @@ def test_bc_table_has_a_row_per_run_and_names_unfinished_runs(tmp_path):
     done, running = tmp_path / "train" / "bc_lstm", tmp_path / "train" / "bc_cnn"
     done.mkdir(parents=True)
     running.mkdir(parents=True)
-    (done / "result.json").write_text(json.dumps(dict(model="bc_lstm", steps=300, train_episodes=7, params=1234,
-                                                      batches_per_second_this_run=12.5)))
+    (done / "result.json").write_text(
+        json.dumps(dict(model="bc_lstm", steps=300, train_episodes=7, params=1234, batches_per_second_this_run=12.5))
+    )
     ev = tmp_path / "eval" / "bc_lstm"
     ev.mkdir(parents=True)
-    (ev / "summary.json").write_text(json.dumps(dict(avg_score=42.0, max_steps=150, success_rate=0.9, success_at_end_rate=0.8,
-                                                     episodes=10, seeds=list(range(1000, 1010)))))
+    (ev / "summary.json").write_text(
+        json.dumps(
+            dict(
+                avg_score=42.0,
+                max_steps=150,
+                success_rate=0.9,
+                success_at_end_rate=0.8,
+                episodes=10,
+                seeds=list(range(1000, 1010)),
+            )
+        )
+    )
     table = report.bc([str(done), str(running)], eval_root=str(tmp_path / "eval"))
     lines = table.splitlines()
     assert len(lines) == 4  # header, rule, two runs
@@ -28,7 +39,8 @@ def test_bc_table_has_a_row_per_run_and_names_unfinished_runs(tmp_path):
 def test_bc_table_says_na_for_a_run_resumed_at_its_end(tmp_path):
     d = tmp_path / "bc_cnn_transformer"
     d.mkdir()
-    (d / "result.json").write_text(json.dumps(dict(model="bc_cnn_transformer", steps=1500, train_episodes=438, params=99,
-                                                   batches_per_second_this_run=None)))
+    (d / "result.json").write_text(
+        json.dumps(dict(model="bc_cnn_transformer", steps=1500, train_episodes=438, params=99, batches_per_second_this_run=None))
+    )
     row = report.bc([str(d)], eval_root=str(tmp_path / "eval")).splitlines()[2]
     assert row.endswith("| 99 | n/a |") and "not run" in row

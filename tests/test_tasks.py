@@ -6,8 +6,8 @@ import sys
 import numpy as np
 import pytest
 import torch
-
 from conftest import make_env
+
 from hl_tasks import TASK_IDS
 from hl_tasks import geometry as G
 
@@ -143,7 +143,7 @@ def test_sim_camera_matches_the_geometry_module_and_segmentation():
         # round trip through the real depth image: every table pixel back-projects onto z = 0
         d = G.depth_to_meters(obs["sensor_data"][G.SCENE_CAMERA_UID]["depth"][0].numpy())
         seg = obs["sensor_data"][G.SCENE_CAMERA_UID]["segmentation"][0, ..., 0].numpy()
-        for (i, j) in [(3, 5), (60, 2), (31, 31), (10, 50)]:
+        for i, j in [(3, 5), (60, 2), (31, 31), (10, 50)]:
             uv = np.array([i + 0.5, j + 0.5])
             w = sim_cam.pixel_to_world(uv, d[j, i])
             uv2, _ = sim_cam.world_to_pixel(w)
@@ -191,7 +191,7 @@ def test_goal_image_differs_where_the_object_is(env_id):
         for p in (start, end):
             (uu, vv), _ = cam.world_to_pixel(p + [0, 0, 0.02])
             i, j = int(uu), int(vv)
-            assert diff[max(0, j - 2): j + 3, max(0, i - 2): i + 3].any(), f"no change near {p}"
+            assert diff[max(0, j - 2) : j + 3, max(0, i - 2) : i + 3].any(), f"no change near {p}"
         # far from both, the images agree
         assert diff.mean() < 0.2
     finally:

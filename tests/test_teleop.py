@@ -23,8 +23,24 @@ ENV = dict(os.environ, OMP_NUM_THREADS="1")
 class Server:
     def __init__(self, out, env_id="HLRelocate-v1", seed=0):
         self.proc = subprocess.Popen(
-            [sys.executable, "-u", "-m", "hl_tasks.teleop", "--env", env_id, "--out", str(out), "--port", "0", "--seed", str(seed)],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV,
+            [
+                sys.executable,
+                "-u",
+                "-m",
+                "hl_tasks.teleop",
+                "--env",
+                env_id,
+                "--out",
+                str(out),
+                "--port",
+                "0",
+                "--seed",
+                str(seed),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=ENV,
         )
         deadline = time.time() + 180
         self.url = None
@@ -91,7 +107,11 @@ def oracle_pixels(env_id, seed, size=256):
     env.close()
     cam = G.CameraGeometry.scene_camera(size)
     (pu, pv), (qu, qv) = a.to_pixels(cam)
-    return [pu, pv, yaw_to_closing_angle(cam, (pu, pv), a.pick_theta)], [qu, qv, yaw_to_closing_angle(cam, (qu, qv), a.place_theta)]
+    return [pu, pv, yaw_to_closing_angle(cam, (pu, pv), a.pick_theta)], [
+        qu,
+        qv,
+        yaw_to_closing_angle(cam, (qu, qv), a.place_theta),
+    ]
 
 
 def test_api_rejects_bad_requests_and_keeps_serving(tmp_path):
@@ -168,7 +188,9 @@ def test_saves_survive_a_killed_server_and_a_restart_appends(tmp_path):
     assert [e.source for e in eps] == ["teleop", "teleop"] and [e.seed for e in eps] == [0, 1]
 
 
-@pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian's chromium is not installed (make setup installs it as root)")
+@pytest.mark.skipif(
+    shutil.which("chromium") is None, reason="Debian's chromium is not installed (make setup installs it as root)"
+)
 def test_browser_click_pick_and_place_then_save(tmp_path):
     from playwright.sync_api import sync_playwright
 
@@ -179,9 +201,16 @@ def test_browser_click_pick_and_place_then_save(tmp_path):
         pick, place = oracle_pixels(env_id, 0)
         with sync_playwright() as p:
             browser = p.chromium.launch(
-                executable_path=shutil.which("chromium"), headless=True,
-                args=["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                      "--disable-sync", "--no-first-run"],
+                executable_path=shutil.which("chromium"),
+                headless=True,
+                args=[
+                    "--no-sandbox",
+                    "--disable-gpu",
+                    "--disable-background-networking",
+                    "--disable-component-update",
+                    "--disable-sync",
+                    "--no-first-run",
+                ],
             )
             page = browser.new_page(viewport={"width": 1100, "height": 900})
             page.goto(srv.url + "/")

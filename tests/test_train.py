@@ -183,11 +183,14 @@ def test_evaluating_a_checkpoint_on_its_training_seeds_is_refused(tmp_path):
     assert Args(policy="oracle").seed == 1000
 
 
-@pytest.mark.parametrize("name", ["predictive", "cvae", "babbling", "gqcnn", "transporter", "transporter_goal", "bc_state",
-                                  "bc_transformer", "bc_image"])
+@pytest.mark.parametrize(
+    "name",
+    ["predictive", "cvae", "babbling", "gqcnn", "transporter", "transporter_goal", "bc_state", "bc_transformer", "bc_image"],
+)
 def test_every_shipped_checkpoint_loads_through_the_registry_with_its_recorded_output(name):
-    from policies.train.zoo import SHIPPED, card_of
     from shipped_outputs import REF, fixed_output
+
+    from policies.train.zoo import SHIPPED, card_of
 
     assert set(SHIPPED) == set(json.load(open(REF)))
     want = json.load(open(REF))[name]

@@ -22,8 +22,8 @@ ENV = dict(os.environ, OMP_NUM_THREADS="1")
 
 def _scene(n=48, r=20, c=24):
     x = torch.zeros(1, 4, n, n)
-    x[0, :, r - 2:r + 3, c - 1:c + 2] = 1.0  # a 5x3 box on an empty (zero) table ...
-    x[0, :, r + 2, c + 2:c + 4] = 0.5  # ... with a foot: no rotational symmetry, so yaw bins cannot tie
+    x[0, :, r - 2 : r + 3, c - 1 : c + 2] = 1.0  # a 5x3 box on an empty (zero) table ...
+    x[0, :, r + 2, c + 2 : c + 4] = 0.5  # ... with a foot: no rotational symmetry, so yaw bins cannot tie
     return x
 
 
@@ -34,12 +34,12 @@ def test_pick_and_place_maps_are_translation_equivariant():
     n, k = x.shape[-1], 8  # away from the borders by more than the receptive field of the tiny nets
     with torch.no_grad():
         a, b = m.pick_logits(x)[0, 0], m.pick_logits(xs)[0, 0]  # bin 0: no rotation
-        torch.testing.assert_close(b[k + 3:n - k, k:n - k - 4], a[k:n - k - 3, k + 4:n - k], atol=1e-4, rtol=1e-4)
+        torch.testing.assert_close(b[k + 3 : n - k, k : n - k - 4], a[k : n - k - 3, k + 4 : n - k], atol=1e-4, rtol=1e-4)
         q = m.place_logits(x, torch.tensor([[20, 24]]))[0]
         qs = m.place_logits(xs, torch.tensor([[23, 20]]))[0]
     # the key's receptive field plus the query crop reach further than the pick network's
     k2 = k + CFG.crop // 2
-    qi, qsi = q[:, k2:n - k2 - 3, k2 + 4:n - k2], qs[:, k2 + 3:n - k2, k2:n - k2 - 4]
+    qi, qsi = q[:, k2 : n - k2 - 3, k2 + 4 : n - k2], qs[:, k2 + 3 : n - k2, k2 : n - k2 - 4]
     torch.testing.assert_close(qsi, qi, atol=1e-3, rtol=1e-3)
     i, j = np.unravel_index(int(qi.argmax()), qi.shape), np.unravel_index(int(qsi.argmax()), qsi.shape)
     assert i == j  # the argmax over the interior moves with the scene (same yaw bin, shifted pixel)
@@ -93,8 +93,25 @@ def test_heightmap_puts_a_rendered_object_at_its_pixel():
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory):
     out = tmp_path_factory.mktemp("round")
-    r = subprocess.run([sys.executable, "-m", "hl_tasks.collect_demos", "--env", "HLPlaceRoundBowl-v1", "--num-episodes", "4",
-                        "--num-procs", "1", "--out", str(out)], capture_output=True, text=True, env=ENV, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "hl_tasks.collect_demos",
+            "--env",
+            "HLPlaceRoundBowl-v1",
+            "--num-episodes",
+            "4",
+            "--num-procs",
+            "1",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     return str(out)
 
@@ -120,8 +137,27 @@ def test_train_cli_and_harness_integration(demos, tmp_path):
     out = tmp_path / "t"
     for goal in ([], ["--goal"]):
         o = str(out) + ("_goal" if goal else "")
-        base = [sys.executable, "-m", "transporter_baseline.train", "--data", demos, "--out", o, "--config", "tiny", "--steps", "6",
-                "--eval-every", "2", "--warmup", "1", "--threads", "1", "--quiet", *goal]
+        base = [
+            sys.executable,
+            "-m",
+            "transporter_baseline.train",
+            "--data",
+            demos,
+            "--out",
+            o,
+            "--config",
+            "tiny",
+            "--steps",
+            "6",
+            "--eval-every",
+            "2",
+            "--warmup",
+            "1",
+            "--threads",
+            "1",
+            "--quiet",
+            *goal,
+        ]
         r = subprocess.run(base + ["--stop-at", "4"], capture_output=True, text=True, env=ENV, timeout=600)
         assert r.returncode == 0, r.stderr[-2000:]
         assert len(open(os.path.join(o, "metrics.jsonl")).read().strip().splitlines()) == 2
@@ -130,9 +166,32 @@ def test_train_cli_and_harness_integration(demos, tmp_path):
         assert r.returncode == 0 and [row["step"] for row in rows] == [2, 4, 6] and "val_px_err" in rows[-1]
         pol = "transporter_goal" if goal else "transporter"
         ev = tmp_path / ("ev_" + pol)
-        r = subprocess.run([sys.executable, "-m", "policies.evaluate", "--policy", pol, "--env", "HLPlaceRoundBowl-v1", "--episodes", "2",
-                            "--max-steps", "1", "--out", str(ev), "--threads", "1", "--quiet", "--opt", f"ckpt={o}/last.pt"],
-                           capture_output=True, text=True, env=ENV, timeout=600)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "policies.evaluate",
+                "--policy",
+                pol,
+                "--env",
+                "HLPlaceRoundBowl-v1",
+                "--episodes",
+                "2",
+                "--max-steps",
+                "1",
+                "--out",
+                str(ev),
+                "--threads",
+                "1",
+                "--quiet",
+                "--opt",
+                f"ckpt={o}/last.pt",
+            ],
+            capture_output=True,
+            text=True,
+            env=ENV,
+            timeout=600,
+        )
         assert r.returncode == 0, r.stderr[-2000:]
         s = json.loads((ev / "summary.json").read_text())
         assert s["episodes"] == 2 and s["policy"] == pol and s["pick_success_rate"] is not None

@@ -37,7 +37,9 @@ class TransporterConfig:
 PRESETS = {
     "tiny": TransporterConfig(width=8, blocks=2, features=4, pick_rotations=4, place_rotations=8, crop=15, batch_size=2),
     "cpu": TransporterConfig(pick_rotations=6, place_rotations=12),
-    "paper": TransporterConfig(grid=160, width=64, blocks=6, features=3 * 16, pick_rotations=16, place_rotations=36, crop=65, batch_size=1),
+    "paper": TransporterConfig(
+        grid=160, width=64, blocks=6, features=3 * 16, pick_rotations=16, place_rotations=36, crop=65, batch_size=1
+    ),
 }
 """``cpu`` (the default): 64x64 heightmap (6.25 mm pixels), 6 pick yaws (30 degrees over pi), 12 relative
 place yaws (30 degrees), 16-wide networks of 3 dilated residual blocks, 25-pixel query crop, batch 4:

@@ -78,9 +78,14 @@ class TransporterDataset:
         if augment:
             x, goal, prc, qrc, pth = self._augment(x, goal, prc, qrc, pth, rng)
         R1, R2 = self.cfg.pick_rotations, self.cfg.place_rotations
-        return dict(x=x, goal=goal if self.cfg.goal_conditioned else None, pick_rc=prc, place_rc=qrc,
-                    pick_bin=torch.tensor([pick_bin(float(t), R1) for t in pth]),
-                    place_bin=torch.tensor([place_bin(float(t), R2) for t in rel]))
+        return dict(
+            x=x,
+            goal=goal if self.cfg.goal_conditioned else None,
+            pick_rc=prc,
+            place_rc=qrc,
+            pick_bin=torch.tensor([pick_bin(float(t), R1) for t in pth]),
+            place_bin=torch.tensor([place_bin(float(t), R2) for t in rel]),
+        )
 
     def _augment(self, x, goal, prc, qrc, pth, rng, tries: int = 20):
         """A random rotation about the grid centre and an integer shift per example, labels moved with
@@ -99,8 +104,12 @@ class TransporterDataset:
                     break
         a = torch.tensor(phis, dtype=torch.float32)
         x, goal = shift(rotate(x, a), shifts), shift(rotate(goal, a), shifts)
-        prc = torch.from_numpy(np.floor(np.stack([rotate_pixels(prc[b].numpy() + 0.5, phis[b], n) for b in range(B)]) + shifts).astype(np.int64))
-        qrc = torch.from_numpy(np.floor(np.stack([rotate_pixels(qrc[b].numpy() + 0.5, phis[b], n) for b in range(B)]) + shifts).astype(np.int64))
+        prc = torch.from_numpy(
+            np.floor(np.stack([rotate_pixels(prc[b].numpy() + 0.5, phis[b], n) for b in range(B)]) + shifts).astype(np.int64)
+        )
+        qrc = torch.from_numpy(
+            np.floor(np.stack([rotate_pixels(qrc[b].numpy() + 0.5, phis[b], n) for b in range(B)]) + shifts).astype(np.int64)
+        )
         return x, goal, prc.clamp(0, n - 1), qrc.clamp(0, n - 1), pth + a
 
 
@@ -120,5 +129,5 @@ def shift(x: torch.Tensor, shifts: np.ndarray) -> torch.Tensor:
         dr, dc = int(dr), int(dc)
         rs, re = max(0, dr), min(H, H + dr)
         cs, ce = max(0, dc), min(W, W + dc)
-        out[b, :, rs:re, cs:ce] = x[b, :, rs - dr:re - dr, cs - dc:ce - dc]
+        out[b, :, rs:re, cs:ce] = x[b, :, rs - dr : re - dr, cs - dc : ce - dc]
     return out

@@ -77,10 +77,12 @@ class Transporter(nn.Module):
         t_place = (batch["place_bin"] * H + batch["place_rc"][:, 0]) * W + batch["place_rc"][:, 1]
         lp, lq = F.cross_entropy(pl, t_pick), F.cross_entropy(ql, t_place)
         with torch.no_grad():
+
             def rc_err(logits, R, target_rc):
                 idx = logits.argmax(1)
                 rc = torch.stack([(idx // W) % H, idx % W], 1)
                 return (rc - target_rc).float().norm(dim=1)
+
             pe = rc_err(pl, self.cfg.pick_rotations, batch["pick_rc"])
             qe = rc_err(ql, self.cfg.place_rotations, batch["place_rc"])
         return dict(loss=lp + lq, pick_loss=lp, place_loss=lq, pick_px_err=pe.mean(), place_px_err=qe.mean())

@@ -52,7 +52,9 @@ class TransporterFamily:
         if not args.data:
             raise SystemExit("error: --data needs at least one demo folder")
         self.args = args
-        self.cfg: TransporterConfig = replace(PRESETS[args.config], goal_conditioned=args.goal, batch_size=args.batch_size, lr=args.lr)
+        self.cfg: TransporterConfig = replace(
+            PRESETS[args.config], goal_conditioned=args.goal, batch_size=args.batch_size, lr=args.lr
+        )
         self.ds = TransporterDataset(args.data, self.cfg)
         split = [split_of(e) for e in self.ds.indices]
         self.val = [i for i, s in enumerate(split) if s == "val"]
@@ -80,7 +82,7 @@ class TransporterFamily:
 
         pick, place = [], []
         for k in range(0, len(self.val), 8):
-            ids = self.val[k:k + 8]
+            ids = self.val[k : k + 8]
             r = model.loss(to_device(self.ds.batch(ids), device))
             pick += [float(r["pick_px_err"])] * len(ids)
             place += [float(r["place_px_err"])] * len(ids)
@@ -104,7 +106,11 @@ def train(args: Args) -> dict:
 
 def main(args: Args) -> int:
     res = train(args)
-    print(json.dumps({k: res.get(k) for k in ("steps", "train_demos", "val_demos", "best_step", "best_val", "steps_per_second_this_run")}))
+    print(
+        json.dumps(
+            {k: res.get(k) for k in ("steps", "train_demos", "val_demos", "best_step", "best_val", "steps_per_second_this_run")}
+        )
+    )
     return 0
 
 

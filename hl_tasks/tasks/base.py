@@ -13,7 +13,6 @@ from typing import Any
 import numpy as np
 import sapien
 import torch
-
 from mani_skill.agents.robots import Panda
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
@@ -50,12 +49,14 @@ def yaw_quat(yaw: float, flipped: bool = False) -> np.ndarray:
     qx = np.array([0.0, 1.0, 0.0, 0.0])  # pi about x
     w1, x1, y1, z1 = qz
     w2, x2, y2, z2 = qx
-    return np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
 
 
 def quat_yaw(q) -> torch.Tensor:
@@ -87,9 +88,15 @@ class HLTaskEnv(BaseEnv):
     """an object whose origin is farther than this (m) from the TCP is not in the gripper"""
 
     def __init__(
-        self, *args, robot_uids="panda", robot_init_qpos_noise: float = 0.0, goal_marker_visible: bool = False,
-        render_goal_at_reset: bool = True, view_camera_size: int | None = None,
-        hand_camera_size: int | None = None, **kwargs,
+        self,
+        *args,
+        robot_uids="panda",
+        robot_init_qpos_noise: float = 0.0,
+        goal_marker_visible: bool = False,
+        render_goal_at_reset: bool = True,
+        view_camera_size: int | None = None,
+        hand_camera_size: int | None = None,
+        **kwargs,
     ):
         self.robot_init_qpos_noise = robot_init_qpos_noise
         self.view_camera_size = view_camera_size
@@ -124,8 +131,18 @@ class HLTaskEnv(BaseEnv):
             cams.append(CameraConfig(G.VIEW_CAMERA_UID, pose, s, s, G.SCENE_CAMERA_FOV, G.CAMERA_NEAR, G.CAMERA_FAR))
         if self.hand_camera_size:  # an eye-in-hand camera looking down past the fingers (behaviour cloning)
             s = int(self.hand_camera_size)
-            cams.append(CameraConfig(G.HAND_CAMERA_UID, sapien.Pose(G.HAND_CAMERA_POSE_IN_HAND), s, s, G.HAND_CAMERA_FOV,
-                                     G.CAMERA_NEAR, G.CAMERA_FAR, mount=self.agent.robot.links_map[G.HAND_CAMERA_LINK]))
+            cams.append(
+                CameraConfig(
+                    G.HAND_CAMERA_UID,
+                    sapien.Pose(G.HAND_CAMERA_POSE_IN_HAND),
+                    s,
+                    s,
+                    G.HAND_CAMERA_FOV,
+                    G.CAMERA_NEAR,
+                    G.CAMERA_FAR,
+                    mount=self.agent.robot.links_map[G.HAND_CAMERA_LINK],
+                )
+            )
         return cams
 
     @property
@@ -147,7 +164,9 @@ class HLTaskEnv(BaseEnv):
         self.objects = {kind: BUILDERS[kind](self.scene, name=kind) for kind in self.object_kinds}
         b = self.scene.create_actor_builder()
         b.add_cylinder_visual(
-            sapien.Pose([0, 0, 0.001], [0.7071068, 0.0, 0.7071068, 0.0]), radius=self.goal_thresh, half_length=0.001,
+            sapien.Pose([0, 0, 0.001], [0.7071068, 0.0, 0.7071068, 0.0]),
+            radius=self.goal_thresh,
+            half_length=0.001,
             material=sapien.render.RenderMaterial(base_color=[0.1, 0.8, 0.1, 1.0]),
         )
         b.initial_pose = sapien.Pose([PARK_X, -1.0, 0.0])
@@ -344,7 +363,11 @@ class HLTaskEnv(BaseEnv):
         return self.scene.sensors[G.SCENE_CAMERA_UID]
 
     def render_scene_camera(
-        self, rgb: bool = True, depth: bool = True, segmentation: bool = False, camera_uid: str = G.SCENE_CAMERA_UID,
+        self,
+        rgb: bool = True,
+        depth: bool = True,
+        segmentation: bool = False,
+        camera_uid: str = G.SCENE_CAMERA_UID,
     ) -> dict[str, torch.Tensor]:
         """Render the scene camera (or the view camera) now, whatever ``obs_mode`` is."""
         self.begin_scene_capture(camera_uid)
@@ -367,7 +390,11 @@ class HLTaskEnv(BaseEnv):
         self.scene.sensors[camera_uid].capture()
 
     def finish_scene_capture(
-        self, rgb: bool = True, depth: bool = True, segmentation: bool = False, camera_uid: str = G.SCENE_CAMERA_UID,
+        self,
+        rgb: bool = True,
+        depth: bool = True,
+        segmentation: bool = False,
+        camera_uid: str = G.SCENE_CAMERA_UID,
     ) -> dict[str, torch.Tensor]:
         out = self.scene.sensors[camera_uid].get_obs(rgb=rgb, depth=depth, position=False, segmentation=segmentation)
         return {k: v.clone() for k, v in out.items()}
@@ -396,7 +423,10 @@ class HLTaskEnv(BaseEnv):
 
     def _get_obs_extra(self, info: dict):
         p, q = self.target_pose_pq()
-        obs = dict(tcp_pose=self.agent.tcp_pose.raw_pose, goal_pos=torch.cat([self._goal_xy_tensor(), torch.zeros_like(p[:, :1])], dim=-1))
+        obs = dict(
+            tcp_pose=self.agent.tcp_pose.raw_pose,
+            goal_pos=torch.cat([self._goal_xy_tensor(), torch.zeros_like(p[:, :1])], dim=-1),
+        )
         if "state" in self.obs_mode:
             obs.update(obj_pose=torch.cat([p, q], dim=-1), tcp_to_obj_pos=p - self.agent.tcp_pose.p)
         return obs

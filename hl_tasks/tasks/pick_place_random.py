@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-
 from mani_skill.utils.registration import register_env
 
 from hl_tasks.layout import sample_free_footprint

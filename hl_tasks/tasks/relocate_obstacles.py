@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-
 from mani_skill.utils.registration import register_env
 
 from hl_tasks.layout import Footprint, PlacementError, footprints_overlap, inside_workspace, sample_free_footprint

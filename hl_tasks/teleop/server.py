@@ -74,7 +74,7 @@ def make_handler(session: TeleopSession):
                 if path == "/api/state":
                     return self._json(200, session.state())
                 if path.startswith("/api/image/"):
-                    name = path[len("/api/image/"):].removesuffix(".png")
+                    name = path[len("/api/image/") :].removesuffix(".png")
                     return self._send(200, session.image(name), "image/png")
                 self._error(404, f"no such resource: {path}")
             except TeleopError as e:
@@ -85,8 +85,11 @@ def make_handler(session: TeleopSession):
         def do_POST(self):
             path = urlparse(self.path).path
             routes = {
-                "/api/execute": session.execute, "/api/save": session.save, "/api/undo": session.undo,
-                "/api/discard": session.discard, "/api/next": session.next_episode,
+                "/api/execute": session.execute,
+                "/api/save": session.save,
+                "/api/undo": session.undo,
+                "/api/discard": session.discard,
+                "/api/next": session.next_episode,
             }
             try:
                 if path not in routes:

@@ -97,7 +97,8 @@ class TeleopSession:
         self.cfg = cfg
         os.makedirs(cfg.out, exist_ok=True)
         self.collector = EpisodeCollector(
-            CollectConfig(cfg.env_id, "oracle", cfg.data_image_size, cfg.T, view_camera_size=cfg.image_size), source="teleop",
+            CollectConfig(cfg.env_id, "oracle", cfg.data_image_size, cfg.T, view_camera_size=cfg.image_size),
+            source="teleop",
         )
         self.env = self.collector.env
         self.lock = threading.RLock()
@@ -162,10 +163,19 @@ class TeleopSession:
             success_text = doc.split("**Success Conditions:**", 1)[-1].strip() if "**Success Conditions:**" in doc else ""
             task_text = doc.split("**Randomizations:**", 1)[0].replace("**Task Description:**", "")
             return dict(
-                env_id=self.cfg.env_id, episode_id=self.episode_id, seed=self.seed, phase=self.phase,
-                steps=1 if self.record is not None else 0, progress_env_steps=self.progress_steps,
-                task=_plain(task_text), success_condition=_plain(success_text), image_size=self.cfg.image_size, version=self.version,
-                result=self.result, saved_this_session=len(self.saved), saved_in_dataset=self.saved_before + len(self.saved),
+                env_id=self.cfg.env_id,
+                episode_id=self.episode_id,
+                seed=self.seed,
+                phase=self.phase,
+                steps=1 if self.record is not None else 0,
+                progress_env_steps=self.progress_steps,
+                task=_plain(task_text),
+                success_condition=_plain(success_text),
+                image_size=self.cfg.image_size,
+                version=self.version,
+                result=self.result,
+                saved_this_session=len(self.saved),
+                saved_in_dataset=self.saved_before + len(self.saved),
                 out=os.path.abspath(self.cfg.out),
             )
 
@@ -181,7 +191,11 @@ class TeleopSession:
         pts = []
         for key in ("pick", "place"):
             v = body.get(key)
-            if not isinstance(v, (list, tuple)) or len(v) != 3 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            if (
+                not isinstance(v, (list, tuple))
+                or len(v) != 3
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+            ):
                 raise TeleopError(400, f"'{key}' must be [u, v, angle] (three numbers), got {v!r}")
             u, vv, ang = map(float, v)
             if not all(np.isfinite([u, vv, ang])):
@@ -228,13 +242,23 @@ class TeleopSession:
                 self.images.update(keyframes)
                 self.images["current"] = current
                 self.result = dict(
-                    status=rec.status, success=rec.success, completed=rec.completed, message=rec.meta.get("message", ""),
-                    keyframes=len(keyframes), env_steps=rec.meta.get("env_steps"), seconds=round(rec.meta.get("seconds", 0.0), 2),
+                    status=rec.status,
+                    success=rec.success,
+                    completed=rec.completed,
+                    message=rec.meta.get("message", ""),
+                    keyframes=len(keyframes),
+                    env_steps=rec.meta.get("env_steps"),
+                    seconds=round(rec.meta.get("seconds", 0.0), 2),
                 )
         except Exception as e:  # report to the page, keep serving
             with self.lock:
-                self.result = dict(status="error", success=False, completed=False, message=f"{type(e).__name__}: {e}",
-                                   trace=traceback.format_exc(limit=3))
+                self.result = dict(
+                    status="error",
+                    success=False,
+                    completed=False,
+                    message=f"{type(e).__name__}: {e}",
+                    trace=traceback.format_exc(limit=3),
+                )
         finally:
             self.collector.executor.on_step = self.collector._on_step
             with self.lock:
@@ -290,10 +314,17 @@ class TeleopSession:
 
     def _write_manifest(self) -> None:
         n = len(episode_paths(self.cfg.out)) if os.path.isdir(os.path.join(self.cfg.out, "episodes")) else 0
-        write_json_atomic(os.path.join(self.cfg.out, MANIFEST_JSON), dict(
-            source="teleop", env_id=self.cfg.env_id, episodes_found=n, image_size=self.cfg.data_image_size, T=self.cfg.T,
-            updated=time.strftime("%Y-%m-%dT%H:%M:%S"),
-        ))
+        write_json_atomic(
+            os.path.join(self.cfg.out, MANIFEST_JSON),
+            dict(
+                source="teleop",
+                env_id=self.cfg.env_id,
+                episodes_found=n,
+                image_size=self.cfg.data_image_size,
+                T=self.cfg.T,
+                updated=time.strftime("%Y-%m-%dT%H:%M:%S"),
+            ),
+        )
 
     def close(self) -> None:
         self.wait_idle(60)

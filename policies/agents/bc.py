@@ -16,10 +16,17 @@ from policies.registry import Decision, Policy, register
 
 @dataclass(frozen=True)
 class BCOptions:
-    ckpt: str | None = opt(None, "checkpoint of python -m policies.bc.train (default: the shipped bc_state, bc_transformer or bc_image holding this model)")
+    ckpt: str | None = opt(
+        None,
+        "checkpoint of python -m policies.bc.train (default: the shipped bc_state, bc_transformer or bc_image holding this model)",
+    )
     binary_gripper: bool = opt(True, "snap the gripper command to open / closed, as the expert's always is (False: the raw mean)")
-    ensemble_decay: float = opt(0.01, "chunking models: weight exp(-decay * i) of the i-th oldest prediction for a step (ACT's 0.01)")
-    temporal_ensemble: bool = opt(True, "chunking models: execute the ensemble of the overlapping chunks (False: each chunk's first action)")
+    ensemble_decay: float = opt(
+        0.01, "chunking models: weight exp(-decay * i) of the i-th oldest prediction for a step (ACT's 0.01)"
+    )
+    temporal_ensemble: bool = opt(
+        True, "chunking models: execute the ensemble of the overlapping chunks (False: each chunk's first action)"
+    )
 
 
 class BCPolicy(Policy):
@@ -35,7 +42,9 @@ class BCPolicy(Policy):
 
         ckpt = self.opts.ckpt or shipped_for(self.name)
         if not ckpt:
-            raise SystemExit(f"error: policy {self.name!r} has no shipped checkpoint; pass --opt ckpt=PATH (a policies.bc.train checkpoint)")
+            raise SystemExit(
+                f"error: policy {self.name!r} has no shipped checkpoint; pass --opt ckpt=PATH (a policies.bc.train checkpoint)"
+            )
         self.model, _ = load_bc(ckpt)
         self.checkpoints = [ckpt]
         if self.model.cfg.model != self.name:

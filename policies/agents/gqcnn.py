@@ -46,8 +46,8 @@ class GQCNNPolicy(Policy):
 
     def act(self, obs, env) -> Decision:
         from hl_tasks.oracles import oracle_action
-        from policies.gqcnn.scenes import grasp_depth_image
         from policies.gqcnn.grasps import grasp_to_base
+        from policies.gqcnn.scenes import grasp_depth_image
 
         depth, cam = grasp_depth_image(env)
         plan = self.planner.plan(depth, cam, self.rng)
@@ -61,5 +61,10 @@ class GQCNNPolicy(Policy):
         off = tcp[:2] - obj_xy
         place = oracle.place_xy + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
         a = np.array([tcp[0], tcp[1], yaw, place[0], place[1], yaw + turn])
-        return Decision(a, iterations=plan.iterations, plan_seconds=plan.seconds, pick_z=float(tcp[2]),
-                        info=dict(quality=plan.quality, grasp=plan.grasp.to_array().tolist(), quality_history=plan.history))
+        return Decision(
+            a,
+            iterations=plan.iterations,
+            plan_seconds=plan.seconds,
+            pick_z=float(tcp[2]),
+            info=dict(quality=plan.quality, grasp=plan.grasp.to_array().tolist(), quality_history=plan.history),
+        )

@@ -32,8 +32,15 @@ class CEMOptions:
     cost_threshold: float = opt(0.0, "stop as soon as the best cost is at most this (0: never)")
 
     def cem(self) -> CEMConfig:
-        return CEMConfig(samples=self.samples, elites=self.elites, max_iters=self.max_iters, min_iters=self.min_iters,
-                         patience=self.patience, min_improvement=self.min_improvement, cost_threshold=self.cost_threshold)
+        return CEMConfig(
+            samples=self.samples,
+            elites=self.elites,
+            max_iters=self.max_iters,
+            min_iters=self.min_iters,
+            patience=self.patience,
+            min_improvement=self.min_improvement,
+            cost_threshold=self.cost_threshold,
+        )
 
 
 @dataclass(frozen=True)
@@ -50,8 +57,14 @@ class VisualPlannerOptions(CEMOptions):
         return replace(ProposalConfig(), snap_picks=self.snap, snap_margin=self.snap_margin)
 
     def planner_config(self) -> VisualPlannerConfig:
-        return replace(VisualPlannerConfig(), cem=self.cem(), use_proposal=self.proposal, proposal=self.proposal_config(),
-                       cost=self.cost, cost_tolerance=self.tolerance)
+        return replace(
+            VisualPlannerConfig(),
+            cem=self.cem(),
+            use_proposal=self.proposal,
+            proposal=self.proposal_config(),
+            cost=self.cost,
+            cost_tolerance=self.tolerance,
+        )
 
 
 @register("visual_planner")
@@ -74,8 +87,13 @@ class VisualPlannerPolicy(Policy):
 
     def act(self, obs, env) -> Decision:
         out = self.planner.plan(_observation(obs), obs["goal_rgb"], self.rng, goal_depth_m=obs.get("goal_depth"))
-        return Decision(out.action, iterations=out.iterations, plan_seconds=out.seconds, predicted=out.predicted,
-                        info=dict(cost=out.cost, cem_history=out.cem.history, stop_reason=out.cem.stop_reason))
+        return Decision(
+            out.action,
+            iterations=out.iterations,
+            plan_seconds=out.seconds,
+            predicted=out.predicted,
+            info=dict(cost=out.cost, cem_history=out.cem.history, stop_reason=out.cem.stop_reason),
+        )
 
 
 @dataclass(frozen=True)
@@ -160,8 +178,13 @@ class PerfectPlannerPolicy(Policy):
 
     def act(self, obs, env) -> Decision:
         out = self.planner.plan(_observation(obs), obs["goal_rgb"], self.rng, goal_depth_m=obs.get("goal_depth"))
-        return Decision(out.action, iterations=out.iterations, plan_seconds=out.seconds, predicted=out.predicted,
-                        info=dict(cost=out.cost, cem_history=out.cem.history))
+        return Decision(
+            out.action,
+            iterations=out.iterations,
+            plan_seconds=out.seconds,
+            predicted=out.predicted,
+            info=dict(cost=out.cost, cem_history=out.cem.history),
+        )
 
 
 __all__ = ["VisualPlannerPolicy", "PerfectPlannerPolicy", "CEMOptions"]

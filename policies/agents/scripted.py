@@ -21,7 +21,9 @@ class OraclePolicy(Policy):
 
 @dataclass(frozen=True)
 class RandomOptions:
-    objects: bool = opt(False, "the random data policy instead: picks on an object with probability 0.8 (reads the simulator state)")
+    objects: bool = opt(
+        False, "the random data policy instead: picks on an object with probability 0.8 (reads the simulator state)"
+    )
 
 
 @register("random")

@@ -200,8 +200,9 @@ class Converter:
 
         env = self.env
         obs, _ = env.reset(seed=ep.seed)
-        out = dict(actions=[], expert=[], obs=[E.state_vector(obs)], rgb=[], depth=[], at_goal=[], success=[],
-                   states=[_state_numpy(env)])
+        out = dict(
+            actions=[], expert=[], obs=[E.state_vector(obs)], rgb=[], depth=[], at_goal=[], success=[], states=[_state_numpy(env)]
+        )
 
         def record_images():
             if a.images:
@@ -271,13 +272,23 @@ class Converter:
         info = env.unwrapped.evaluate()
         n = len(out["actions"])
         return Converted(
-            index=ep.episode_index + a.index_offset, seed=ep.seed, env_id=ep.env_id, success=bool(any(out["success"]) or info["success"][0]),
+            index=ep.episode_index + a.index_offset,
+            seed=ep.seed,
+            env_id=ep.env_id,
+            success=bool(any(out["success"]) or info["success"][0]),
             success_at_end=bool(info["success"][0]),
-            actions=np.stack(out["actions"]), expert_actions=np.stack(out["expert"]), obs=np.stack(out["obs"]),
-            rgb=np.stack(out["rgb"]) if a.images else None, depth=np.stack(out["depth"]) if a.images else None,
-            at_goal=np.asarray(out["at_goal"], bool).reshape(n), step_success=np.asarray(out["success"], bool).reshape(n),
-            env_states=out["states"], seconds=time.perf_counter() - t0, source=os.path.abspath(demo_path),
-            target_kind=str(env.unwrapped.target_kind()), noise=a.noise,
+            actions=np.stack(out["actions"]),
+            expert_actions=np.stack(out["expert"]),
+            obs=np.stack(out["obs"]),
+            rgb=np.stack(out["rgb"]) if a.images else None,
+            depth=np.stack(out["depth"]) if a.images else None,
+            at_goal=np.asarray(out["at_goal"], bool).reshape(n),
+            step_success=np.asarray(out["success"], bool).reshape(n),
+            env_states=out["states"],
+            seconds=time.perf_counter() - t0,
+            source=os.path.abspath(demo_path),
+            target_kind=str(env.unwrapped.target_kind()),
+            noise=a.noise,
         )
 
 
@@ -291,16 +302,36 @@ def write_converted(out_dir: str, c: Converted) -> str:
         t.create_dataset("expert_actions", data=c.expert_actions.astype(np.float32))
         t.create_dataset("obs", data=c.obs.astype(np.float32))
         n = len(c.actions)
-        for key, val in (("success", c.step_success), ("is_obj_at_goal", c.at_goal), ("terminated", c.step_success),
-                         ("truncated", np.zeros(n, bool)), ("fail", np.zeros(n, bool))):
+        for key, val in (
+            ("success", c.step_success),
+            ("is_obj_at_goal", c.at_goal),
+            ("terminated", c.step_success),
+            ("truncated", np.zeros(n, bool)),
+            ("fail", np.zeros(n, bool)),
+        ):
             t.create_dataset(key, data=np.asarray(val, bool))
         write_states(t.create_group("env_states"), c.env_states)
         if c.rgb is not None:
             t.create_dataset("rgb", data=c.rgb, compression="gzip", compression_opts=4)
             t.create_dataset("depth", data=c.depth, compression="gzip", compression_opts=4)
-        attrs = dict(format=BC_FORMAT, format_version=BC_FORMAT_VERSION, env_id=c.env_id, episode_index=c.index, seed=c.seed,
-                     success=c.success, success_at_end=c.success_at_end, num_steps=n, noise=c.noise, control_mode=E.CONTROL_MODE, control_freq=E.CONTROL_FREQ,
-                     source=c.source, target_kind=c.target_kind, labeler=c.labeler, env_kwargs_json=json.dumps(E.bc_env_kwargs()), seconds=c.seconds)
+        attrs = dict(
+            format=BC_FORMAT,
+            format_version=BC_FORMAT_VERSION,
+            env_id=c.env_id,
+            episode_index=c.index,
+            seed=c.seed,
+            success=c.success,
+            success_at_end=c.success_at_end,
+            num_steps=n,
+            noise=c.noise,
+            control_mode=E.CONTROL_MODE,
+            control_freq=E.CONTROL_FREQ,
+            source=c.source,
+            target_kind=c.target_kind,
+            labeler=c.labeler,
+            env_kwargs_json=json.dumps(E.bc_env_kwargs()),
+            seconds=c.seconds,
+        )
         for k, v in attrs.items():
             f.attrs[k] = v
 
@@ -333,7 +364,7 @@ def run(args: Args, log=print) -> dict:
     from tqdm import tqdm
 
     from demos.reader import DatasetError, episode_index_of, episode_paths, read_episode
-    from policies.bc.data import read_bc_episode, BCDataError
+    from policies.bc.data import BCDataError, read_bc_episode
 
     srcs = episode_paths(args.src)
     if args.num_episodes is not None:
@@ -350,7 +381,9 @@ def run(args: Args, log=print) -> dict:
         with open(man_path) as f:
             before = json.load(f)["args"].get("index_offset", 0)
         if before != args.index_offset:
-            raise SystemExit(f"error: {args.out} was converted with --index-offset {before}; resume it with the same offset, not {args.index_offset}")
+            raise SystemExit(
+                f"error: {args.out} was converted with --index-offset {before}; resume it with the same offset, not {args.index_offset}"
+            )
     done = {}
     ep_dir = os.path.join(args.out, "episodes")
     if args.resume and os.path.isdir(ep_dir):
@@ -386,11 +419,21 @@ def run(args: Args, log=print) -> dict:
     from demos.writer import write_json_atomic
 
     dt = time.perf_counter() - t0
-    man = dict(args=asdict(args), env_id=env_id, episodes=len(results), successes=int(sum(v[0] for v in results.values())),
-               success_rate=float(np.mean([v[0] for v in results.values()])), mean_steps=float(np.mean([v[1] for v in results.values()])),
-               mean_score=float(np.mean([v[2] for v in results.values()])), score_steps=E.EPISODE_STEPS,
-               control_mode=E.CONTROL_MODE, control_freq=E.CONTROL_FREQ, env_kwargs=E.bc_env_kwargs(),
-               seconds_this_run=dt, episodes_per_second_this_run=len(todo) / dt if dt > 0 else None)
+    man = dict(
+        args=asdict(args),
+        env_id=env_id,
+        episodes=len(results),
+        successes=int(sum(v[0] for v in results.values())),
+        success_rate=float(np.mean([v[0] for v in results.values()])),
+        mean_steps=float(np.mean([v[1] for v in results.values()])),
+        mean_score=float(np.mean([v[2] for v in results.values()])),
+        score_steps=E.EPISODE_STEPS,
+        control_mode=E.CONTROL_MODE,
+        control_freq=E.CONTROL_FREQ,
+        env_kwargs=E.bc_env_kwargs(),
+        seconds_this_run=dt,
+        episodes_per_second_this_run=len(todo) / dt if dt > 0 else None,
+    )
     os.makedirs(args.out, exist_ok=True)
     write_json_atomic(man_path, man)
     log(json.dumps({k: man[k] for k in ("episodes", "success_rate", "mean_steps", "mean_score")}))

@@ -14,8 +14,6 @@ import h5py
 import numpy as np
 import torch
 
-
-
 BC_FORMAT = "hl-tasks-bc-episode"
 """the ``format`` attribute of a converted episode file (``policies.bc.convert`` writes them)"""
 BC_FORMAT_VERSION = 1
@@ -50,8 +48,14 @@ def read_bc_episode(path: str, load_images: bool = True) -> dict:
             if f.attrs.get("format") != BC_FORMAT:
                 raise BCDataError(f"{path}: not a converted BC episode (format {f.attrs.get('format')!r})")
             t = f["traj"]
-            d = dict(attrs=dict(f.attrs), actions=t["actions"][()], expert_actions=t["expert_actions"][()], obs=t["obs"][()], is_obj_at_goal=t["is_obj_at_goal"][()],
-                     success_steps=t["success"][()])
+            d = dict(
+                attrs=dict(f.attrs),
+                actions=t["actions"][()],
+                expert_actions=t["expert_actions"][()],
+                obs=t["obs"][()],
+                is_obj_at_goal=t["is_obj_at_goal"][()],
+                success_steps=t["success"][()],
+            )
             if load_images:
                 d.update(_images_of(path, t))
     except BCDataError:
@@ -61,8 +65,13 @@ def read_bc_episode(path: str, load_images: bool = True) -> dict:
     n = len(d["actions"])
     if d["obs"].shape[0] != n + 1:
         raise BCDataError(f"{path}: {n} actions but {d['obs'].shape[0]} observations (expected {n + 1})")
-    d.update(episode_index=int(d["attrs"]["episode_index"]), success=bool(d["attrs"]["success"]), num_steps=n,
-             seed=int(d["attrs"]["seed"]), target_kind=_target_kind(path, d["attrs"]))
+    d.update(
+        episode_index=int(d["attrs"]["episode_index"]),
+        success=bool(d["attrs"]["success"]),
+        num_steps=n,
+        seed=int(d["attrs"]["seed"]),
+        target_kind=_target_kind(path, d["attrs"]),
+    )
     return d
 
 
@@ -78,7 +87,9 @@ def _target_kind(path: str, attrs: dict) -> str:
     try:
         kind = read_episode(src, load_images=False).meta.get("target")
     except (DatasetError, OSError, KeyError) as e:
-        raise BCDataError(f"{path}: no target_kind attribute, and its source demo {src!r} cannot be read ({e}); convert it again") from e
+        raise BCDataError(
+            f"{path}: no target_kind attribute, and its source demo {src!r} cannot be read ({e}); convert it again"
+        ) from e
     if kind is None:
         raise BCDataError(f"{path}: no target_kind attribute, and its source demo {src!r} names no target")
     return str(kind)
@@ -104,8 +115,10 @@ def link_episodes(src: str, out: str) -> int:
         dst = os.path.join(out, EPISODES_DIR, os.path.basename(p))
         if os.path.lexists(dst):
             if os.path.realpath(dst) != os.path.realpath(p):
-                raise BCDataError(f"{dst} already holds {os.path.realpath(dst)}, so {p} (the same episode index) cannot be "
-                                  "linked; convert one of the two collections with another --index-offset")
+                raise BCDataError(
+                    f"{dst} already holds {os.path.realpath(dst)}, so {p} (the same episode index) cannot be "
+                    "linked; convert one of the two collections with another --index-offset"
+                )
         else:
             os.symlink(os.path.abspath(p), dst)
         n += 1
@@ -128,8 +141,14 @@ class BCDataset(torch.utils.data.Dataset):
     """Every step of the given successful episodes: ``(x, action)``; ``x`` is (window, D) states or
     (window, 4, H, W) images (``window`` 1 for single-step models, without the window axis)."""
 
-    def __init__(self, folder: str, indices: list[int] | None = None, images: bool = False, window: int = 1,
-                 max_episodes: int | None = None):
+    def __init__(
+        self,
+        folder: str,
+        indices: list[int] | None = None,
+        images: bool = False,
+        window: int = 1,
+        max_episodes: int | None = None,
+    ):
         paths = bc_episode_paths(folder)
         eps = []
         for p in paths:

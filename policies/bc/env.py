@@ -30,8 +30,13 @@ def bc_env_kwargs() -> dict:
     """``gym.make`` kwargs of the BC setting."""
     s = G.DEFAULT_IMAGE_SIZE
     return dict(
-        obs_mode="state", control_mode=CONTROL_MODE, reward_mode="sparse", sim_backend="physx_cpu",
-        sim_config=dict(control_freq=CONTROL_FREQ), goal_marker_visible=True, render_goal_at_reset=False,
+        obs_mode="state",
+        control_mode=CONTROL_MODE,
+        reward_mode="sparse",
+        sim_backend="physx_cpu",
+        sim_config=dict(control_freq=CONTROL_FREQ),
+        goal_marker_visible=True,
+        render_goal_at_reset=False,
         sensor_configs={G.SCENE_CAMERA_UID: dict(width=s, height=s)},
     )
 
@@ -123,8 +128,10 @@ class ControlWrapper:
 
     def __init__(self, env_id: str, max_steps: int = EPISODE_STEPS, images: bool = True, views: tuple[str, ...] = ()):
         if tuple(views):
-            raise ValueError(f"camera views {tuple(views)} beside the scene camera were removed in the training-skeleton rework; "
-                             "the BC env renders the scene camera only")
+            raise ValueError(
+                f"camera views {tuple(views)} beside the scene camera were removed in the training-skeleton rework; "
+                "the BC env renders the scene camera only"
+            )
         self.env = make_bc_env(env_id)
         self.max_steps, self.images = max_steps, images
         self.t = 0

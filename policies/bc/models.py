@@ -147,8 +147,10 @@ class BCConfig:
         d = dict(d)
         for key in REMOVED_OPTIONS:  # options of earlier versions: a checkpoint with one of them off is the model without it
             if d.pop(key, False):
-                raise ValueError(f"this BC checkpoint was trained with {key}=True, an option removed in the training-skeleton "
-                                 f"rework (git history at commit 5af99c0 has it); this version cannot run it")
+                raise ValueError(
+                    f"this BC checkpoint was trained with {key}=True, an option removed in the training-skeleton "
+                    f"rework (git history at commit 5af99c0 has it); this version cannot run it"
+                )
         d["log_std_range"] = tuple(d.get("log_std_range", (-4.0, 1.0)))
         # checkpoints written before these options existed hold the earlier architecture
         d.setdefault("encoder", "conv")
@@ -169,10 +171,14 @@ class ImageCNN(nn.Module):
     def __init__(self, channels: int, size: int, feature: int):
         super().__init__()
         self.convs = nn.Sequential(
-            nn.Conv2d(channels, 16, 5, stride=2, padding=2), nn.ReLU(),
-            nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.ReLU(),
-            nn.Conv2d(32, 64, 3, stride=2, padding=1), nn.ReLU(),
-            nn.Conv2d(64, 64, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(channels, 16, 5, stride=2, padding=2),
+            nn.ReLU(),
+            nn.Conv2d(16, 32, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(32, 64, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(64, 64, 3, stride=2, padding=1),
+            nn.ReLU(),
         )
         self.fc = nn.Linear(64 * (size // 16) ** 2, feature)
 
@@ -195,8 +201,10 @@ class KeypointCNN(nn.Module):
     def __init__(self, channels: int, size: int, feature: int, maps: int = 32):
         super().__init__()
         self.convs = nn.Sequential(
-            nn.Conv2d(channels, 16, 5, stride=2, padding=2), nn.ReLU(),
-            nn.Conv2d(16, 16, 3, padding=1), nn.ReLU(),
+            nn.Conv2d(channels, 16, 5, stride=2, padding=2),
+            nn.ReLU(),
+            nn.Conv2d(16, 16, 3, padding=1),
+            nn.ReLU(),
             nn.Conv2d(16, maps, 3, padding=1),
         )
         side = (size + 1) // 2
@@ -231,8 +239,9 @@ class CausalTransformer(nn.Module):
         pe = torch.zeros(window, d_model)
         pe[:, 0::2], pe[:, 1::2] = torch.sin(pos), torch.cos(pos)
         self.register_buffer("pe", pe, persistent=False)
-        self.tf = nn.Transformer(d_model, heads, num_encoder_layers=1, num_decoder_layers=1, dim_feedforward=2 * d_model,
-                                 dropout=0.0, batch_first=True)
+        self.tf = nn.Transformer(
+            d_model, heads, num_encoder_layers=1, num_decoder_layers=1, dim_feedforward=2 * d_model, dropout=0.0, batch_first=True
+        )
         self.out = nn.Linear(d_model, out_dim)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -281,7 +290,9 @@ class BCModel(nn.Module):
             nn.init.zeros_(self.seq.out.weight)
             nn.init.zeros_(self.seq.out.bias)
         head_in = feat + (len(E.PROPRIO_INDEX) if cfg.uses_proprio else 0)
-        self.head = nn.Sequential(nn.Linear(head_in, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, cfg.latent), nn.ReLU())
+        self.head = nn.Sequential(
+            nn.Linear(head_in, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, cfg.latent), nn.ReLU()
+        )
         if cfg.images and cfg.aux_weight > 0 and not cfg.uses_bottleneck:
             self.aux = nn.Linear(aux_in, len(E.AUX_INDEX))
         self.mu = nn.Linear(cfg.latent, cfg.action_dim * cfg.chunk)
@@ -301,7 +312,9 @@ class BCModel(nn.Module):
         if self.cfg.images:
             c = self.cfg.image_channels
             if x.shape[1] != c:
-                raise ValueError(f"{self.cfg.model}: image input has {x.shape[1]} channels, expected {c} (the scene camera's RGB-D)")
+                raise ValueError(
+                    f"{self.cfg.model}: image input has {x.shape[1]} channels, expected {c} (the scene camera's RGB-D)"
+                )
             scene = (x - self.image_mean[:, None, None]) / self.image_std[:, None, None]
             if self.cfg.first_frame:
                 scene = torch.cat([scene, (first - self.image_mean[:, None, None]) / self.image_std[:, None, None]], dim=1)
@@ -312,16 +325,18 @@ class BCModel(nn.Module):
             f = (x - self.state_mean) / self.state_std
         return f * (~pad).to(f.dtype)[:, None]
 
-    def forward(self, x: torch.Tensor, proprio: torch.Tensor | None = None,
-                first: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, x: torch.Tensor, proprio: torch.Tensor | None = None, first: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and log standard deviation (n, A) of the action; ``x`` is (n, window, ...) for sequence
         models and (n, ...) for the others; ``proprio`` (n, P), the robot's state now (``policies.bc.env.proprio``),
         is required by image models with ``cfg.proprio``, and ``first`` (n, C, H, W), the episode's first
         image, by image models with ``cfg.first_frame``."""
         return self._forward(x, proprio, first)[:2]
 
-    def _forward(self, x: torch.Tensor, proprio: torch.Tensor | None,
-                 first: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _forward(
+        self, x: torch.Tensor, proprio: torch.Tensor | None, first: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Mean, log standard deviation, and the current step's encoded input (n, F; with ``cfg.bottleneck`` the
         read-out of the scene state)."""
         if self.cfg.uses_first_frame and first is None:
@@ -345,9 +360,15 @@ class BCModel(nn.Module):
         lo, hi = self.cfg.log_std_range
         return self.mu(h), self.log_std(h).clamp(lo, hi), now
 
-    def loss(self, x: torch.Tensor, a: torch.Tensor, proprio: torch.Tensor | None = None,
-             state: torch.Tensor | None = None, first: torch.Tensor | None = None,
-             mask: torch.Tensor | None = None) -> tuple[torch.Tensor, dict]:
+    def loss(
+        self,
+        x: torch.Tensor,
+        a: torch.Tensor,
+        proprio: torch.Tensor | None = None,
+        state: torch.Tensor | None = None,
+        first: torch.Tensor | None = None,
+        mask: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, dict]:
         """Training loss of a batch; ``a`` is (n, A), or (n, chunk, A) with ``mask`` (n, chunk) marking the steps
         inside the demo for chunking models; ``state`` (n, D), the current policy state, is the auxiliary target of
         image models with ``aux_weight`` > 0 (required by them, unused by the others). ``mse`` is the error of the
@@ -366,7 +387,7 @@ class BCModel(nn.Module):
         else:
             fit = (beta_nll_terms(mu, log_std, a, self.cfg.nll_beta) * w).sum(1).mean()
         ent = (dist.entropy().sum(-1) * w).sum(1).mean()
-        l2 = sum((p ** 2).sum() for n, p in self.named_parameters() if p.dim() > 1)
+        l2 = sum((p**2).sum() for n, p in self.named_parameters() if p.dim() > 1)
         loss = fit - self.cfg.alpha * ent + self.cfg.l2 * l2
         parts = dict(nll=float(nll.detach()), entropy=float(ent.detach()), mse=float(F.mse_loss(mu[:, 0].detach(), a[:, 0])))
         if K > 1:

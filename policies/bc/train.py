@@ -82,12 +82,16 @@ class BCFamily:
         if args.model not in MODELS:
             raise SystemExit(f"error: unknown model {args.model!r}; choose from {', '.join(MODELS)}")
         if len(args.data) != 1:
-            raise SystemExit(f"error: --data takes one converted folder (got {len(args.data)}); join several with python -m policies.bc.merge")
+            raise SystemExit(
+                f"error: --data takes one converted folder (got {len(args.data)}); join several with python -m policies.bc.merge"
+            )
         probe = BCConfig(model=args.model)
         if args.bottleneck and not probe.images:
             raise SystemExit(f"error: --bottleneck is for image models; {args.model} sees the state itself")
         if args.bottleneck and args.aux_weight <= 0:
-            raise SystemExit("error: --bottleneck feeds the head the auxiliary read-out of the scene state; it needs --aux-weight > 0")
+            raise SystemExit(
+                "error: --bottleneck feeds the head the auxiliary read-out of the scene state; it needs --aux-weight > 0"
+            )
         self.args = args
         folder = args.data[0]
         eps = [read_bc_episode(p, load_images=False) for p in bc_episode_paths(folder)]
@@ -99,9 +103,20 @@ class BCFamily:
             train_idx = train_idx[: args.max_episodes]
         self.ds = BCDataset(folder, train_idx, images=probe.images, window=probe.input_window)
         self.val = BCDataset(folder, val_idx, images=probe.images, window=probe.input_window) if val_idx else None
-        self.cfg = BCConfig(model=args.model, state_dim=self.ds.states.shape[1], head_hidden=args.head_hidden, latent=args.head_hidden // 2,
-                            encoder=args.encoder, proprio=args.proprio, residual=args.residual, aux_weight=args.aux_weight,
-                            first_frame=args.first_frame, nll_beta=args.nll_beta, bottleneck=args.bottleneck, chunk=args.chunk)
+        self.cfg = BCConfig(
+            model=args.model,
+            state_dim=self.ds.states.shape[1],
+            head_hidden=args.head_hidden,
+            latent=args.head_hidden // 2,
+            encoder=args.encoder,
+            proprio=args.proprio,
+            residual=args.residual,
+            aux_weight=args.aux_weight,
+            first_frame=args.first_frame,
+            nll_beta=args.nll_beta,
+            bottleneck=args.bottleneck,
+            chunk=args.chunk,
+        )
         self.weights = self.ds.sampling_weights(args.toggle_weight) if args.toggle_weight != 1.0 else None
 
     def build_model(self) -> BCModel:
@@ -124,9 +139,14 @@ class BCFamily:
         mask = None
         if cfg.chunk > 1:
             a, mask = ds.chunk_actions(rows, cfg.chunk)
-        return dict(x=x, a=a, mask=mask, proprio=ds.proprio(rows) if cfg.uses_proprio else None,
-                    state=ds.states[torch.as_tensor(rows)] if cfg.images and cfg.aux_weight > 0 else None,
-                    first=ds.first_images(rows) if cfg.uses_first_frame else None)
+        return dict(
+            x=x,
+            a=a,
+            mask=mask,
+            proprio=ds.proprio(rows) if cfg.uses_proprio else None,
+            state=ds.states[torch.as_tensor(rows)] if cfg.images and cfg.aux_weight > 0 else None,
+            first=ds.first_images(rows) if cfg.uses_first_frame else None,
+        )
 
     def batch(self, step: int, gen: torch.Generator, rng: np.random.Generator) -> dict:
         n = self.args.batch_size
@@ -170,9 +190,16 @@ def train(args: Args) -> dict:
         from policies.selection import select_by_rollouts
 
         policy, env_id = fam.rollout_policy()
-        res["selection"] = select_by_rollouts(args.out, policy, env_id, args.select_episodes, args.select_last, args.threads, args.quiet)
-    res.update(model=args.model, train_episodes=fam.ds.num_episodes, train_samples=len(fam.ds),
-               val_episodes=fam.val.num_episodes if fam.val is not None else 0, params_trainable=num_params(fam.build_model()))
+        res["selection"] = select_by_rollouts(
+            args.out, policy, env_id, args.select_episodes, args.select_last, args.threads, args.quiet
+        )
+    res.update(
+        model=args.model,
+        train_episodes=fam.ds.num_episodes,
+        train_samples=len(fam.ds),
+        val_episodes=fam.val.num_episodes if fam.val is not None else 0,
+        params_trainable=num_params(fam.build_model()),
+    )
     import os
 
     from demos.writer import write_json_atomic
@@ -183,7 +210,14 @@ def train(args: Args) -> dict:
 
 def main(args: Args) -> int:
     res = train(args)
-    print(json.dumps({k: res.get(k) for k in ("model", "steps", "params", "train_episodes", "best_step", "best_val", "steps_per_second_this_run")}))
+    print(
+        json.dumps(
+            {
+                k: res.get(k)
+                for k in ("model", "steps", "params", "train_episodes", "best_step", "best_val", "steps_per_second_this_run")
+            }
+        )
+    )
     return 0
 
 

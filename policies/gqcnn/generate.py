@@ -40,8 +40,14 @@ from policies.gqcnn.scenes import (
     write_scene,
 )
 
-DEFAULT_ENVS = ("HLPickPlaceRandom-v1", "HLPickPlaceRandom-v1", "HLRelocate-v1", "HLPickPlaceRandom-v1",
-                "HLRelocateObstacles-v1", "HLPlaceRoundBowl-v1")
+DEFAULT_ENVS = (
+    "HLPickPlaceRandom-v1",
+    "HLPickPlaceRandom-v1",
+    "HLRelocate-v1",
+    "HLPickPlaceRandom-v1",
+    "HLRelocateObstacles-v1",
+    "HLPlaceRoundBowl-v1",
+)
 
 
 @dataclass
@@ -65,9 +71,16 @@ def make_grasp_env(env_id: str):
 
     import hl_tasks  # noqa: F401
 
-    return gym.make(env_id, obs_mode="none", control_mode="pd_joint_pos", reward_mode="none", sim_backend="physx_cpu",
-                    render_goal_at_reset=False, view_camera_size=G.GRASP_IMAGE_SIZE,
-                    sensor_configs={G.SCENE_CAMERA_UID: dict(width=G.DEFAULT_IMAGE_SIZE, height=G.DEFAULT_IMAGE_SIZE)})
+    return gym.make(
+        env_id,
+        obs_mode="none",
+        control_mode="pd_joint_pos",
+        reward_mode="none",
+        sim_backend="physx_cpu",
+        render_goal_at_reset=False,
+        view_camera_size=G.GRASP_IMAGE_SIZE,
+        sensor_configs={G.SCENE_CAMERA_UID: dict(width=G.DEFAULT_IMAGE_SIZE, height=G.DEFAULT_IMAGE_SIZE)},
+    )
 
 
 class SceneGenerator:
@@ -117,8 +130,18 @@ class SceneGenerator:
             labels.append(res.label)
             held.append(res.held_kind or HELD_NONE)
         grasps = np.asarray(rows, np.float64).reshape(-1, 4)
-        return SceneGrasps(s, seed, env_id, depth, grasps, aligned_crops(depth, grasps), np.asarray(labels, np.uint8), held,
-                           unreachable, time.perf_counter() - t0)
+        return SceneGrasps(
+            s,
+            seed,
+            env_id,
+            depth,
+            grasps,
+            aligned_crops(depth, grasps),
+            np.asarray(labels, np.uint8),
+            held,
+            unreachable,
+            time.perf_counter() - t0,
+        )
 
 
 # ----------------------------------------------------------------------------- generation
@@ -160,7 +183,12 @@ def existing_scenes(out: str, log=print) -> dict[int, tuple[int, int]]:
             os.makedirs(os.path.join(out, "corrupt"), exist_ok=True)
             os.replace(p, os.path.join(out, "corrupt", n))
             continue
-        done[int(d["scene"])] = (len(d["labels"]), int(d["labels"].sum()), float(d.get("seconds", 0.0)), int(d.get("unreachable", 0)))
+        done[int(d["scene"])] = (
+            len(d["labels"]),
+            int(d["labels"].sum()),
+            float(d.get("seconds", 0.0)),
+            int(d.get("unreachable", 0)),
+        )
     return done
 
 
@@ -184,7 +212,9 @@ def generate(args: Args, log=print) -> dict:
     count = sum(v[0] for v in done.values())
     pos = sum(v[1] for v in done.values())
     t0 = time.perf_counter()
-    bar = tqdm(total=args.num_grasps, initial=min(count, args.num_grasps), desc="labelled grasps", disable=args.quiet, dynamic_ncols=True)
+    bar = tqdm(
+        total=args.num_grasps, initial=min(count, args.num_grasps), desc="labelled grasps", disable=args.quiet, dynamic_ncols=True
+    )
     next_scene = 0
     ctx = mp.get_context("spawn")
     pool = ctx.Pool(args.num_procs, initializer=_init_worker, initargs=(asdict(args),)) if args.num_procs > 1 else None
@@ -215,11 +245,20 @@ def generate(args: Args, log=print) -> dict:
     from demos.writer import write_json_atomic
 
     sim_seconds = sum(v[2] for v in done.values())
-    man = dict(args=asdict(args), grasps=count, positives=pos, positive_rate=pos / max(1, count), scenes=len(done),
-               unreachable_candidates=sum(v[3] for v in done.values()), scene_seconds=sim_seconds,
-               grasps_per_process_second=count / sim_seconds if sim_seconds > 0 else None,
-               wall_seconds_this_run=time.perf_counter() - t0, grasp_image_size=G.GRASP_IMAGE_SIZE,
-               crop_size=G.GRASP_CROP_SIZE, machine=f"{os.cpu_count()} CPUs")
+    man = dict(
+        args=asdict(args),
+        grasps=count,
+        positives=pos,
+        positive_rate=pos / max(1, count),
+        scenes=len(done),
+        unreachable_candidates=sum(v[3] for v in done.values()),
+        scene_seconds=sim_seconds,
+        grasps_per_process_second=count / sim_seconds if sim_seconds > 0 else None,
+        wall_seconds_this_run=time.perf_counter() - t0,
+        grasp_image_size=G.GRASP_IMAGE_SIZE,
+        crop_size=G.GRASP_CROP_SIZE,
+        machine=f"{os.cpu_count()} CPUs",
+    )
     write_json_atomic(man_path, man)
     log(json.dumps({k: man[k] for k in ("grasps", "positive_rate", "scenes", "grasps_per_process_second")}))
     return man

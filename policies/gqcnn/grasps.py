@@ -75,14 +75,22 @@ def aligned_crop(depth_m: np.ndarray, uv, phi: float, size: int = G.GRASP_CROP_S
     off = np.full(2, 0.5 - size / 2.0)
     t = np.asarray(uv, dtype=np.float64) - 0.5 + R @ off
     M = np.concatenate([R, t[:, None]], axis=1).astype(np.float64)
-    return cv2.warpAffine(np.asarray(depth_m, np.float32), M, (size, size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                          borderMode=cv2.BORDER_REPLICATE)
+    return cv2.warpAffine(
+        np.asarray(depth_m, np.float32),
+        M,
+        (size, size),
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
 
 
 def aligned_crops(depth_m: np.ndarray, grasps: np.ndarray, size: int = G.GRASP_CROP_SIZE) -> np.ndarray:
     """(n, size, size) crops of ``grasps`` (n, 4) rows ``(u, v, phi, depth)``."""
-    return np.stack([aligned_crop(depth_m, g[:2], g[2], size) for g in np.asarray(grasps).reshape(-1, 4)]) if len(grasps) else \
-        np.zeros((0, size, size), np.float32)
+    return (
+        np.stack([aligned_crop(depth_m, g[:2], g[2], size) for g in np.asarray(grasps).reshape(-1, 4)])
+        if len(grasps)
+        else np.zeros((0, size, size), np.float32)
+    )
 
 
 # --------------------------------------------------------------------------- antipodal sampling
@@ -119,8 +127,9 @@ def depth_edges(depth_m: np.ndarray, threshold: float) -> tuple[np.ndarray, np.n
     return np.stack([ii + 0.5, jj + 0.5], -1), n
 
 
-def sample_antipodal(depth_m: np.ndarray, cam: G.CameraGeometry, n: int, rng: np.random.Generator,
-                     cfg: AntipodalConfig = AntipodalConfig()) -> np.ndarray:
+def sample_antipodal(
+    depth_m: np.ndarray, cam: G.CameraGeometry, n: int, rng: np.random.Generator, cfg: AntipodalConfig = AntipodalConfig()
+) -> np.ndarray:
     """Up to ``n`` grasps (rows ``u, v, phi, depth``) on antipodal pairs of depth-edge pixels.
 
     A pair qualifies when the line between the two contacts lies within the friction cone of both
@@ -180,8 +189,14 @@ def _min_depth_on_segment(d: np.ndarray, a, b, samples: int = 16) -> float:
     return float(vals.min()) if len(vals) else float(d[d > 0].max())
 
 
-def sample_on_objects(depth_m: np.ndarray, cam: G.CameraGeometry, n: int, rng: np.random.Generator,
-                      cfg: AntipodalConfig = AntipodalConfig(), min_height: float = 0.005) -> np.ndarray:
+def sample_on_objects(
+    depth_m: np.ndarray,
+    cam: G.CameraGeometry,
+    n: int,
+    rng: np.random.Generator,
+    cfg: AntipodalConfig = AntipodalConfig(),
+    min_height: float = 0.005,
+) -> np.ndarray:
     """``n`` grasps with centres on pixels above the table (anything standing on it), uniform angles and
     depths below the surface there: mostly poor grasps, the negatives a scorer must learn to reject."""
     d = np.asarray(depth_m, np.float64)
@@ -194,12 +209,20 @@ def sample_on_objects(depth_m: np.ndarray, cam: G.CameraGeometry, n: int, rng: n
     deepest = floor - cfg.min_tcp_height
     lo = np.minimum(top + cfg.depth_below_top[0], deepest)
     hi = np.minimum(top + cfg.depth_below_top[1], deepest)
-    return np.stack([ii[k] + rng.random(n), jj[k] + rng.random(n), wrap_angle(rng.uniform(-np.pi, np.pi, n)),
-                     lo + rng.random(n) * (hi - lo)], -1)
+    return np.stack(
+        [ii[k] + rng.random(n), jj[k] + rng.random(n), wrap_angle(rng.uniform(-np.pi, np.pi, n)), lo + rng.random(n) * (hi - lo)],
+        -1,
+    )
 
 
-def training_candidates(depth_m: np.ndarray, cam: G.CameraGeometry, n: int, rng: np.random.Generator,
-                        on_objects_frac: float = 0.35, cfg: AntipodalConfig = AntipodalConfig()) -> np.ndarray:
+def training_candidates(
+    depth_m: np.ndarray,
+    cam: G.CameraGeometry,
+    n: int,
+    rng: np.random.Generator,
+    on_objects_frac: float = 0.35,
+    cfg: AntipodalConfig = AntipodalConfig(),
+) -> np.ndarray:
     """Candidates for a grasp dataset: antipodal ones (a part perturbed) mixed with random ones on objects, shuffled."""
     k = int(round(n * on_objects_frac))
     g = np.concatenate([sample_antipodal(depth_m, cam, n - k, rng, cfg), sample_on_objects(depth_m, cam, k, rng, cfg)])

@@ -20,7 +20,6 @@ from hl_tasks import geometry as G
 from policies.train.checkpoint_io import load_typed, save_model
 
 
-
 @dataclass(frozen=True)
 class GQCNNConfig:
     crop_size: int = G.GRASP_CROP_SIZE
@@ -88,7 +87,7 @@ class GQCNN(nn.Module):
     @torch.no_grad()
     def quality(self, crops: torch.Tensor, gripper_depth: torch.Tensor, batch: int = 256) -> torch.Tensor:
         """Probability of success (n,)."""
-        out = [F.softmax(self(crops[i:i + batch], gripper_depth[i:i + batch]), -1)[:, 1] for i in range(0, len(crops), batch)]
+        out = [F.softmax(self(crops[i : i + batch], gripper_depth[i : i + batch]), -1)[:, 1] for i in range(0, len(crops), batch)]
         return torch.cat(out) if out else torch.zeros(0)
 
 

@@ -45,9 +45,18 @@ def write_scene(out: str, sg: SceneGrasps) -> str:
     os.makedirs(os.path.dirname(path), exist_ok=True)
     tmp = path + f".{os.getpid()}.tmp.npz"
     np.savez_compressed(
-        tmp, scene=sg.scene, seed=sg.seed, env_id=sg.env_id, depth=(sg.depth * 1000).round().astype(np.int16),
-        grasps=sg.grasps.astype(np.float32), crops=sg.crops.astype(np.float32), gripper_depth=sg.grasps[:, 3].astype(np.float32),
-        labels=sg.labels, held=np.asarray(sg.held, dtype="U16"), unreachable=sg.unreachable, seconds=sg.seconds,
+        tmp,
+        scene=sg.scene,
+        seed=sg.seed,
+        env_id=sg.env_id,
+        depth=(sg.depth * 1000).round().astype(np.int16),
+        grasps=sg.grasps.astype(np.float32),
+        crops=sg.crops.astype(np.float32),
+        gripper_depth=sg.grasps[:, 3].astype(np.float32),
+        labels=sg.labels,
+        held=np.asarray(sg.held, dtype="U16"),
+        unreachable=sg.unreachable,
+        seconds=sg.seconds,
     )
     os.replace(tmp, path)
     return path
@@ -94,5 +103,13 @@ def load_dataset(out: str) -> dict:
     scene = np.concatenate([np.full(len(p["labels"]), int(p["scene"])) for p in parts])
     env_id = np.concatenate([np.full(len(p["labels"]), str(p["env_id"])) for p in parts])
     seed = np.concatenate([np.full(len(p["labels"]), int(p["seed"])) for p in parts])
-    return dict(crops=cat("crops"), gripper_depth=cat("gripper_depth"), labels=cat("labels"), held=cat("held"),
-                grasps=cat("grasps"), scene=scene, env_id=env_id, seed=seed)
+    return dict(
+        crops=cat("crops"),
+        gripper_depth=cat("gripper_depth"),
+        labels=cat("labels"),
+        held=cat("held"),
+        grasps=cat("grasps"),
+        scene=scene,
+        env_id=env_id,
+        seed=seed,
+    )

@@ -66,9 +66,15 @@ def evaluate_split(model: GQCNN, crops: torch.Tensor, depth: torch.Tensor, label
     tn = int((~pred & ~y).sum())
     n = max(1, len(y))
     loss = float(F.binary_cross_entropy(q.clamp(1e-6, 1 - 1e-6), y.float())) if len(y) else 0.0
-    return dict(accuracy=(tp + tn) / n, precision=tp / max(1, tp + fp), recall=tp / max(1, tp + fn),
-                balanced_accuracy=0.5 * (tp / max(1, tp + fn) + tn / max(1, tn + fp)), loss=loss, n=len(y),
-                positive_rate=float(y.float().mean()) if len(y) else 0.0)
+    return dict(
+        accuracy=(tp + tn) / n,
+        precision=tp / max(1, tp + fp),
+        recall=tp / max(1, tp + fn),
+        balanced_accuracy=0.5 * (tp / max(1, tp + fn) + tn / max(1, tn + fp)),
+        loss=loss,
+        n=len(y),
+        positive_rate=float(y.float().mean()) if len(y) else 0.0,
+    )
 
 
 class GQCNNFamily:
@@ -133,8 +139,12 @@ def train(args: Args) -> dict:
     fam = GQCNNFamily(args)
     res = fit(fam, args)
     best, _ = load_model(os.path.join(args.out, "best.pt"))
-    res.update(train_grasps=len(fam.idx["train"]), val_grasps=len(fam.idx["val"]), test_grasps=len(fam.idx["test"]),
-               test=evaluate_split(best, *fam.sub("test")) if len(fam.idx["test"]) else {})
+    res.update(
+        train_grasps=len(fam.idx["train"]),
+        val_grasps=len(fam.idx["val"]),
+        test_grasps=len(fam.idx["test"]),
+        test=evaluate_split(best, *fam.sub("test")) if len(fam.idx["test"]) else {},
+    )
     write_json_atomic(os.path.join(args.out, "result.json"), res)
     return res
 

@@ -17,6 +17,7 @@ from hl_tasks import geometry as G
 from hl_tasks.executor import EMPTY_GAP, object_heights, risen_object
 from hl_tasks.motion import MotionError, PandaMotionPlanner, PlannerConfig
 
+
 @dataclass(frozen=True)
 class TrialConfig:
     approach_height: float = 0.08

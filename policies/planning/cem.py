@@ -77,8 +77,12 @@ class CEMResult:
     extra: dict = field(default_factory=dict)
 
 
-def cem(cost_fn: Callable[[np.ndarray], np.ndarray], sampler: Sampler, cfg: CEMConfig = CEMConfig(),
-        rng: np.random.Generator | None = None) -> CEMResult:
+def cem(
+    cost_fn: Callable[[np.ndarray], np.ndarray],
+    sampler: Sampler,
+    cfg: CEMConfig = CEMConfig(),
+    rng: np.random.Generator | None = None,
+) -> CEMResult:
     if cfg.elites < 1 or cfg.elites > cfg.samples:
         raise ValueError(f"CEM needs 1 <= elites <= samples, got elites={cfg.elites}, samples={cfg.samples}")
     if cfg.max_iters < 1:
@@ -107,5 +111,11 @@ def cem(cost_fn: Callable[[np.ndarray], np.ndarray], sampler: Sampler, cfg: CEMC
         if it >= cfg.min_iters and it > 1 and stale >= cfg.patience:
             reason = "converged"
             break
-    return CEMResult(best=best, best_cost=best_cost, iterations=len(history), seconds=time.perf_counter() - t0,
-                     history=history, stop_reason=reason)
+    return CEMResult(
+        best=best,
+        best_cost=best_cost,
+        iterations=len(history),
+        seconds=time.perf_counter() - t0,
+        history=history,
+        stop_reason=reason,
+    )

@@ -15,14 +15,24 @@ import numpy as np
 import torch
 
 from hl_tasks import geometry as G
-from policies.gqcnn.grasps import AntipodalConfig, Grasp2D, aligned_crops, sample_antipodal, sample_on_objects, table_depth, wrap_angle
+from policies.gqcnn.grasps import (
+    AntipodalConfig,
+    Grasp2D,
+    aligned_crops,
+    sample_antipodal,
+    sample_on_objects,
+    table_depth,
+    wrap_angle,
+)
 from policies.gqcnn.network import GQCNN
 from policies.planning.cem import CEMConfig, cem
 
 
 @dataclass(frozen=True)
 class GraspPlannerConfig:
-    cem: CEMConfig = field(default_factory=lambda: CEMConfig(samples=100, elites=20, max_iters=3, patience=3, min_improvement=0.0))
+    cem: CEMConfig = field(
+        default_factory=lambda: CEMConfig(samples=100, elites=20, max_iters=3, patience=3, min_improvement=0.0)
+    )
     components: int = 3
     """Gaussians in the mixture refitted on the elites"""
     min_std: tuple[float, float, float, float] = (0.5, 0.05, 0.0, 0.002)
@@ -77,7 +87,7 @@ class MixtureSampler:
             mean[2] = 0.5 * np.arctan2(np.sin(2 * e[:, 2]).mean(), np.cos(2 * e[:, 2]).mean())
             dphi = wrap_angle(e[:, 2] - mean[2])
             std = e.std(0)
-            std[2] = np.sqrt((dphi ** 2).mean())
+            std[2] = np.sqrt((dphi**2).mean())
             comps.append((mean, np.maximum(std, self.cfg.min_std), float(len(e))))
         self.components = comps
 
@@ -106,4 +116,6 @@ class GraspPlanner:
         t0 = time.perf_counter()
         sampler = MixtureSampler(np.asarray(depth_m, np.float32), cam, self.cfg)
         res = cem(lambda g: -self.score(sampler.depth, g), sampler, self.cfg.cem, rng)
-        return GraspPlan(Grasp2D.from_array(res.best), -res.best_cost, res.iterations, time.perf_counter() - t0, [-h for h in res.history])
+        return GraspPlan(
+            Grasp2D.from_array(res.best), -res.best_cost, res.iterations, time.perf_counter() - t0, [-h for h in res.history]
+        )

@@ -21,7 +21,9 @@ from policies.planning.samplers import PickPlaceSampler, ProposalConfig
 
 @dataclass(frozen=True)
 class VisualPlannerConfig:
-    cem: CEMConfig = field(default_factory=lambda: CEMConfig(samples=200, elites=10, max_iters=4, patience=1, min_improvement=0.02))
+    cem: CEMConfig = field(
+        default_factory=lambda: CEMConfig(samples=200, elites=10, max_iters=4, patience=1, min_improvement=0.02)
+    )
     proposal: ProposalConfig = field(default_factory=ProposalConfig)
     use_proposal: bool = True
     """first CEM draw from the image-informed proposal (False: the workspace-wide Gaussian only)"""
@@ -49,11 +51,14 @@ class HighLevelVisualPlanner:
         self.predictor, self.cfg = predictor, cfg
         self.cost_fn = make_cost(cfg.cost, cfg.cost_tolerance)
 
-    def plan(self, obs: Observation, goal_rgb: np.ndarray, rng: np.random.Generator, goal_depth_m: np.ndarray | None = None) -> PlanOutcome:
+    def plan(
+        self, obs: Observation, goal_rgb: np.ndarray, rng: np.random.Generator, goal_depth_m: np.ndarray | None = None
+    ) -> PlanOutcome:
         t0 = time.perf_counter()
         goal = to_tensor(goal_rgb)
-        sampler = PickPlaceSampler(obs.rgb, obs.depth_m, goal_rgb, obs.camera, self.cfg.proposal, self.cfg.use_proposal,
-                                   goal_depth_m=goal_depth_m)
+        sampler = PickPlaceSampler(
+            obs.rgb, obs.depth_m, goal_rgb, obs.camera, self.cfg.proposal, self.cfg.use_proposal, goal_depth_m=goal_depth_m
+        )
         best_pred: dict = {}
         count = [0]
 
@@ -68,8 +73,15 @@ class HighLevelVisualPlanner:
 
         res = cem(cost, sampler, self.cfg.cem, rng)
         frame = (best_pred["frame"].permute(1, 2, 0).clamp(0, 1).numpy() * 255).round().astype(np.uint8)
-        return PlanOutcome(action=res.best, cost=res.best_cost, iterations=res.iterations, seconds=time.perf_counter() - t0,
-                           predicted=frame, cem=res, candidates=count[0])
+        return PlanOutcome(
+            action=res.best,
+            cost=res.best_cost,
+            iterations=res.iterations,
+            seconds=time.perf_counter() - t0,
+            predicted=frame,
+            cem=res,
+            candidates=count[0],
+        )
 
 
 def current_cost(obs_rgb: np.ndarray, goal_rgb: np.ndarray, cost: str = "l1", tolerance: float | None = None) -> float:

@@ -19,7 +19,9 @@ from policies.planning.predictors import to_tensor
 @dataclass(frozen=True)
 class VisualMPCConfig:
     horizon: int = 10
-    cem: CEMConfig = field(default_factory=lambda: CEMConfig(samples=100, elites=10, max_iters=3, patience=1, min_improvement=0.01))
+    cem: CEMConfig = field(
+        default_factory=lambda: CEMConfig(samples=100, elites=10, max_iters=3, patience=1, min_improvement=0.01)
+    )
     cost: str = "l1"
     """as ``VisualPlannerConfig.cost``: ``l1``, ``l2`` or ``l1_tol``"""
     cost_tolerance: float | None = None
@@ -59,12 +61,23 @@ class LowLevelVisualMPC:
             a = x.reshape(len(x), H, 5).copy()
             a[..., 4] = (a[..., 4] >= 0.5).astype(np.float64)
             n = len(a)
-            pred = self.model.rollout(f0[None].expand(n, -1, -1, -1), s0[None].expand(n, -1), torch.from_numpy(a).float(),
-                                      generator=self.generator, last_only=True)
+            pred = self.model.rollout(
+                f0[None].expand(n, -1, -1, -1),
+                s0[None].expand(n, -1),
+                torch.from_numpy(a).float(),
+                generator=self.generator,
+                last_only=True,
+            )
             return self.cost_fn(pred, goal).numpy()
 
         res = cem(cost, self.sampler(float(state[4])), self.cfg.cem, rng)
         seq = res.best.reshape(H, 5).copy()
         seq[:, 4] = (seq[:, 4] >= 0.5).astype(np.float64)
-        return dict(action=seq[0], sequence=seq, cost=res.best_cost, iterations=res.iterations, seconds=time.perf_counter() - t0,
-                    history=res.history)
+        return dict(
+            action=seq[0],
+            sequence=seq,
+            cost=res.best_cost,
+            iterations=res.iterations,
+            seconds=time.perf_counter() - t0,
+            history=res.history,
+        )

@@ -54,7 +54,9 @@ class LearnedPredictor:
     def predict_last(self, obs: Observation, actions: np.ndarray) -> torch.Tensor:
         f0 = to_tensor(obs.rgb)
         if f0.shape[-1] != self.model.cfg.image_size:
-            raise ValueError(f"the model expects {self.model.cfg.image_size}x{self.model.cfg.image_size} images, got {tuple(f0.shape[1:])}")
+            raise ValueError(
+                f"the model expects {self.model.cfg.image_size}x{self.model.cfg.image_size} images, got {tuple(f0.shape[1:])}"
+            )
         outs = []
         if self.model.kind == "svg":
             s0, a_low = decompose_batch(actions, obs, self.hl_cfg)
@@ -62,10 +64,19 @@ class LearnedPredictor:
             n = min(self.chunk, len(actions) - k)
             frame0 = f0[None].expand(n, -1, -1, -1)
             if self.model.kind == "svg":
-                outs.append(self.model.rollout(frame0, torch.from_numpy(s0[k:k + n]).float(), torch.from_numpy(a_low[k:k + n]).float(),
-                                               generator=self.generator, last_only=True))
+                outs.append(
+                    self.model.rollout(
+                        frame0,
+                        torch.from_numpy(s0[k : k + n]).float(),
+                        torch.from_numpy(a_low[k : k + n]).float(),
+                        generator=self.generator,
+                        last_only=True,
+                    )
+                )
             else:
-                outs.append(self.model.predict_last(frame0, torch.from_numpy(actions[k:k + n]).float(), generator=self.generator))
+                outs.append(
+                    self.model.predict_last(frame0, torch.from_numpy(actions[k : k + n]).float(), generator=self.generator)
+                )
         return torch.cat(outs)
 
 

@@ -34,8 +34,10 @@ PLACE_THETA = (-np.pi, np.pi)
 
 def action_bounds() -> tuple[np.ndarray, np.ndarray]:
     lo, hi = G.WORKSPACE_LOW_BASE, G.WORKSPACE_HIGH_BASE
-    return (np.array([lo[0], lo[1], PICK_THETA[0], lo[0], lo[1], PLACE_THETA[0]]),
-            np.array([hi[0], hi[1], PICK_THETA[1], hi[0], hi[1], PLACE_THETA[1]]))
+    return (
+        np.array([lo[0], lo[1], PICK_THETA[0], lo[0], lo[1], PLACE_THETA[0]]),
+        np.array([hi[0], hi[1], PICK_THETA[1], hi[0], hi[1], PLACE_THETA[1]]),
+    )
 
 
 @dataclass(frozen=True)
@@ -75,11 +77,20 @@ def _pixels_to_base(cam: G.CameraGeometry, ij: np.ndarray) -> np.ndarray:
 
 
 class PickPlaceSampler(GaussianSampler):
-    def __init__(self, rgb: np.ndarray, depth_m: np.ndarray, goal_rgb: np.ndarray | None, cam: G.CameraGeometry,
-                 cfg: ProposalConfig = ProposalConfig(), use_proposal: bool = True, goal_depth_m: np.ndarray | None = None):
+    def __init__(
+        self,
+        rgb: np.ndarray,
+        depth_m: np.ndarray,
+        goal_rgb: np.ndarray | None,
+        cam: G.CameraGeometry,
+        cfg: ProposalConfig = ProposalConfig(),
+        use_proposal: bool = True,
+        goal_depth_m: np.ndarray | None = None,
+    ):
         low, high = action_bounds()
-        super().__init__(mean=(low + high) / 2, std=(high - low) / 4, low=low, high=high,
-                         min_std=np.array(cfg.min_std * 2), periodic=(2, 5))
+        super().__init__(
+            mean=(low + high) / 2, std=(high - low) / 4, low=low, high=high, min_std=np.array(cfg.min_std * 2), periodic=(2, 5)
+        )
         self.cfg = cfg
         self.first = use_proposal
         hm = cam.depth_to_heightmap(depth_m)
@@ -188,7 +199,7 @@ class GraspableParts:
             if width > G.GRIPPER_MAX_WIDTH:
                 continue  # too wide to hold across (a bowl): picks there stay as drawn
             v = evecs[:, -1]
-            round_ = evals[0] >= cfg.round_ratio ** 2 * evals[1]
+            round_ = evals[0] >= cfg.round_ratio**2 * evals[1]
             self.parts[k] = (m, v, float(G.wrap_half_pi(np.arctan2(v[1], v[0]))), bool(round_))
 
     def label_at(self, xy_base: np.ndarray) -> np.ndarray:

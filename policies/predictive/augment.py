@@ -59,7 +59,7 @@ def flip_batch(batch: dict, flip: str, mask: torch.Tensor) -> dict:
     if "a_high" in batch:
         h = batch["a_high"].clone()
         for o in (0, 3):
-            h[:, o:o + 2] = p + (h[:, o:o + 2] - p) @ M.T
+            h[:, o : o + 2] = p + (h[:, o : o + 2] - p) @ M.T
             h[:, o + 2] = _mirror_yaw(h[:, o + 2], M)
         h[:, 2] = wrap_half_pi(h[:, 2])  # the pick yaw's convention
         out["a_high"] = pick(h, batch["a_high"])

@@ -36,7 +36,7 @@ def validate(model, ds, ids, bs: int = 16, device: torch.device | str = "cpu") -
     g = torch.Generator().manual_seed(1234)
     pl, sl, ps = [], [], []
     for k in range(0, len(ids), bs):
-        b = to_device(batch_of(ds, ids[k:k + bs]), device)
+        b = to_device(batch_of(ds, ids[k : k + bs]), device)
         pred = predict(model, b, g)
         gt = b["frames"]
         pl.append(psnr(pred[:, -1], gt[:, -1]).cpu())

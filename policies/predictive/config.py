@@ -62,7 +62,9 @@ class PredictiveConfig:
         d.setdefault("transport_mask", False)
         for k in REMOVED_FIELDS:  # options of earlier versions, all off in the checkpoints that still load
             if d.pop(k, None):
-                raise ValueError(f"a predictive checkpoint with {k} on: removed in the training-skeleton rework (the code is at commit 5af99c0)")
+                raise ValueError(
+                    f"a predictive checkpoint with {k} on: removed in the training-skeleton rework (the code is at commit 5af99c0)"
+                )
         return cls(**d)
 
     def architecture(self) -> dict:

@@ -19,7 +19,7 @@ def normalize_high_action(cfg: PredictiveConfig, a: torch.Tensor) -> torch.Tenso
     c = torch.tensor(cfg.xy_center, dtype=a.dtype, device=a.device)
     parts = []
     for o in (0, 3):
-        parts += [(a[:, o:o + 2] - c) / cfg.xy_scale, torch.sin(a[:, o + 2:o + 3]), torch.cos(a[:, o + 2:o + 3])]
+        parts += [(a[:, o : o + 2] - c) / cfg.xy_scale, torch.sin(a[:, o + 2 : o + 3]), torch.cos(a[:, o + 2 : o + 3])]
     return torch.cat(parts, 1)
 
 
@@ -33,7 +33,9 @@ class CVAE(nn.Module):
         self.encoder = Encoder(cfg.enc_channels)
         self.decoder = CompositingDecoder(cfg.enc_channels, C, transport=cfg.transport)
         self.transport = Transport(cfg.image_size, cfg.transport_mask) if cfg.transport else None
-        self.posterior = nn.Sequential(nn.Conv2d(2 * C + A, cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2), nn.Conv2d(cfg.hidden, 2 * Z, 3, 1, 1))
+        self.posterior = nn.Sequential(
+            nn.Conv2d(2 * C + A, cfg.hidden, 3, 1, 1), nn.LeakyReLU(0.2), nn.Conv2d(cfg.hidden, 2 * Z, 3, 1, 1)
+        )
         self.fuse = fuse_network(C + Z + A, 2 * cfg.hidden, C)
         self.F = F
 
@@ -68,8 +70,13 @@ class CVAE(nn.Module):
         return dict(loss=loss, mse=mse.mean() / fT[0].numel(), kl=kl.mean(), preds=x[:, None])
 
     @torch.no_grad()
-    def predict_last(self, frame0: torch.Tensor, a_high: torch.Tensor, noise: torch.Tensor | None = None,
-                     generator: torch.Generator | None = None) -> torch.Tensor:
+    def predict_last(
+        self,
+        frame0: torch.Tensor,
+        a_high: torch.Tensor,
+        noise: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
         B = frame0.shape[0]
         h0, skips = self.encoder(frame0)
         if noise is None:

@@ -12,7 +12,7 @@ def psnr(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
 
 
 def _window(size: int = 11, sigma: float = 1.5, channels: int = 3) -> torch.Tensor:
-    g = torch.exp(-((torch.arange(size) - size // 2) ** 2).float() / (2 * sigma ** 2))
+    g = torch.exp(-((torch.arange(size) - size // 2) ** 2).float() / (2 * sigma**2))
     g = g / g.sum()
     w = g[:, None] * g[None, :]
     return w.expand(channels, 1, size, size).contiguous()
@@ -34,8 +34,8 @@ def ssim_map(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     w = _window(WINDOW, channels=c).to(x)
     mu_x = F.conv2d(x, w, groups=c)
     mu_y = F.conv2d(y, w, groups=c)
-    sxx = F.conv2d(x * x, w, groups=c) - mu_x ** 2
-    syy = F.conv2d(y * y, w, groups=c) - mu_y ** 2
+    sxx = F.conv2d(x * x, w, groups=c) - mu_x**2
+    syy = F.conv2d(y * y, w, groups=c) - mu_y**2
     sxy = F.conv2d(x * y, w, groups=c) - mu_x * mu_y
-    c1, c2 = 0.01 ** 2, 0.03 ** 2
-    return ((2 * mu_x * mu_y + c1) * (2 * sxy + c2)) / ((mu_x ** 2 + mu_y ** 2 + c1) * (sxx + syy + c2))
+    c1, c2 = 0.01**2, 0.03**2
+    return ((2 * mu_x * mu_y + c1) * (2 * sxy + c2)) / ((mu_x**2 + mu_y**2 + c1) * (sxx + syy + c2))

@@ -39,7 +39,10 @@ def gripper_states(s0: torch.Tensor, a_low: torch.Tensor) -> torch.Tensor:
 def normalize_conditioning(cfg: PredictiveConfig, a: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
     """[a, s] (..., 10) -> network scale: displacements / delta_scale, xy centred on the workspace."""
     c = torch.tensor(cfg.xy_center, dtype=s.dtype, device=s.device)
-    s = torch.cat([(s[..., :2] - c) / cfg.xy_scale, s[..., 2:3] / cfg.xy_scale, torch.sin(s[..., 3:4]), torch.cos(s[..., 3:4]), s[..., 4:]], -1)
+    s = torch.cat(
+        [(s[..., :2] - c) / cfg.xy_scale, s[..., 2:3] / cfg.xy_scale, torch.sin(s[..., 3:4]), torch.cos(s[..., 3:4]), s[..., 4:]],
+        -1,
+    )
     a = torch.cat([a[..., :4] / cfg.delta_scale, a[..., 4:]], -1)
     return torch.cat([a, s], -1)
 
@@ -127,7 +130,9 @@ class SVGPredictor(nn.Module):
             kl = kl_gaussians(mu_q, lv_q, mu_p, lv_p)  # summed over the steps too
             extra = [m.flatten(0, 1) for m in moved] if moved is not None else []
             background = f0[:, None].expand(-1, T, -1, -1, -1).flatten(0, 1)
-            preds = self.decoder(g.flatten(0, 1), None, background, *extra, context=self.decoder.context(skips)).unflatten(0, (B, T))
+            preds = self.decoder(g.flatten(0, 1), None, background, *extra, context=self.decoder.context(skips)).unflatten(
+                0, (B, T)
+            )
         target = frames[:, 1:]
         err = ((preds - target) ** 2).flatten(2).sum(2)  # (B, T)
         mse = err.sum(1)
@@ -163,8 +168,15 @@ class SVGPredictor(nn.Module):
         return torch.randn(batch, T, self.cfg.z_channels, self.F, self.F, generator=generator).to(device or "cpu")
 
     @torch.no_grad()
-    def rollout(self, frame0: torch.Tensor, s0: torch.Tensor, a_low: torch.Tensor, noise: torch.Tensor | None = None,
-                generator: torch.Generator | None = None, last_only: bool = False) -> torch.Tensor:
+    def rollout(
+        self,
+        frame0: torch.Tensor,
+        s0: torch.Tensor,
+        a_low: torch.Tensor,
+        noise: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+        last_only: bool = False,
+    ) -> torch.Tensor:
         """Predict I_1..I_T from I_0 (B, 3, H, W) and the decomposition; returns (B, T + 1, 3, H, W)
         (or only I_T, (B, 3, H, W), with ``last_only``, which the planner uses to save memory).
 

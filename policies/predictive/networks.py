@@ -64,7 +64,9 @@ class _Up(nn.Module):
 
     def __init__(self, cin: int, cout: int):
         super().__init__()
-        self.conv = nn.Sequential(nn.Conv2d(cin, cout, 3, 1, 1), nn.GroupNorm(min(8, cout), cout), nn.LeakyReLU(0.2, inplace=True))
+        self.conv = nn.Sequential(
+            nn.Conv2d(cin, cout, 3, 1, 1), nn.GroupNorm(min(8, cout), cout), nn.LeakyReLU(0.2, inplace=True)
+        )
         self.up = nn.ConvTranspose2d(cout, cout, 2, 2)
 
     def forward(self, x):
@@ -110,7 +112,10 @@ class CompositingDecoder(nn.Module):
         is the same for every frame decoded from one context frame. Computed once here, it serves all of
         them (``forward(..., context=)``): the same numbers for a fraction of the work."""
         convs = [up.conv[0] for up in self.ups] + [self.out]  # each level's input: [x, skip (, transported)], x as wide as skip
-        return [nn.functional.conv2d(s, c.weight[:, s.shape[1]:2 * s.shape[1]], None, padding=1) for c, s in zip(convs, reversed(skips))]
+        return [
+            nn.functional.conv2d(s, c.weight[:, s.shape[1] : 2 * s.shape[1]], None, padding=1)
+            for c, s in zip(convs, reversed(skips))
+        ]
 
     @staticmethod
     def _plus(y: torch.Tensor, ctx: torch.Tensor) -> torch.Tensor:
@@ -119,9 +124,15 @@ class CompositingDecoder(nn.Module):
             return y + ctx
         return (y.unflatten(0, (ctx.shape[0], -1)) + ctx[:, None]).flatten(0, 1)
 
-    def forward(self, h: torch.Tensor, skips: list[torch.Tensor] | None, background: torch.Tensor,
-                transported: torch.Tensor | None = None, window: torch.Tensor | None = None,
-                context: list[torch.Tensor] | None = None) -> torch.Tensor:
+    def forward(
+        self,
+        h: torch.Tensor,
+        skips: list[torch.Tensor] | None,
+        background: torch.Tensor,
+        transported: torch.Tensor | None = None,
+        window: torch.Tensor | None = None,
+        context: list[torch.Tensor] | None = None,
+    ) -> torch.Tensor:
         """``h`` (N, C, h, w) -> image (N, 3, H, W). ``skips``: the context frame's encoder maps, or instead its
         ``context(skips)``, which may have a batch B that divides N (then frames b*r .. b*r + r - 1 of ``h``
         are decoded from context frame b); ``background`` and the transport inputs have the batch N."""
@@ -130,14 +141,14 @@ class CompositingDecoder(nn.Module):
         x = self.inp(h)
         for up, ctx in zip(self.ups, context):
             conv, rest = up.conv[0], up.conv[1:]
-            x = up.up(rest(self._plus(nn.functional.conv2d(x, conv.weight[:, :x.shape[1]], conv.bias, padding=1), ctx)))
+            x = up.up(rest(self._plus(nn.functional.conv2d(x, conv.weight[:, : x.shape[1]], conv.bias, padding=1), ctx)))
         n = x.shape[1]
         o = self._plus(nn.functional.conv2d(x, self.out.weight[:, :n], self.out.bias, padding=1), context[-1])
         if self.transport:
             if transported is None or window is None:
                 raise ValueError("a transport decoder needs the transported image and its window")
             t = nn.functional.avg_pool2d(torch.cat([transported, window], 1), 2)
-            o = o + nn.functional.conv2d(t, self.out.weight[:, -self.TRANSPORT_INPUTS:], None, padding=1)
+            o = o + nn.functional.conv2d(t, self.out.weight[:, -self.TRANSPORT_INPUTS :], None, padding=1)
         o = nn.functional.pixel_shuffle(o, 2)
         if not self.transport:
             rgb, m = o.split([3, 1], 1)  # one split, not two slices: its backward is one op
@@ -250,8 +261,13 @@ class GaussianConvLSTM(ConvLSTM):
 def fuse_network(c_in: int, width: int, c_out: int) -> nn.Sequential:
     """Three 3x3 convolutions at the feature resolution (c_in -> width -> width -> c_out, leaky ReLUs between): the
     CVAE's fuse of I_0's encoding, z and the conditioning."""
-    return nn.Sequential(nn.Conv2d(c_in, width, 3, 1, 1), nn.LeakyReLU(0.2), nn.Conv2d(width, width, 3, 1, 1), nn.LeakyReLU(0.2),
-                         nn.Conv2d(width, c_out, 3, 1, 1))
+    return nn.Sequential(
+        nn.Conv2d(c_in, width, 3, 1, 1),
+        nn.LeakyReLU(0.2),
+        nn.Conv2d(width, width, 3, 1, 1),
+        nn.LeakyReLU(0.2),
+        nn.Conv2d(width, c_out, 3, 1, 1),
+    )
 
 
 def kl_gaussians(mu_q, logvar_q, mu_p, logvar_p) -> torch.Tensor:

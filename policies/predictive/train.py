@@ -71,8 +71,10 @@ class PredictiveFamily:
 
         flips = [] if args.flips == "none" else args.flips.split("+")
         if args.model == "svg" and "ud" in flips:
-            raise SystemExit("error: --flips lr+ud is for the CVAE: the predictor draws the arm, whose up-down mirror image "
-                             "would come from the top of the view; use --flips lr")
+            raise SystemExit(
+                "error: --flips lr+ud is for the CVAE: the predictor draws the arm, whose up-down mirror image "
+                "would come from the top of the view; use --flips lr"
+            )
         if not args.data:
             raise SystemExit("error: --data needs at least one dataset folder")
         self.args, self.flips = args, flips
@@ -82,8 +84,14 @@ class PredictiveFamily:
             raise SystemExit(f"error: no training episodes in {args.data}")
         self.val_ids = val_ids[: args.val_examples] or self.train_ids[: min(8, len(self.train_ids))]
         svg_only = dict(last_weight=args.last_weight, self_feed=args.self_feed) if args.model == "svg" else {}
-        self.cfg = replace(PRESETS[args.config], lr=args.lr, batch_size=args.batch_size, transport=args.transport,
-                           transport_mask=args.transport_mask, **svg_only)
+        self.cfg = replace(
+            PRESETS[args.config],
+            lr=args.lr,
+            batch_size=args.batch_size,
+            transport=args.transport,
+            transport_mask=args.transport_mask,
+            **svg_only,
+        )
         self.entries = merge_entries([data_entry(d, env, [seed]) for d, env, seed in self.ds.origins])
 
     def build_model(self):
@@ -101,9 +109,14 @@ class PredictiveFamily:
 
         init = load_checkpoint(self.args.init)
         init_cfg = PredictiveConfig.from_dict(init["config"])
-        same = replace(init_cfg, transport=self.cfg.transport, transport_mask=self.cfg.transport_mask).architecture() == self.cfg.architecture()
+        same = (
+            replace(init_cfg, transport=self.cfg.transport, transport_mask=self.cfg.transport_mask).architecture()
+            == self.cfg.architecture()
+        )
         if init["kind"] != model.kind or not same:
-            raise SystemExit(f"error: --init {self.args.init} is a {init['kind']} with another architecture; use the --config and options it had")
+            raise SystemExit(
+                f"error: --init {self.args.init} is a {init['kind']} with another architecture; use the --config and options it had"
+            )
         if init_cfg.transport and not self.cfg.transport:
             raise SystemExit(f"error: --init {self.args.init} has the transport source; train with --transport True")
         sd = init["state_dict"]
@@ -136,7 +149,9 @@ class PredictiveFamily:
 def train(args: Args) -> dict:
     fam = PredictiveFamily(args)
     res = fit(fam, args)
-    res.update(model=args.model, train_episodes=len(fam.train_ids), val_episodes=len(fam.val_ids), skipped_episodes=fam.ds.skipped)
+    res.update(
+        model=args.model, train_episodes=len(fam.train_ids), val_episodes=len(fam.val_ids), skipped_episodes=fam.ds.skipped
+    )
     import os
 
     from demos.writer import write_json_atomic
@@ -147,7 +162,14 @@ def train(args: Args) -> dict:
 
 def main(args: Args) -> int:
     res = train(args)
-    print(json.dumps({k: res.get(k) for k in ("model", "steps", "params", "train_episodes", "best_step", "best_val", "steps_per_second_this_run")}))
+    print(
+        json.dumps(
+            {
+                k: res.get(k)
+                for k in ("model", "steps", "params", "train_episodes", "best_step", "best_val", "steps_per_second_this_run")
+            }
+        )
+    )
     return 0
 
 

@@ -10,7 +10,9 @@ def resolve_device(name: str = "auto") -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name == "cuda" and not torch.cuda.is_available():
-        raise SystemExit("error: --device cuda, but torch finds no CUDA device (this torch build or machine has none); use --device cpu or auto")
+        raise SystemExit(
+            "error: --device cuda, but torch finds no CUDA device (this torch build or machine has none); use --device cpu or auto"
+        )
     if name not in ("cpu", "cuda"):
         raise SystemExit(f"error: unknown device {name!r}; choose auto, cpu or cuda")
     return torch.device(name)

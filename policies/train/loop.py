@@ -91,15 +91,27 @@ def _better(value: float, best: float | None, mode: str) -> bool:
 
 
 def make_card(family: Family, args: TrainArgs, model, step: int, extra: dict | None = None) -> dict:
-    return dict(family=family.name, kind=model.kind, step=step, command=command_line(), args=asdict(args),
-                training_data=family.data_card(), **(extra or {}))
+    return dict(
+        family=family.name,
+        kind=model.kind,
+        step=step,
+        command=command_line(),
+        args=asdict(args),
+        training_data=family.data_card(),
+        **(extra or {}),
+    )
 
 
 def save_checkpoint(path: str, model, step: int, card: dict, train_state: dict | None = None) -> None:
     """A checkpoint: the (EMA) weights as ``state_dict``, the config, the card, and for ``last.pt`` the state a
     resume needs. Weights are moved to the CPU, so a file written on a GPU loads anywhere."""
-    data = dict(kind=model.kind, config=model.cfg.to_dict(), state_dict={k: v.detach().cpu() for k, v in model.state_dict().items()},
-                step=step, extra=dict(card=card))
+    data = dict(
+        kind=model.kind,
+        config=model.cfg.to_dict(),
+        state_dict={k: v.detach().cpu() for k, v in model.state_dict().items()},
+        step=step,
+        extra=dict(card=card),
+    )
     if train_state is not None:
         data["train_state"] = train_state
     save_state(path, data)
@@ -134,7 +146,9 @@ def fit(family: Family, args: TrainArgs) -> dict:
     log = MetricsLog(os.path.join(args.out, "metrics.jsonl"))
     step, best, best_step = 0, None, None
     if args.auto_resume and os.path.exists(last_path):
-        d = load_state(last_path, required=("kind", "config", "state_dict", "train_state"), what=f"hl-tasks {family.name} training")
+        d = load_state(
+            last_path, required=("kind", "config", "state_dict", "train_state"), what=f"hl-tasks {family.name} training"
+        )
         if d["config"] != model.cfg.to_dict():
             raise SystemExit(f"error: {last_path} holds a model with another config; remove it or use another --out")
         ts = d["train_state"]
@@ -184,8 +198,14 @@ def fit(family: Family, args: TrainArgs) -> dict:
                 val = family.validate(m, device)
             train_means = {f"train_{k}": float(np.mean([a[k] for a in acc])) for k in acc[0]} if acc else {}
             acc = []
-            rec = dict(step=step, lr=lr, **train_means, **{f"val_{k}": v for k, v in val.items()},
-                       seconds=time.perf_counter() - t_run, steps_per_second=steps_run / max(train_seconds, 1e-9))
+            rec = dict(
+                step=step,
+                lr=lr,
+                **train_means,
+                **{f"val_{k}": v for k, v in val.items()},
+                seconds=time.perf_counter() - t_run,
+                steps_per_second=steps_run / max(train_seconds, 1e-9),
+            )
             log.append(rec)
             card = make_card(family, args, m, step, dict(val=val))
             if args.select_by == "rollouts":  # keep each snapshot: the selection rolls them out at the end
@@ -194,17 +214,33 @@ def fit(family: Family, args: TrainArgs) -> dict:
             if _better(score, best, family.select_mode):
                 best, best_step = float(score), step
                 save_checkpoint(best_path, m, step, dict(card, selected_by=f"validation {family.select_metric}"))
-            train_state = dict(weights=model.state_dict(), optimizer=opt.state_dict(), ema=ema.state_dict() if ema else None,
-                               rng=_rng_state(gen, rng), best=best, best_step=best_step)
+            train_state = dict(
+                weights=model.state_dict(),
+                optimizer=opt.state_dict(),
+                ema=ema.state_dict() if ema else None,
+                rng=_rng_state(gen, rng),
+                best=best,
+                best_step=best_step,
+            )
             save_checkpoint(last_path, m, step, card, train_state)
             plot_curves(log.path, os.path.join(args.out, "curves.png"), family.select_metric)
             model.train()
     bar.close()
     if not os.path.exists(best_path):  # the validation metric was never finite: the last weights are the best known
         save_checkpoint(best_path, eval_model(), step, make_card(family, args, eval_model(), step, dict(selected_by="last")))
-    res = dict(family=family.name, steps=step, device=str(device), threads=args.threads, best_step=best_step,
-               best_val=best, select_metric=family.select_metric, params=sum(p.numel() for p in model.parameters()),
-               steps_per_second_this_run=steps_run / train_seconds if train_seconds > 0 else None,
-               training_data=family.data_card(), warnings=warnings, args=asdict(args))
+    res = dict(
+        family=family.name,
+        steps=step,
+        device=str(device),
+        threads=args.threads,
+        best_step=best_step,
+        best_val=best,
+        select_metric=family.select_metric,
+        params=sum(p.numel() for p in model.parameters()),
+        steps_per_second_this_run=steps_run / train_seconds if train_seconds > 0 else None,
+        training_data=family.data_card(),
+        warnings=warnings,
+        args=asdict(args),
+    )
     write_json_atomic(os.path.join(args.out, "result.json"), res)
     return res

@@ -78,7 +78,9 @@ def reserved_in(training_data: list[dict]) -> list[str]:
     """Human-readable warnings for training data that uses the reserved test or selection seeds."""
     out = []
     for e in training_data:
-        bad = [s for lo, hi in e.get("seeds", []) for s in range(max(lo, RESERVED_SEEDS.start), min(hi, RESERVED_SEEDS.stop - 1) + 1)]
+        bad = [
+            s for lo, hi in e.get("seeds", []) for s in range(max(lo, RESERVED_SEEDS.start), min(hi, RESERVED_SEEDS.stop - 1) + 1)
+        ]
         if bad:
             out.append(f"{e['path']} ({e['env_id']}): {len(bad)} episodes use the reserved seeds 1000-2999 (first {bad[0]})")
     return out

@@ -38,36 +38,98 @@ def _d(path: str, env_id: str, lo: int, hi: int, episodes: int | None = None) ->
     return dict(path=path, env_id=env_id, episodes=episodes if episodes is not None else hi - lo + 1, seeds=[[lo, hi]])
 
 
-_RANDOM = [_d("runs/data/random1000", "HLPickPlaceRandom-v1", 0, 999), _d("runs/data/random_bowl600", "HLPickPlaceRandom-v1", 1000, 1599),
-           _d("runs/data/random_bowl_centred600", "HLPickPlaceRandom-v1", 2000, 2599)]
+_RANDOM = [
+    _d("runs/data/random1000", "HLPickPlaceRandom-v1", 0, 999),
+    _d("runs/data/random_bowl600", "HLPickPlaceRandom-v1", 1000, 1599),
+    _d("runs/data/random_bowl_centred600", "HLPickPlaceRandom-v1", 2000, 2599),
+]
 _RELOCATE = [_d("runs/bc/relocate_v3", "HLRelocate-v1", 0, 599)]
-_GRASPS = [_d("runs/grasps/main", env, 0, 612) for env in ("HLPickPlaceRandom-v1", "HLRelocate-v1", "HLRelocateObstacles-v1", "HLPlaceRoundBowl-v1")]
+_GRASPS = [
+    _d("runs/grasps/main", env, 0, 612)
+    for env in ("HLPickPlaceRandom-v1", "HLRelocate-v1", "HLRelocateObstacles-v1", "HLPlaceRoundBowl-v1")
+]
 _ROUND = [_d("runs/demos/round500", "HLPlaceRoundBowl-v1", 0, 499)]
 
-SHIPPED: dict[str, Shipped] = {s.name: s for s in (
-    Shipped("predictive", "predictive", "svg", "the visual predictive model (SVG-LP style, transport source with mask, self-feed, "
+SHIPPED: dict[str, Shipped] = {
+    s.name: s
+    for s in (
+        Shipped(
+            "predictive",
+            "predictive",
+            "svg",
+            "the visual predictive model (SVG-LP style, transport source with mask, self-feed, "
             "last frame x10), a chain of fine-tunes on random pick-and-place data",
-            "see docs/notebook/predictive.md (runs/train/transport_bowl3_mask)", _RANDOM),
-    Shipped("cvae", "predictive", "cvae", "the CVAE baseline (transport source with mask, flips lr+ud), 5,000 steps from scratch",
+            "see docs/notebook/predictive.md (runs/train/transport_bowl3_mask)",
+            _RANDOM,
+        ),
+        Shipped(
+            "cvae",
+            "predictive",
+            "cvae",
+            "the CVAE baseline (transport source with mask, flips lr+ud), 5,000 steps from scratch",
             "python -m policies.train_predictive --data runs/data/random1000 runs/data/random_bowl600 runs/data/random_bowl_centred600 "
-            "--out runs/train/cvae_bowl3_mask --model cvae --transport True --transport-mask True --flips lr+ud --steps 5000", _RANDOM),
-    Shipped("babbling", "predictive", "svg", "the predictor trained 800 steps on low-level babbling (the visual-MPC model)",
+            "--out runs/train/cvae_bowl3_mask --model cvae --transport True --transport-mask True --flips lr+ud --steps 5000",
+            _RANDOM,
+        ),
+        Shipped(
+            "babbling",
+            "predictive",
+            "svg",
+            "the predictor trained 800 steps on low-level babbling (the visual-MPC model)",
             "python -m policies.train_predictive --data runs/data/babbling200 --out runs/train/babbling --config small --steps 800",
-            [_d("runs/data/babbling200", "HLPickPlaceRandom-v1", 0, 199)]),
-    Shipped("gqcnn", "gqcnn", "gqcnn", "the Dex-Net 2.0-style grasp quality CNN on 613 simulated grasp scenes",
-            "python -m policies.gqcnn.train --data runs/grasps/main --out runs/gqcnn/main --steps 4000", _GRASPS),
-    Shipped("transporter", "transporter", "transporter", "the Transporter network on 500 oracle demos of the round bowl",
-            "python -m transporter_baseline.train --data runs/demos/round500 --out runs/transporter/plain500 --steps 1200", _ROUND),
-    Shipped("transporter_goal", "transporter", "transporter", "the goal-conditioned Transporter (goal-split) on the same demos",
-            "python -m transporter_baseline.train --data runs/demos/round500 --out runs/transporter/goal500 --goal --steps 1200", _ROUND),
-    Shipped("bc_state", "bc", "bc", "the state MLP (bc_state) cloned from converted relocate demos",
+            [_d("runs/data/babbling200", "HLPickPlaceRandom-v1", 0, 199)],
+        ),
+        Shipped(
+            "gqcnn",
+            "gqcnn",
+            "gqcnn",
+            "the Dex-Net 2.0-style grasp quality CNN on 613 simulated grasp scenes",
+            "python -m policies.gqcnn.train --data runs/grasps/main --out runs/gqcnn/main --steps 4000",
+            _GRASPS,
+        ),
+        Shipped(
+            "transporter",
+            "transporter",
+            "transporter",
+            "the Transporter network on 500 oracle demos of the round bowl",
+            "python -m transporter_baseline.train --data runs/demos/round500 --out runs/transporter/plain500 --steps 1200",
+            _ROUND,
+        ),
+        Shipped(
+            "transporter_goal",
+            "transporter",
+            "transporter",
+            "the goal-conditioned Transporter (goal-split) on the same demos",
+            "python -m transporter_baseline.train --data runs/demos/round500 --out runs/transporter/goal500 --goal --steps 1200",
+            _ROUND,
+        ),
+        Shipped(
+            "bc_state",
+            "bc",
+            "bc",
+            "the state MLP (bc_state) cloned from converted relocate demos",
             "python -m policies.train_bc --model bc_state --data runs/bc/relocate_v3 --out runs/bc_train3/bc_state --steps 40000 "
-            "--head-hidden 256 --lr 1e-3 --ignore-velocities --toggle-weight 10", _RELOCATE),
-    Shipped("bc_transformer", "bc", "bc", "the state transformer (bc_transformer, residual) on the same demos",
-            "see docs/notebook/bc.md (runs/bc_train3/bc_transformer)", _RELOCATE),
-    Shipped("bc_image", "bc", "bc", "the bottleneck image model (bc_cnn, first frame, read-out bottleneck), 40,000 steps in a chain",
-            "see docs/notebook/bc.md (runs/bc_train6/bc_cnn_bneck_40k)", _RELOCATE),
-)}
+            "--head-hidden 256 --lr 1e-3 --ignore-velocities --toggle-weight 10",
+            _RELOCATE,
+        ),
+        Shipped(
+            "bc_transformer",
+            "bc",
+            "bc",
+            "the state transformer (bc_transformer, residual) on the same demos",
+            "see docs/notebook/bc.md (runs/bc_train3/bc_transformer)",
+            _RELOCATE,
+        ),
+        Shipped(
+            "bc_image",
+            "bc",
+            "bc",
+            "the bottleneck image model (bc_cnn, first frame, read-out bottleneck), 40,000 steps in a chain",
+            "see docs/notebook/bc.md (runs/bc_train6/bc_cnn_bneck_40k)",
+            _RELOCATE,
+        ),
+    )
+}
 
 
 def resolve(name_or_path: str) -> str:
