@@ -20,9 +20,23 @@ import tyro
 from policies.train.seeds import SELECT_SEEDS
 
 
+def select_after_training(family, args, result: dict) -> dict | None:
+    """``--select-by rollouts`` at the end of a training run (``result`` from ``policies.train.fit``); None otherwise
+    (or when the run stopped early with ``--stop-at``)."""
+    from policies.train.loop import selection_task
+
+    if args.select_by != "rollouts" or result["steps"] != args.steps:
+        return None
+    policy, env_id = selection_task(family, args)
+    kw = getattr(family, "select_eval_kwargs", {})
+    return select_by_rollouts(args.out, policy, env_id, args.select_episodes, args.select_last, args.threads, args.quiet, **kw)
+
+
 def select_by_rollouts(
-    run: str, policy: str, env_id: str, episodes: int = 20, last: int = 4, threads: int = 1, quiet: bool = False
+    run: str, policy: str, env_id: str, episodes: int = 20, last: int = 4, threads: int = 1, quiet: bool = False, **eval_kwargs
 ) -> dict:
+    """Each of the last ``last`` snapshots of ``run`` through the harness (``eval_kwargs``: more ``policies.evaluate.Args``
+    fields, e.g. ``max_steps``); the best becomes ``best.pt``."""
     from demos.writer import write_json_atomic
     from policies.evaluate import Args as EvalArgs
     from policies.evaluate import evaluate
@@ -48,6 +62,7 @@ def select_by_rollouts(
                 strips=False,
                 threads=threads,
                 quiet=quiet,
+                **eval_kwargs,
             )
         )
         rows.append(

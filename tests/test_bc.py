@@ -436,3 +436,35 @@ def test_a_chunking_model_masks_the_steps_past_the_demo_and_chunk_1_is_the_singl
     dist = torch.distributions.Normal(mu, log_std.exp())
     assert parts["nll"] == pytest.approx(float(-dist.log_prob(a[:, 0]).sum(-1).mean()), rel=1e-6)
     assert single.act(x).shape == (6, 7)
+
+
+@pytest.mark.slow
+def test_checkpoints_chosen_by_rollouts_on_the_selection_seeds_and_a_chunking_policy_in_the_harness(bc_data, tmp_path):
+    import json
+
+    from policies.bc.train import Args, train
+
+    _, out, _ = bc_data
+    run = tmp_path / "m"
+    res = train(
+        Args(
+            model="bc_state",
+            data=[out],
+            out=str(run),
+            steps=20,
+            eval_every=10,
+            warmup=0,
+            quiet=True,
+            chunk=3,
+            select_by="rollouts",
+            select_episodes=1,
+            select_last=2,
+        )
+    )
+    sel = json.loads((run / "selection.json").read_text())
+    assert [c["step"] for c in sel["candidates"]] == [10, 20] and sel["env_id"] == "HLRelocate-v1"
+    assert all(c["seeds"] == [2000, 2000] for c in sel["candidates"]) and res["selection"]["chosen_step"] in (10, 20)
+    card = torch.load(run / "best.pt", weights_only=True)["extra"]["card"]
+    assert card["selected_by"].startswith("rollouts: success") and card["step"] == sel["chosen_step"]
+    recs = [json.loads(line) for line in open(run / "selection" / "step_0000010" / "episodes.jsonl")]
+    assert [r["seed"] for r in recs] == [2000]

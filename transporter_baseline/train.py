@@ -66,6 +66,11 @@ class TransporterFamily:
         self.val = self.val or self.tr[:4]
         self.entries = merge_entries([data_entry(d, env, [seed]) for d, env, seed in self.ds.origins])
 
+    @property
+    def policy_name(self) -> str:
+        """the registered policy that runs this family's checkpoints (``--select-by rollouts``)"""
+        return "transporter_goal" if self.args.goal else "transporter"
+
     def build_model(self) -> Transporter:
         return Transporter(self.cfg)
 
@@ -96,9 +101,11 @@ def train(args: Args) -> dict:
     import os
 
     from demos.writer import write_json_atomic
+    from policies.selection import select_after_training
 
     fam = TransporterFamily(args)
     res = fit(fam, args)
+    res["selection"] = select_after_training(fam, args, res)
     res.update(goal_conditioned=args.goal, train_demos=len(fam.tr), val_demos=len(fam.val))
     write_json_atomic(os.path.join(args.out, "result.json"), res)
     return res

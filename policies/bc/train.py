@@ -36,7 +36,12 @@ class Args(TrainArgs):
     steps: int = 40000
     batch_size: int = 32
     lr: float = 1e-3
-    eval_every: int = 2000
+    eval_every: int = 5000
+    ema: float = 0.9999
+    """decay of the weights' moving average (Diffusion Policy's cap; measured against 0.999 on the relocate demos:
+    82% against 60-75% closed-loop success on selection seeds, docs/RESULTS.md round 10)"""
+    select_episodes: int = 50
+    select_last: int = 3
     head_hidden: int = 256
     """width of the head's hidden layer (the latent is half of it; the study's is 64)"""
     ignore_velocities: bool = True
@@ -175,24 +180,18 @@ class BCFamily:
     def data_card(self) -> list[dict]:
         return self.entries
 
-    # --select-by rollouts: the harness's policy and task for a snapshot
-    def rollout_policy(self) -> tuple[str, str]:
-        envs = sorted({e["env_id"] for e in self.entries})
-        if len(envs) != 1:
-            raise SystemExit(f"error: --select-by rollouts needs training data of one task, got {envs}")
-        return self.cfg.model, envs[0]
+    @property
+    def policy_name(self) -> str:
+        """the registered policy that runs this family's checkpoints (``--select-by rollouts``)"""
+        return self.cfg.model
 
 
 def train(args: Args) -> dict:
     fam = BCFamily(args)
     res = fit(fam, args)
-    if args.select_by == "rollouts" and res["steps"] == args.steps:
-        from policies.selection import select_by_rollouts
+    from policies.selection import select_after_training
 
-        policy, env_id = fam.rollout_policy()
-        res["selection"] = select_by_rollouts(
-            args.out, policy, env_id, args.select_episodes, args.select_last, args.threads, args.quiet
-        )
+    res["selection"] = select_after_training(fam, args, res)
     res.update(
         model=args.model,
         train_episodes=fam.ds.num_episodes,

@@ -103,6 +103,11 @@ class GQCNNFamily:
             scenes.setdefault(str(env), set()).add(int(seed))
         self.entries = merge_entries([data_entry(args.data[0], env, sorted(seeds)) for env, seeds in scenes.items()])
 
+    policy_name = "gqcnn"
+    """the registered policy that runs this family's checkpoints (``--select-by rollouts --select-env TASK``)"""
+    select_eval_kwargs = dict(max_steps=1)
+    """one pick-and-place an episode, as in the picking study"""
+
     def sub(self, k: str):
         i = self.idx[k]
         return self.crops[i], self.depth[i], self.labels[i]
@@ -135,9 +140,11 @@ class GQCNNFamily:
 
 def train(args: Args) -> dict:
     from demos.writer import write_json_atomic
+    from policies.selection import select_after_training
 
     fam = GQCNNFamily(args)
     res = fit(fam, args)
+    res["selection"] = select_after_training(fam, args, res)
     best, _ = load_model(os.path.join(args.out, "best.pt"))
     res.update(
         train_grasps=len(fam.idx["train"]),

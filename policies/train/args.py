@@ -43,6 +43,8 @@ class TrainArgs:
     """episodes per snapshot with ``--select-by rollouts``"""
     select_last: int = 4
     """``--select-by rollouts`` compares the last this many snapshots (one per ``--eval-every``)"""
+    select_env: str | None = None
+    """task of the selection rollouts (default: the training data's task, when it has one)"""
     seed: int = 0
     device: Literal["auto", "cpu", "cuda"] = "auto"
     """auto: CUDA when present, else the CPU; random draws are made on the CPU either way, so a seed gives the

@@ -59,6 +59,21 @@ class Family(Protocol):
         """The training data: ``policies.train.seeds.data_entry`` records (path, env id, seed ranges)."""
 
 
+def selection_task(family: Family, args: TrainArgs) -> tuple[str, str]:
+    """The registered policy that runs the family's checkpoints and the task of ``--select-by rollouts``."""
+    policy = getattr(family, "policy_name", None)
+    if not policy:
+        raise SystemExit(
+            f"error: --select-by rollouts is for models that are policies; {family.name} models are not (use --select-by loss)"
+        )
+    if args.select_env:
+        return policy, args.select_env
+    envs = sorted({e["env_id"] for e in family.data_card()})
+    if len(envs) != 1:
+        raise SystemExit(f"error: --select-by rollouts: the training data holds the tasks {envs}; name one with --select-env")
+    return policy, envs[0]
+
+
 def _rng_state(gen: torch.Generator, rng: np.random.Generator) -> dict:
     d = dict(gen=gen.get_state(), torch=torch.get_rng_state(), numpy=json.dumps(rng.bit_generator.state))
     if torch.cuda.is_available():
@@ -129,6 +144,8 @@ def fit(family: Family, args: TrainArgs) -> dict:
         raise SystemExit(f"error: --steps must be at least 1, got {args.steps}")
     if not 0.0 <= args.ema < 1.0:
         raise SystemExit(f"error: --ema must be in [0, 1), got {args.ema}")
+    if args.select_by == "rollouts":
+        selection_task(family, args)  # refused before training, not after
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
     torch.manual_seed(args.seed)
