@@ -4,8 +4,8 @@
     python benchmarks/train_throughput.py --before /tmp/before --out docs/bench/train_throughput.json \
         --bc runs/bc/relocate_state --predictive runs/data/random40 --gqcnn runs/grasps/bench --transporter runs/demos/round20
 
-Each trainer runs twice as a fresh process, for ``--steps`` and for ``2 --steps`` steps, with validation only at the
-end, on one thread; its throughput is ``steps / (T(2 steps) - T(steps))``, so start-up, data loading and the final
+Each trainer runs twice as a fresh process, for K and for 2K steps (``--steps-<family>``), with validation only at
+the end, on one thread; its throughput is ``K / (T(2K) - T(K))``, so start-up, data loading and the final
 validation cancel out. Trainers alternate (before, after, before, after) so a drift of the machine hits both.
 Prints and writes steps/s of each and the ratio after / before (the target: >= 0.9).
 """
@@ -37,8 +37,11 @@ class Args:
     """grasp dataset (python -m policies.gqcnn.generate)"""
     transporter: str | None = None
     """oracle demos of the round bowl"""
-    steps: int = 200
-    """K: each trainer runs K and 2K steps"""
+    steps_bc: int = 2000
+    """K of the BC trainer: each trainer runs K and 2K steps"""
+    steps_predictive: int = 20
+    steps_gqcnn: int = 100
+    steps_transporter: int = 30
     repeats: int = 1
 
 
@@ -120,19 +123,19 @@ def main(args: Args) -> int:
     res = {}
     for fam, data in fams.items():
         rates = {"before": [], "after": []}
+        K = getattr(args, f"steps_{fam}")
         for _ in range(args.repeats):
             for which, cwd in (("before", before), ("after", here)):
                 t = {}
-                for k in (args.steps, 2 * args.steps):
+                for k in (K, 2 * K):
                     with tempfile.TemporaryDirectory() as tmp:
                         argv = commands(fam, data, os.path.join(tmp, "run"), k)[0 if which == "before" else 1]
                         t[k] = timed(argv, cwd)
-                rates[which].append(args.steps / max(1e-9, t[2 * args.steps] - t[args.steps]))
+                rates[which].append(K / max(1e-9, t[2 * K] - t[K]))
         b, a = max(rates["before"]), max(rates["after"])
-        res[fam] = dict(before_steps_per_s=b, after_steps_per_s=a, ratio=a / b, all=rates)
+        res[fam] = dict(steps=K, before_steps_per_s=b, after_steps_per_s=a, ratio=a / b, all=rates)
         print(f"{fam:12s} before {b:8.2f} steps/s   after {a:8.2f} steps/s   ratio {a / b:.3f}", flush=True)
     out = dict(
-        steps=args.steps,
         repeats=args.repeats,
         machine=f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.processor()}",
         threads=1,

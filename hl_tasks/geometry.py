@@ -124,7 +124,7 @@ HAND_CAMERA_POSE_IN_HAND = look_at_matrix([0.07, 0.0, 0.02], [0.0, 0.0, 0.13], [
 """Beside the fingers (offset 7 cm along the hand's x, across the fingers' closing axis y, so they do not cover
 the view), looking obliquely at a point 2.7 cm past the TCP: the fingertips are at the bottom of the image and an
 object between them just above. Being oblique, the image position of an object depends on its height as well as
-on its offset from the fingers (docs/RESULTS.md, behaviour cloning round 6)."""
+on its offset from the fingers (docs/notebook/bc.md, round 6)."""
 HAND_CAMERA_FOV = 1.4
 """rad (80 degrees): the fingers and 15-20 cm of table below the hand"""
 

@@ -4,8 +4,9 @@
 
 ``--ckpt`` takes a path, a shipped name (``predictive``, ``cvae``), or ``copy``: the trivial baseline
 that predicts every frame to equal I_0 ("nothing moves"). The JSON holds the mean and the
-standard error over test examples of: the last frame (``psnr_last``, ``ssim_last``), the average over
-the predicted frames I_1..I_T (``psnr_seq``, ``ssim_seq``) and per stage (``per_stage``: approach,
+standard error (and a bootstrap 95% interval, ``ci95``) over test examples of: the last frame (``psnr_last``,
+``ssim_last``), the average over the predicted frames I_1..I_T (``psnr_seq``, ``ssim_seq``), the mean of each predicted
+frame (``per_frame``) and per stage (``per_stage``: approach,
 grasp, move, release, each over the frames of that stage). Every example is rolled out
 ``--samples`` times with z from the learned prior (``--z-mean``: z at the prior's mean instead); metrics
 average over the samples. The CVAE
@@ -57,8 +58,11 @@ def _mean_se(x: list[float]) -> dict:
     a = np.asarray(x, dtype=np.float64)
     a = a[np.isfinite(a)]
     if a.size == 0:
-        return dict(mean=None, se=None, n=0)
-    return dict(mean=float(a.mean()), se=float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else 0.0, n=int(a.size))
+        return dict(mean=None, se=None, n=0, ci95=None)
+    from policies.stats import bootstrap_mean
+
+    se = float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else 0.0
+    return dict(mean=float(a.mean()), se=se, n=int(a.size), ci95=list(bootstrap_mean(a)))
 
 
 class CopyFirstFrame:
@@ -90,6 +94,7 @@ def evaluate(args: Args) -> dict:
     ids = ids[: args.max_examples or None]
     g = torch.Generator().manual_seed(args.seed)
     per = dict(psnr_last=[], ssim_last=[], psnr_seq=[], ssim_seq=[])
+    frames = dict(psnr=[], ssim=[])  # (B, T) blocks: the metrics of each predicted frame
     stage_vals = {s: dict(psnr=[], ssim=[]) for s in STAGES}
     strips = []
     for k in range(0, len(ids), args.batch_size):
@@ -109,6 +114,8 @@ def evaluate(args: Args) -> dict:
         per["psnr_last"] += p[:, -1].tolist()
         per["ssim_last"] += s[:, -1].tolist()
         if p.shape[1] > 1:
+            frames["psnr"].append(p)
+            frames["ssim"].append(s)
             per["psnr_seq"] += p.mean(1).tolist()
             per["ssim_seq"] += s.mean(1).tolist()
             fs = b["frame_stage"][:, 1:]
@@ -139,6 +146,7 @@ def evaluate(args: Args) -> dict:
         per_stage={n: dict(psnr=_mean_se(v["psnr"]), ssim=_mean_se(v["ssim"])) for n, v in stage_vals.items()}
         if per["psnr_seq"]
         else None,
+        per_frame={k: [float(v) for v in torch.cat(frames[k]).mean(0)] for k in ("psnr", "ssim")} if frames["psnr"] else None,
         lpips=None,
         lpips_note="not computed: LPIPS needs pretrained AlexNet/VGG weights, which cannot be downloaded on this machine",
     )

@@ -1,4 +1,7 @@
-"""Markdown tables from result files, so that docs/RESULTS.md is pasted from outputs, not typed.
+"""The results front page, and markdown tables from result files (so the docs are pasted from outputs, not typed).
+
+    python -m policies.report                                        # docs/results.md + figures from docs/results/
+    python -m policies.report --check                                # is docs/results.md up to date with the summaries?
 
 python -m policies.report prediction runs/eval/pred/*.json     # Tables 1-3 (eval_prediction JSONs)
 python -m policies.report evaluation runs/eval/*/*/summary.json  # success / CEM iterations / time
@@ -10,6 +13,7 @@ python -m policies.report picks runs/eval/gqcnn/*/summary.json   # Table 7: what
 from __future__ import annotations
 
 import json
+import os
 import sys
 
 
@@ -147,6 +151,36 @@ def picks(paths: list[str]) -> str:
 
 def main(argv: list[str]) -> int:
     tables = {"prediction": prediction, "evaluation": evaluation, "bc": bc, "picks": picks}
+    if not argv or argv == ["--check"]:
+        from policies.results_page import SummaryError, build
+
+        try:
+            page = build(figures=not argv)
+        except SummaryError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        from policies.results_page import with_headline
+
+        readme = open("README.md").read()
+        try:
+            new_readme = with_headline(readme)
+        except SummaryError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        if argv:
+            same = os.path.exists("docs/results.md") and open("docs/results.md").read() == page and readme == new_readme
+            print(
+                "docs/results.md and README's headline are up to date"
+                if same
+                else "docs/results.md or README's headline differs from the summaries: run python -m policies.report"
+            )
+            return 0 if same else 1
+        with open("docs/results.md", "w") as f:
+            f.write(page)
+        with open("README.md", "w") as f:
+            f.write(new_readme)
+        print("wrote docs/results.md, docs/results/figures/ and README's headline")
+        return 0
     if len(argv) < 2 or argv[0] not in tables:
         print(__doc__, file=sys.stderr)
         return 2

@@ -116,7 +116,8 @@ def test_generation_resumes_and_reports_corrupt_scene_files(grasp_data, tmp_path
 
 
 def test_gqcnn_training_lowers_the_loss_and_checkpoints_keep_normalisation(tmp_path):
-    from policies.gqcnn.network import GQCNN, PRESETS, load_model, save_checkpoint
+    from policies.gqcnn.network import GQCNN, PRESETS, load_model
+    from policies.train.checkpoint_io import save_model as save_checkpoint
 
     torch.manual_seed(0)
     # a learnable synthetic problem: the label says whether the gripper depth is below the crop's centre

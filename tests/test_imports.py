@@ -34,6 +34,7 @@ LAYERS = [  # (module prefix, layer); the longest matching prefix wins
     ("policies.predictive.train", 7),
     ("policies.gqcnn.train", 7),
     ("transporter_baseline.train", 7),
+    ("policies.train_cli", 7),
 ]
 FAMILIES = ("policies.predictive", "policies.gqcnn", "policies.bc", "transporter_baseline")
 

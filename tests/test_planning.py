@@ -77,10 +77,10 @@ def test_proposal_puts_picks_on_the_target_and_places_at_its_goal(relocate_env):
 
 def test_planner_with_a_perfect_model_solves_a_relocate_episode(relocate_env):
     """The simulator as the model: a failure here is a planner bug, not a model error."""
-    from policies.agents.planners import PerfectPlannerPolicy
     from policies.evaluate import run_episode
+    from policies.registry import make_policy
 
-    pol = PerfectPlannerPolicy(samples="10", elites="3", max_iters="2")
+    pol = make_policy("perfect_planner", samples="10", elites="3", max_iters="2")
     rec, rows, _ = run_episode(pol, relocate_env, seed=1)
     assert rec["success"], rec
     assert rec["iterations"] >= 1 and rows[0][2] is not None  # the predicted outcome of the chosen action
@@ -89,7 +89,7 @@ def test_planner_with_a_perfect_model_solves_a_relocate_episode(relocate_env):
 def test_visual_planner_and_visual_mpc_run_in_the_harness(tmp_path):
     """Harness integration on 2 episodes each, with untrained tiny models (mechanics, not skill)."""
     from policies.predictive import PRESETS, SVGPredictor
-    from policies.predictive.checkpoint import save_checkpoint
+    from policies.train.checkpoint_io import save_model as save_checkpoint
 
     ck = tmp_path / "tiny.pt"
     save_checkpoint(str(ck), SVGPredictor(PRESETS["tiny"]))

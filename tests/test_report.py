@@ -44,3 +44,108 @@ def test_bc_table_says_na_for_a_run_resumed_at_its_end(tmp_path):
     )
     row = report.bc([str(d)], eval_root=str(tmp_path / "eval")).splitlines()[2]
     assert row.endswith("| 99 | n/a |") and "not run" in row
+
+
+def _fixture(root):
+    import os
+
+    os.makedirs(root / "tables")
+    os.makedirs(root / "prediction")
+    os.makedirs(root / "training")
+    (root / "studies.json").write_text(
+        json.dumps({"s1": dict(short="Study 1", title="T", authors="A", venue="V", file="paper.txt")})
+    )
+    (root / "page.json").write_text(json.dumps(dict(intro=["intro"], deviations=["sim"], outro=["machine"])))
+    (root / "prediction" / "m.json").write_text(
+        json.dumps(dict(psnr_last=dict(mean=30.0, se=0.5, ci95=[29.0, 31.0]), per_frame=dict(psnr=[30.0, 29.0], ssim=[0.9, 0.8])))
+    )
+    (root / "ev.json").write_text(json.dumps(dict(successes=17, episodes=20)))
+    (root / "training" / "run.jsonl").write_text(
+        json.dumps(dict(step=10, val_mse=0.1)) + "\n" + json.dumps(dict(step=20, val_mse=0.05)) + "\n"
+    )
+    table = dict(
+        table="s1-t5",
+        order=1,
+        study="s1",
+        title="Table 5: planning",
+        columns=["task A", "task B"],
+        study_rows=[dict(method="theirs", cells=["70%", "10%"])],
+        rows=[
+            dict(
+                method="ours",
+                command="python -m x",
+                source="notebook",
+                seeds="1000-1019",
+                cells=[dict(successes=19, episodes=20, note="3 it"), dict(file="ev.json", key="success")],
+            ),
+            dict(
+                method="model",
+                command="python -m y",
+                source="notebook",
+                cells=[dict(file="prediction/m.json", key="psnr_last"), dict(text="n/a")],
+            ),
+        ],
+    )
+    size = dict(
+        table="s1-size",
+        order=2,
+        study="s1",
+        kind="dataset_size",
+        title="Figure: size",
+        columns=["10 demos", "100 demos"],
+        study_rows=[],
+        rows=[dict(method="bc", command="c", source="s", cells=[dict(successes=1, episodes=10), dict(successes=8, episodes=10)])],
+    )
+    (root / "tables" / "t5.json").write_text(json.dumps(table))
+    (root / "tables" / "size.json").write_text(json.dumps(size))
+
+
+def test_the_results_page_renders_every_table_and_figure_from_summaries(tmp_path):
+    import os
+
+    from policies.results_page import build
+
+    root = tmp_path / "results"
+    _fixture(root)
+    page = build(root=str(root), page=str(tmp_path / "results.md"))
+    assert "95% [76, 99] (19/20), 3 it" in page and "85% [64, 95] (17/20)" in page  # Wilson intervals computed here
+    assert "30.00 ± 0.50 [29.00, 31.00]" in page and "| study: theirs | 70% | 10% |" in page
+    assert "`python -m x` (notebook; seeds 1000-1019)" in page
+    for f in ("success.png", "prediction_per_frame.png", "bc_dataset_size.png", "training_curves.png"):
+        assert os.path.getsize(root / "figures" / f) > 1000, f
+        assert f"results/figures/{f}" in page
+
+
+def test_a_summary_missing_a_field_is_an_error_naming_the_file(tmp_path):
+    import pytest
+
+    from policies.results_page import SummaryError, build
+
+    root = tmp_path / "results"
+    _fixture(root)
+    t = json.loads((root / "tables" / "t5.json").read_text())
+    del t["rows"][0]["command"]
+    (root / "tables" / "t5.json").write_text(json.dumps(t))
+    with pytest.raises(SummaryError, match=r"t5.json row 0 \(ours\): missing field\(s\) command"):
+        build(root=str(root), page=str(tmp_path / "results.md"), figures=False)
+    t["rows"][0]["command"] = "c"
+    t["rows"][0]["cells"][1] = dict(file="missing.json", key="success")
+    (root / "tables" / "t5.json").write_text(json.dumps(t))
+    with pytest.raises(SummaryError, match="no file .*missing.json"):
+        build(root=str(root), page=str(tmp_path / "results.md"), figures=False)
+
+
+def test_docs_results_md_is_the_reports_output_for_the_committed_summaries():
+    import os
+
+    from policies.results_page import build
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    cwd = os.getcwd()
+    os.chdir(root)
+    try:
+        page = build(figures=False)
+    finally:
+        os.chdir(cwd)
+    with open(os.path.join(root, "docs", "results.md")) as f:
+        assert f.read() == page, "docs/results.md is out of date: run python -m policies.report"

@@ -12,7 +12,6 @@ rest train with random SE(2) augmentation.
 
 from __future__ import annotations
 
-import json
 import sys
 from dataclasses import dataclass, replace
 from typing import Literal
@@ -23,6 +22,7 @@ import tyro
 
 from policies.train import TrainArgs, fit
 from policies.train.seeds import data_entry, merge_entries, split_of
+from policies.train_cli import run_cli
 from transporter_baseline.config import PRESETS, TransporterConfig
 from transporter_baseline.data import TransporterDataset
 from transporter_baseline.model import Transporter
@@ -71,6 +71,9 @@ class TransporterFamily:
         """the registered policy that runs this family's checkpoints (``--select-by rollouts``)"""
         return "transporter_goal" if self.args.goal else "transporter"
 
+    def result_extras(self) -> dict:
+        return dict(goal_conditioned=self.args.goal, train_demos=len(self.tr), val_demos=len(self.val))
+
     def build_model(self) -> Transporter:
         return Transporter(self.cfg)
 
@@ -98,27 +101,15 @@ class TransporterFamily:
 
 
 def train(args: Args) -> dict:
-    import os
-
-    from demos.writer import write_json_atomic
     from policies.selection import select_after_training
 
-    fam = TransporterFamily(args)
-    res = fit(fam, args)
-    res["selection"] = select_after_training(fam, args, res)
-    res.update(goal_conditioned=args.goal, train_demos=len(fam.tr), val_demos=len(fam.val))
-    write_json_atomic(os.path.join(args.out, "result.json"), res)
-    return res
+    return fit(TransporterFamily(args), args, after=select_after_training)
 
 
 def main(args: Args) -> int:
-    res = train(args)
-    print(
-        json.dumps(
-            {k: res.get(k) for k in ("steps", "train_demos", "val_demos", "best_step", "best_val", "steps_per_second_this_run")}
-        )
+    return run_cli(
+        TransporterFamily, args, ("steps", "train_demos", "val_demos", "best_step", "best_val", "steps_per_second_this_run")
     )
-    return 0
 
 
 if __name__ == "__main__":

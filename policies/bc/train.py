@@ -15,7 +15,6 @@ is the test split, the rest train.
 
 from __future__ import annotations
 
-import json
 import sys
 from dataclasses import dataclass
 
@@ -24,9 +23,10 @@ import torch
 import tyro
 
 from policies.bc import env as E
-from policies.bc.models import MODELS, BCConfig, BCModel, num_params
+from policies.bc.models import MODELS, BCConfig, BCModel
 from policies.train import TrainArgs, fit
 from policies.train.seeds import data_entry, merge_entries, split_of
+from policies.train_cli import run_cli
 
 
 @dataclass
@@ -39,7 +39,7 @@ class Args(TrainArgs):
     eval_every: int = 5000
     ema: float = 0.9999
     """decay of the weights' moving average (Diffusion Policy's cap; measured against 0.999 on the relocate demos:
-    82% against 60-75% closed-loop success on selection seeds, docs/RESULTS.md round 10)"""
+    82% against 60-75% closed-loop success on selection seeds, docs/notebook/training.md)"""
     select_episodes: int = 50
     select_last: int = 3
     head_hidden: int = 256
@@ -124,6 +124,14 @@ class BCFamily:
         )
         self.weights = self.ds.sampling_weights(args.toggle_weight) if args.toggle_weight != 1.0 else None
 
+    def result_extras(self) -> dict:
+        return dict(
+            model=self.cfg.model,
+            train_episodes=self.ds.num_episodes,
+            train_samples=len(self.ds),
+            val_episodes=self.val.num_episodes if self.val is not None else 0,
+        )
+
     def build_model(self) -> BCModel:
         model = BCModel(self.cfg)
         st = self.ds.states
@@ -187,37 +195,17 @@ class BCFamily:
 
 
 def train(args: Args) -> dict:
-    fam = BCFamily(args)
-    res = fit(fam, args)
     from policies.selection import select_after_training
 
-    res["selection"] = select_after_training(fam, args, res)
-    res.update(
-        model=args.model,
-        train_episodes=fam.ds.num_episodes,
-        train_samples=len(fam.ds),
-        val_episodes=fam.val.num_episodes if fam.val is not None else 0,
-        params_trainable=num_params(fam.build_model()),
-    )
-    import os
-
-    from demos.writer import write_json_atomic
-
-    write_json_atomic(os.path.join(args.out, "result.json"), res)
-    return res
+    return fit(BCFamily(args), args, after=select_after_training)
 
 
 def main(args: Args) -> int:
-    res = train(args)
-    print(
-        json.dumps(
-            {
-                k: res.get(k)
-                for k in ("model", "steps", "params", "train_episodes", "best_step", "best_val", "steps_per_second_this_run")
-            }
-        )
+    return run_cli(
+        BCFamily,
+        args,
+        ("model", "steps", "params", "train_episodes", "best_step", "best_val", "steps_per_second_this_run", "selection"),
     )
-    return 0
 
 
 if __name__ == "__main__":

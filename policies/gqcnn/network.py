@@ -17,7 +17,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from hl_tasks import geometry as G
-from policies.train.checkpoint_io import load_typed, save_model
+from policies.train.checkpoint_io import load_typed
 
 
 @dataclass(frozen=True)
@@ -89,9 +89,6 @@ class GQCNN(nn.Module):
         """Probability of success (n,)."""
         out = [F.softmax(self(crops[i : i + batch], gripper_depth[i : i + batch]), -1)[:, 1] for i in range(0, len(crops), batch)]
         return torch.cat(out) if out else torch.zeros(0)
-
-
-save_checkpoint = save_model
 
 
 def load_model(name_or_path: str = "gqcnn") -> tuple[GQCNN, dict]:

@@ -14,7 +14,6 @@ with its precision and recall.
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 from dataclasses import dataclass
@@ -27,6 +26,7 @@ import tyro
 from policies.gqcnn.network import GQCNN, PRESETS, load_model
 from policies.train import TrainArgs, fit
 from policies.train.seeds import data_entry, merge_entries, split_of
+from policies.train_cli import run_cli
 
 
 @dataclass
@@ -112,6 +112,14 @@ class GQCNNFamily:
         i = self.idx[k]
         return self.crops[i], self.depth[i], self.labels[i]
 
+    def result_extras(self) -> dict:
+        """The held-out numbers of ``best.pt`` (the loop has written it)."""
+        best, _ = load_model(os.path.join(self.args.out, "best.pt"))
+        test = evaluate_split(best, *self.sub("test")) if len(self.idx["test"]) else {}
+        return dict(
+            train_grasps=len(self.idx["train"]), val_grasps=len(self.idx["val"]), test_grasps=len(self.idx["test"]), test=test
+        )
+
     def build_model(self) -> GQCNN:
         tr = self.idx["train"]
         model = GQCNN(PRESETS[self.args.preset])
@@ -139,27 +147,13 @@ class GQCNNFamily:
 
 
 def train(args: Args) -> dict:
-    from demos.writer import write_json_atomic
     from policies.selection import select_after_training
 
-    fam = GQCNNFamily(args)
-    res = fit(fam, args)
-    res["selection"] = select_after_training(fam, args, res)
-    best, _ = load_model(os.path.join(args.out, "best.pt"))
-    res.update(
-        train_grasps=len(fam.idx["train"]),
-        val_grasps=len(fam.idx["val"]),
-        test_grasps=len(fam.idx["test"]),
-        test=evaluate_split(best, *fam.sub("test")) if len(fam.idx["test"]) else {},
-    )
-    write_json_atomic(os.path.join(args.out, "result.json"), res)
-    return res
+    return fit(GQCNNFamily(args), args, after=select_after_training)
 
 
 def main(args: Args) -> int:
-    res = train(args)
-    print(json.dumps({k: res.get(k) for k in ("steps", "train_grasps", "test_grasps", "test", "params", "best_step")}, indent=1))
-    return 0
+    return run_cli(GQCNNFamily, args, ("steps", "train_grasps", "test_grasps", "test", "params", "best_step"))
 
 
 if __name__ == "__main__":

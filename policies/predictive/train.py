@@ -15,7 +15,6 @@ its mask, and for the predictor the last frame weighted 10x and self-feed traini
 
 from __future__ import annotations
 
-import json
 import sys
 from dataclasses import dataclass, replace
 from typing import Literal
@@ -29,6 +28,7 @@ from policies.predictive.batches import batch_of, split_indices, validate
 from policies.predictive.config import PRESETS, PredictiveConfig
 from policies.train import TrainArgs, fit
 from policies.train.seeds import data_entry, merge_entries
+from policies.train_cli import run_cli
 
 
 @dataclass
@@ -94,6 +94,14 @@ class PredictiveFamily:
         )
         self.entries = merge_entries([data_entry(d, env, [seed]) for d, env, seed in self.ds.origins])
 
+    def result_extras(self) -> dict:
+        return dict(
+            model=self.args.model,
+            train_episodes=len(self.train_ids),
+            val_episodes=len(self.val_ids),
+            skipped_episodes=self.ds.skipped,
+        )
+
     def build_model(self):
         from policies.predictive.cvae import CVAE
         from policies.predictive.model import SVGPredictor
@@ -147,30 +155,17 @@ class PredictiveFamily:
 
 
 def train(args: Args) -> dict:
-    fam = PredictiveFamily(args)
-    res = fit(fam, args)
-    res.update(
-        model=args.model, train_episodes=len(fam.train_ids), val_episodes=len(fam.val_ids), skipped_episodes=fam.ds.skipped
-    )
-    import os
+    from policies.selection import select_after_training
 
-    from demos.writer import write_json_atomic
-
-    write_json_atomic(os.path.join(args.out, "result.json"), res)
-    return res
+    return fit(PredictiveFamily(args), args, after=select_after_training)
 
 
 def main(args: Args) -> int:
-    res = train(args)
-    print(
-        json.dumps(
-            {
-                k: res.get(k)
-                for k in ("model", "steps", "params", "train_episodes", "best_step", "best_val", "steps_per_second_this_run")
-            }
-        )
+    return run_cli(
+        PredictiveFamily,
+        args,
+        ("model", "steps", "params", "train_episodes", "best_step", "best_val", "steps_per_second_this_run"),
     )
-    return 0
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ class TrainArgs:
     steps: int = 10000
     """optimisation steps"""
     batch_size: int = 32
+    """samples per optimisation step"""
     lr: float = 1e-4
     """peak learning rate (after the warm-up)"""
     schedule: Literal["cosine", "constant"] = "cosine"

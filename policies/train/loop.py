@@ -19,7 +19,7 @@ import shlex
 import sys
 import time
 from dataclasses import asdict
-from typing import Any, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 import torch
@@ -132,8 +132,10 @@ def save_checkpoint(path: str, model, step: int, card: dict, train_state: dict |
     save_state(path, data)
 
 
-def fit(family: Family, args: TrainArgs) -> dict:
-    """Train ``family`` as ``args`` say; returns the run's result (also written to ``OUT/result.json``)."""
+def fit(family: Family, args: TrainArgs, after: Callable | None = None) -> dict:
+    """Train ``family`` as ``args`` say; returns the run's result (also written to ``OUT/result.json``): the loop's
+    numbers, ``family.result_extras()`` where the family has it, and ``selection``, what ``after(family, args, result)``
+    returns (the train CLIs pass ``policies.selection.select_after_training``, which the core cannot import)."""
     from tqdm import tqdm
 
     from demos.writer import write_json_atomic
@@ -259,5 +261,8 @@ def fit(family: Family, args: TrainArgs) -> dict:
         warnings=warnings,
         args=asdict(args),
     )
+    res["selection"] = after(family, args, res) if after is not None else None  # may choose another best.pt
+    if hasattr(family, "result_extras"):
+        res.update(family.result_extras())
     write_json_atomic(os.path.join(args.out, "result.json"), res)
     return res

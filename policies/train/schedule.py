@@ -43,12 +43,16 @@ class EMA:
     def update(self, model: torch.nn.Module) -> None:
         d = self.current_decay()
         self.updates += 1
-        src = dict(model.named_parameters())
-        for name, p in self.model.named_parameters():
-            p.mul_(d).add_(src[name].detach(), alpha=1.0 - d)
-        src_b = dict(model.named_buffers())
-        for name, b in self.model.named_buffers():
-            b.copy_(src_b[name])
+        if getattr(self, "_source", None) is not model:  # the two models' tensors, paired by name, once
+            src, src_b = dict(model.named_parameters()), dict(model.named_buffers())
+            self._pairs = [(p, src[n]) for n, p in self.model.named_parameters()]
+            self._buffers = [(b, src_b[n]) for n, b in self.model.named_buffers()]
+            self._source = model
+        own = [p for p, _ in self._pairs]
+        torch._foreach_mul_(own, d)
+        torch._foreach_add_(own, [q.detach() for _, q in self._pairs], alpha=1.0 - d)
+        for b, q in self._buffers:
+            b.copy_(q)
 
     def state_dict(self) -> dict:
         return dict(decay=self.decay, updates=self.updates, weights=self.model.state_dict())

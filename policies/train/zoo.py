@@ -25,6 +25,8 @@ class Shipped:
     command: str
     training_data: list[dict] = field(default_factory=list)
     """``policies.train.seeds.data_entry`` records: path, env_id, episodes, seeds (inclusive ranges)"""
+    code: str = "5af99c0"
+    """the commit whose code ``command`` ran on (the files made before the shared loop: its trainers' flags)"""
 
     @property
     def path(self) -> str:
@@ -163,10 +165,10 @@ def card_of(name_or_path: str, data: dict | None = None) -> dict:
 
 
 def table() -> str:
-    rows = ["| name | family | kind | what | training data (env: seeds) | command |", "|---|---|---|---|---|---|"]
+    rows = ["| name | family | kind | what | training data (env: seeds) | command (at commit) |", "|---|---|---|---|---|---|"]
     for s in SHIPPED.values():
         data = "; ".join(f"{e['env_id']}: {e['seeds'][0][0]}-{e['seeds'][-1][1]}" for e in s.training_data)
-        rows.append(f"| `{s.name}` | {s.family} | {s.kind} | {s.what} | {data} | `{s.command}` |")
+        rows.append(f"| `{s.name}` | {s.family} | {s.kind} | {s.what} | {data} | `{s.command}` ({s.code}) |")
     return "\n".join(rows) + "\n"
 
 

@@ -1,0 +1,356 @@
+"""The front page of the results: ``docs/results.md`` and its figures, regenerated from the small summary files
+under ``docs/results/`` (``python -m policies.report``), so every number traces to a file and a command.
+
+Summaries (``docs/results/tables/*.json``), one per table of a study::
+
+    {"table": "study1-table5", "order": 50, "study": "ma2023", "title": "...", "what": "...",
+     "columns": ["HLRelocate-v1", ...],
+     "study_rows": [{"method": "...", "cells": ["70%", ...]}],
+     "rows": [{"method": "...", "checkpoint": "predictive", "command": "python -m ...", "seeds": "1000-1029",
+               "source": "docs/notebook/planning.md, round 9", "flag": "optional caveat",
+               "cells": [{"successes": 20, "episodes": 20, "note": "3.5 it"}, {"mean": 31.4, "se": 0.6}, {"text": "not run"}]}],
+     "deviations": ["..."], "notes": ["..."]}
+
+A cell may also name a committed result file instead of holding numbers: ``{"file": "bc/x.json", "key": "success"}``
+takes ``successes`` and ``episodes`` from a ``policies.evaluate`` summary, ``{"file": "prediction/x.json", "key":
+"psnr_last"}`` (or ``"per_stage.move.ssim"``) the mean, standard error and interval of a ``policies.eval_prediction``
+output. A rate cell (``successes`` of ``episodes``) is printed with its Wilson 95% interval, computed here; a measured
+mean with its standard error (and ``ci95`` when the summary holds one). ``docs/results/studies.json`` cites the
+studies; ``docs/results/prediction/*.json`` (``policies.eval_prediction`` outputs) give the per-frame figure;
+``docs/results/training/*.jsonl`` (trainers' ``metrics.jsonl``) the training curves.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+
+from policies.stats import wilson
+
+TABLE_KEYS = ("table", "order", "study", "title", "columns", "study_rows", "rows")
+ROW_KEYS = ("method", "cells", "command", "source")
+
+
+class SummaryError(ValueError):
+    """A summary file that is missing a field or holds a malformed one (the file is named)."""
+
+
+def _need(d: dict, keys, where: str) -> None:
+    missing = [k for k in keys if k not in d]
+    if missing:
+        raise SummaryError(f"{where}: missing field(s) {', '.join(missing)}")
+
+
+def load_tables(root: str) -> list[dict]:
+    paths = sorted(glob.glob(os.path.join(root, "tables", "*.json")))
+    if not paths:
+        raise SummaryError(f"{root}/tables: no summary files (*.json)")
+    tables = []
+    for p in paths:
+        try:
+            t = json.load(open(p))
+        except json.JSONDecodeError as e:
+            raise SummaryError(f"{p}: not JSON ({e})") from e
+        _need(t, TABLE_KEYS, p)
+        for i, r in enumerate(t["rows"]):
+            _need(r, ROW_KEYS, f"{p} row {i} ({r.get('method', '?')})")
+            if len(r["cells"]) != len(t["columns"]):
+                raise SummaryError(f"{p} row {i} ({r['method']}): {len(r['cells'])} cells for {len(t['columns'])} columns")
+            for j, c in enumerate(r["cells"]):
+                if not isinstance(c, dict) or not (
+                    {"successes", "episodes"} <= set(c) or "mean" in c or "text" in c or "file" in c
+                ):
+                    raise SummaryError(f"{p} row {i} ({r['method']}) cell {j}: needs successes+episodes, mean, or text")
+            r["cells"] = [_resolve(c, root, f"{p} row {i} ({r['method']}) cell {j}") for j, c in enumerate(r["cells"])]
+        t["_path"] = p
+        tables.append(t)
+    return sorted(tables, key=lambda t: t["order"])
+
+
+def _resolve(c: dict, root: str, where: str) -> dict:
+    """A cell that names a result file, filled from it (the other cells unchanged)."""
+    if "file" not in c:
+        return c
+    path = os.path.join(root, c["file"])
+    if not os.path.exists(path):
+        raise SummaryError(f"{where}: no file {path}")
+    d = json.load(open(path))
+    key = c.get("key", "success")
+    out = {k: v for k, v in c.items() if k not in ("file", "key")}
+    if key == "success":
+        if "successes" not in d or "episodes" not in d:
+            raise SummaryError(f"{path}: missing successes/episodes (not a policies.evaluate summary)")
+        out.update(successes=d["successes"], episodes=d["episodes"])
+        return out
+    v = d
+    for part in key.split("."):
+        if not isinstance(v, dict) or part not in v:
+            raise SummaryError(f"{path}: no field {key!r} ({where})")
+        v = v[part]
+    if not isinstance(v, dict) or v.get("mean") is None:
+        raise SummaryError(f"{path}: field {key!r} holds no mean ({where})")
+    out.update(mean=v["mean"], se=v.get("se"), ci95=v.get("ci95"))
+    return out
+
+
+def cell_text(c: dict) -> str:
+    if "successes" in c:
+        k, n = int(c["successes"]), int(c["episodes"])
+        lo, hi = wilson(k, n)
+        s = f"{100 * k / n:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}] ({k}/{n})" if n else "n/a"
+    elif "mean" in c:
+        digits = int(c.get("digits", 2))
+        s = f"{c['mean']:.{digits}f}"
+        if c.get("se") is not None:
+            s += f" ± {c['se']:.{digits}f}"
+        if c.get("ci95"):
+            s += f" [{c['ci95'][0]:.{digits}f}, {c['ci95'][1]:.{digits}f}]"
+    else:
+        s = str(c["text"])
+    if c.get("note"):
+        s += f", {c['note']}"
+    return s
+
+
+def _row(cells: list[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
+def render_table(t: dict, rel: str) -> list[str]:
+    out = [f"### {t['title']}", ""]
+    if t.get("what"):
+        out += [t["what"], ""]
+    cols = ["", *t["columns"]]
+    out += [_row(cols), "|" + "---|" * len(cols)]
+    for r in t["study_rows"]:
+        out.append(_row([f"study: {r['method']}", *r["cells"]]))
+    for r in t["rows"]:
+        name = f"**ours: {r['method']}**" + (f" (`{r['checkpoint']}`)" if r.get("checkpoint") else "")
+        out.append(_row([name, *(cell_text(c) for c in r["cells"])]))
+    out.append("")
+    for i, r in enumerate(t["rows"], 1):
+        seeds = f"; seeds {r['seeds']}" if r.get("seeds") else ""
+        flag = f" **Caveat:** {r['flag']}" if r.get("flag") else ""
+        out.append(f"{i}. {r['method']}: `{r['command']}` ({r['source']}{seeds}).{flag}")
+    for n in t.get("notes", []):
+        out += ["", n]
+    if t.get("deviations"):
+        out += ["", "Deviations from the study: " + "; ".join(t["deviations"]) + "."]
+    out += ["", f"Summary: [`{os.path.relpath(t['_path'], rel)}`]({os.path.relpath(t['_path'], rel)})", ""]
+    return out
+
+
+def render_page(root: str, page_dir: str, figures: list[str]) -> str:
+    studies = json.load(open(os.path.join(root, "studies.json")))
+    tables = load_tables(root)
+    intro = json.load(open(os.path.join(root, "page.json")))
+    out = [
+        "# Results: the studies' tables beside ours",
+        "",
+        f"<!-- generated by `python -m policies.report` from {root}; do not edit -->",
+        "",
+    ]
+    out += intro["intro"] + [""]
+    out += ["## The studies", ""]
+    for key, s in studies.items():
+        out.append(
+            f"- **{s['short']}**: {s['authors']}, *{s['title']}*, {s['venue']}. `{os.path.relpath(s['file'], page_dir)}` ({key})."
+        )
+    out += ["", "## Figures", ""]
+    for f in figures:
+        out.append(f"![{os.path.basename(f)}]({os.path.relpath(f, page_dir)})")
+    out.append("")
+    for study in studies:
+        ts = [t for t in tables if t["study"] == study]
+        if ts:
+            out += [f"## {studies[study]['short']}", ""]
+            for t in ts:
+                out += render_table(t, page_dir)
+    out += ["## Deviations common to every table", ""] + [f"- {d}" for d in intro["deviations"]] + [""]
+    out += intro["outro"] + [""]
+    return "\n".join(out)
+
+
+# ----------------------------------------------------------------------------- figures
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def figure_success(tables: list[dict], path: str) -> str | None:
+    """Success of each method on each task with its Wilson interval: one panel per table that holds rates (the
+    dataset-size table has its own figure), a horizontal bar per (method, task)."""
+    panels = [
+        t for t in tables if t.get("kind") != "dataset_size" and any("successes" in c for r in t["rows"] for c in r["cells"])
+    ]
+    if not panels:
+        return None
+    plt = _plt()
+    cols = min(3, len(panels))
+    nrows = (len(panels) + cols - 1) // cols
+    bars = [
+        [(r, col, c) for r in t["rows"] for col, c in zip(t["columns"], r["cells"]) if "successes" in c and c["episodes"]]
+        for t in panels
+    ]
+    height = max(len(b) for b in bars)
+    fig, axes = plt.subplots(nrows, cols, figsize=(7.0 * cols, 0.24 * height * nrows + 1.2 * nrows), squeeze=False)
+    for ax in axes.flat[len(panels) :]:
+        ax.axis("off")
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, t, b in zip(axes.flat, panels, bars):
+        methods = list(dict.fromkeys(r["method"] for r, _, _ in b))
+        ys, xs, lo, hi, cs, labels = [], [], [], [], [], []
+        for i, (r, col, c) in enumerate(b):
+            k, n = c["successes"], c["episodes"]
+            a_, b_ = wilson(k, n)
+            p = k / n
+            ys.append(len(b) - 1 - i)
+            xs.append(100 * p)
+            lo.append(max(0.0, 100 * (p - a_)))
+            hi.append(max(0.0, 100 * (b_ - p)))
+            cs.append(colours[methods.index(r["method"]) % len(colours)])
+            task = col.replace("-v1", "").replace("HL", "") if len(t["columns"]) > 1 and "success" not in col else ""
+            labels.append(r["method"][:60] + (f" | {task[:26]}" if task else ""))
+        ax.barh(ys, xs, xerr=[lo, hi], color=cs, capsize=2, height=0.7)
+        ax.set_yticks(ys)
+        ax.set_yticklabels(labels, fontsize=6)
+        ax.set_xlim(0, 100)
+        ax.set_xlabel("success (%), Wilson 95% interval", fontsize=7)
+        ax.tick_params(axis="x", labelsize=7)
+        ax.set_title(t["title"].split(":")[0], fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def figure_prediction(root: str, path: str) -> str | None:
+    """PSNR and SSIM of each predicted frame, per prediction model (``policies.eval_prediction`` outputs)."""
+    files = sorted(glob.glob(os.path.join(root, "prediction", "*.json")))
+    data = [(os.path.splitext(os.path.basename(f))[0], json.load(open(f))) for f in files]
+    data = [(n, d) for n, d in data if d.get("per_frame")]
+    if not data:
+        return None
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(8.5, 3.0))
+    for n, d in data:
+        t = range(1, len(d["per_frame"]["psnr"]) + 1)
+        axes[0].plot(t, d["per_frame"]["psnr"], label=n)
+        axes[1].plot(t, d["per_frame"]["ssim"], label=n)
+    for ax, k in zip(axes, ("PSNR (dB)", "SSIM")):
+        ax.set_xlabel("predicted frame t", fontsize=8)
+        ax.set_ylabel(k, fontsize=8)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def figure_dataset_size(tables: list[dict], path: str) -> str | None:
+    """Success against the number of training demos (rows of a table whose columns are demo counts)."""
+    t = next((t for t in tables if t.get("kind") == "dataset_size"), None)
+    if t is None:
+        return None
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(4.6, 3.2))
+    for r in t["rows"]:
+        xs, ys, lo, hi = [], [], [], []
+        for col, c in zip(t["columns"], r["cells"]):
+            if "successes" in c:
+                p = c["successes"] / c["episodes"]
+                a, b = wilson(c["successes"], c["episodes"])
+                xs.append(int(col.split()[0].replace(",", "")))
+                ys.append(100 * p)
+                lo.append(max(0.0, 100 * (p - a)))
+                hi.append(max(0.0, 100 * (b - p)))
+        ax.errorbar(xs, ys, yerr=[lo, hi], marker="o", capsize=3, label=r["method"][:40])
+    ax.set_xscale("log")
+    ax.set_xlabel("training demos", fontsize=8)
+    ax.set_ylabel("success (%)", fontsize=8)
+    ax.set_ylim(-2, 102)
+    ax.legend(fontsize=6)
+    ax.set_title(t["title"].split(":")[0], fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def figure_training(root: str, path: str) -> str | None:
+    """Each committed training run's validation curve (``docs/results/training/<run>.jsonl``)."""
+    files = sorted(glob.glob(os.path.join(root, "training", "*.jsonl")))
+    if not files:
+        return None
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(4.6, 3.2))
+    for f in files:
+        rows = [json.loads(line) for line in open(f) if line.strip()]
+        key = next((k for k in ("val_mse", "val_psnr_last", "val_accuracy", "val_px_err") if k in rows[-1]), None)
+        if key:
+            ax.plot([r["step"] for r in rows], [r[key] for r in rows], marker=".", label=f"{os.path.basename(f)[:-6]} ({key})")
+    ax.set_yscale("log")
+    ax.set_xlabel("step", fontsize=8)
+    ax.legend(fontsize=6)
+    ax.set_title("validation during training (EMA weights)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+HEADLINE_START, HEADLINE_END = "<!-- headline:start (python -m policies.report) -->", "<!-- headline:end -->"
+
+
+def headline(root: str = "docs/results") -> str:
+    """README's headline table: the cells ``page.json``'s ``headline`` picks (table id, the study's row and column,
+    ours), rendered from the same summaries as the page."""
+    spec = json.load(open(os.path.join(root, "page.json"))).get("headline", [])
+    tables = {t["table"]: t for t in load_tables(root)}
+    out = ["| result | the study | ours | seeds |", "|---|---|---|---|"]
+    for h in spec:
+        if h["table"] not in tables:
+            raise SummaryError(f"{root}/page.json: headline names an unknown table {h['table']!r}")
+        t = tables[h["table"]]
+        theirs = t["study_rows"][h["study_row"]]["cells"][h["col"]] if h.get("study_row") is not None else "-"
+        row = t["rows"][h["row"]]
+        out.append(f"| {h['label']} | {theirs} | {cell_text(row['cells'][h['col']])} | {row.get('seeds', '')} |")
+    return "\n".join([HEADLINE_START, *out, HEADLINE_END])
+
+
+def with_headline(readme: str, root: str = "docs/results") -> str:
+    """``readme`` with its headline block replaced by the current one (an error if the markers are missing)."""
+    a, b = readme.find(HEADLINE_START), readme.find(HEADLINE_END)
+    if a < 0 or b < 0:
+        raise SummaryError(f"README.md has no headline markers ({HEADLINE_START} ... {HEADLINE_END})")
+    return readme[:a] + headline(root) + readme[b + len(HEADLINE_END) :]
+
+
+def build(root: str = "docs/results", page: str = "docs/results.md", figures: bool = True) -> str:
+    """Render the page (and, with ``figures``, its PNGs under ROOT/figures/); returns the page's text."""
+    tables = load_tables(root)
+    figs = []
+    fig_dir = os.path.join(root, "figures")
+    makers = [
+        ("success.png", lambda p: figure_success(tables, p)),
+        ("prediction_per_frame.png", lambda p: figure_prediction(root, p)),
+        ("bc_dataset_size.png", lambda p: figure_dataset_size(tables, p)),
+        ("training_curves.png", lambda p: figure_training(root, p)),
+    ]
+    for name, make in makers:
+        p = os.path.join(fig_dir, name)
+        if figures:
+            os.makedirs(fig_dir, exist_ok=True)
+            if make(p):
+                figs.append(p)
+        elif os.path.exists(p):
+            figs.append(p)
+    figs += sorted(glob.glob(os.path.join(root, "strips", "*.png")))
+    return render_page(
+        root, os.path.dirname(os.path.abspath(page)) if os.path.isabs(page) else os.path.dirname(page) or ".", figs
+    )
