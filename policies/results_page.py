@@ -158,8 +158,19 @@ def render_page(root: str, page_dir: str, figures: list[str]) -> str:
             f"- **{s['short']}**: {s['authors']}, *{s['title']}*, {s['venue']}. `{os.path.relpath(s['file'], page_dir)}` ({key})."
         )
     out += ["", "## Figures", ""]
+    strips = [f for f in figures if os.sep + "strips" + os.sep in f]
     for f in figures:
-        out.append(f"![{os.path.basename(f)}]({os.path.relpath(f, page_dir)})")
+        if f not in strips:
+            out.append(f"![{os.path.basename(f)}]({os.path.relpath(f, page_dir)})")
+    if strips:
+        out += [
+            "",
+            "Qualitative strips (one decision a row: the current image, the goal, the predicted outcome where the",
+            "policy predicts one, the executed outcome; `python -m policies.evaluate ... --episodes 1`, test seed 1000):",
+            "",
+        ]
+        for f in strips:
+            out.append(f"- `{os.path.splitext(os.path.basename(f))[0]}` ![{os.path.basename(f)}]({os.path.relpath(f, page_dir)})")
     out.append("")
     for study in studies:
         ts = [t for t in tables if t["study"] == study]

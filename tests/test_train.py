@@ -117,6 +117,8 @@ def test_the_ema_averages_with_a_ramped_decay_and_copies_buffers():
         m.running_mean.fill_(5.0)
     ema.update(m)  # decay min(0.9, 1/10) = 0.1
     assert float(ema.model.weight) == pytest.approx(0.9)
+    assert float(ema.model.running_mean) == 0.0  # buffers are copied when the average is used, not every step
+    ema.sync_buffers(m)
     assert float(ema.model.running_mean) == 5.0
     for _ in range(200):
         ema.update(m)

@@ -374,10 +374,25 @@ class BCModel(nn.Module):
         image models with ``aux_weight`` > 0 (required by them, unused by the others). ``mse`` is the error of the
         first (executed) action's mean."""
         mu, log_std, now = self._forward(x, proprio, first)
+        if self.cfg.chunk == 1:  # single actions: the study's loss as it was written, without the chunk's weights
+            dist = torch.distributions.Normal(mu, log_std.exp())
+            nll = -dist.log_prob(a).sum(-1).mean()
+            fit = nll if self.cfg.nll_beta == 0 else beta_nll(mu, log_std, a, self.cfg.nll_beta)
+            ent = dist.entropy().sum(-1).mean()
+            parts = dict(mse=float(F.mse_loss(mu.detach(), a)))
+        else:
+            fit, nll, ent, parts = self._chunk_terms(mu, log_std, a, mask)
+        l2 = sum((p**2).sum() for n, p in self.named_parameters() if p.dim() > 1)
+        loss = fit - self.cfg.alpha * ent + self.cfg.l2 * l2
+        parts.update(nll=float(nll.detach()), entropy=float(ent.detach()))
+        return self._with_aux(loss, parts, now, state)
+
+    def _chunk_terms(self, mu, log_std, a, mask):
+        """The chunk's NLL (each row's valid steps sharing one sample's weight), entropy and errors."""
         K, A = self.cfg.chunk, self.cfg.action_dim
         a = a.reshape(len(a), K, A)
         w = torch.ones(len(a), K, dtype=mu.dtype, device=mu.device) if mask is None else mask.to(mu.dtype)
-        w = w / w.sum(1, keepdim=True).clamp_min(1.0)  # a row's valid steps share one sample's weight (1 with no chunks)
+        w = w / w.sum(1, keepdim=True).clamp_min(1.0)  # a row's valid steps share one sample's weight
         mu, log_std = mu.reshape(-1, K, A), log_std.reshape(-1, K, A)
         dist = torch.distributions.Normal(mu, log_std.exp())
         nll_steps = -dist.log_prob(a).sum(-1)  # (n, K)
@@ -387,12 +402,14 @@ class BCModel(nn.Module):
         else:
             fit = (beta_nll_terms(mu, log_std, a, self.cfg.nll_beta) * w).sum(1).mean()
         ent = (dist.entropy().sum(-1) * w).sum(1).mean()
-        l2 = sum((p**2).sum() for n, p in self.named_parameters() if p.dim() > 1)
-        loss = fit - self.cfg.alpha * ent + self.cfg.l2 * l2
-        parts = dict(nll=float(nll.detach()), entropy=float(ent.detach()), mse=float(F.mse_loss(mu[:, 0].detach(), a[:, 0])))
-        if K > 1:
-            sq = ((mu.detach() - a) ** 2).mean(-1)
-            parts["chunk_mse"] = float((sq * (w > 0)).sum() / (w > 0).sum().clamp_min(1))
+        sq = ((mu.detach() - a) ** 2).mean(-1)
+        parts = dict(
+            mse=float(F.mse_loss(mu[:, 0].detach(), a[:, 0])), chunk_mse=float((sq * (w > 0)).sum() / (w > 0).sum().clamp_min(1))
+        )
+        return fit, nll, ent, parts
+
+    def _with_aux(self, loss, parts, now, state):
+        """The auxiliary read-out's error added to ``loss`` (image models with ``aux_weight`` > 0)."""
         if hasattr(self, "aux"):
             if state is None:
                 raise ValueError(f"{self.cfg.model} with aux_weight > 0 needs the policy state as its training target")

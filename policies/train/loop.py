@@ -59,6 +59,18 @@ class Family(Protocol):
         """The training data: ``policies.train.seeds.data_entry`` records (path, env id, seed ranges)."""
 
 
+def clip_gradients(params: list[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """Scale the gradients to a global norm of at most ``max_norm`` (0: only measure it); returns the norm before.
+    The arithmetic of ``torch.nn.utils.clip_grad_norm_``, without its per-call grouping of the tensors."""
+    grads = [p.grad for p in params if p.grad is not None]
+    if not grads:
+        return torch.zeros(())
+    norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
+    if max_norm > 0:
+        torch._foreach_mul_(grads, (max_norm / (norm + 1e-6)).clamp(max=1.0))
+    return norm
+
+
 def selection_task(family: Family, args: TrainArgs) -> tuple[str, str]:
     """The registered policy that runs the family's checkpoints and the task of ``--select-by rollouts``."""
     policy = getattr(family, "policy_name", None)
@@ -157,7 +169,9 @@ def fit(family: Family, args: TrainArgs, after: Callable | None = None) -> dict:
         print(f"warning: {w}", file=sys.stderr)
 
     model = family.build_model().to(device)
-    opt = torch.optim.Adam(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
+    params = [p for p in model.parameters() if p.requires_grad]
+    # foreach: one kernel per step for all tensors (the per-tensor loop costs more than a small model's maths)
+    opt = torch.optim.Adam(params, lr=args.lr, weight_decay=args.weight_decay, foreach=True)
     ema = EMA(model, args.ema) if args.ema > 0 else None
     gen = torch.Generator().manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
@@ -184,7 +198,10 @@ def fit(family: Family, args: TrainArgs, after: Callable | None = None) -> dict:
         log.truncate_after(0)
 
     def eval_model():
-        return ema.model if ema is not None else model
+        if ema is None:
+            return model
+        ema.sync_buffers(model)
+        return ema.model
 
     bar = tqdm(total=args.steps, initial=step, desc=f"train {family.name}", disable=args.quiet, dynamic_ncols=True)
     t_run, steps_run, train_seconds, acc = time.perf_counter(), 0, 0.0, []
@@ -199,7 +216,7 @@ def fit(family: Family, args: TrainArgs, after: Callable | None = None) -> dict:
         loss, parts = family.loss(model, b)
         opt.zero_grad(set_to_none=True)
         loss.backward()
-        gnorm = torch.nn.utils.clip_grad_norm_(model.parameters(), args.grad_clip if args.grad_clip > 0 else float("inf"))
+        gnorm = clip_gradients(params, args.grad_clip)
         opt.step()
         if ema is not None:
             ema.update(model)

@@ -39,18 +39,27 @@ class EMA:
     def current_decay(self) -> float:
         return min(self.decay, (1 + self.updates) / (10 + self.updates))
 
-    @torch.no_grad()
-    def update(self, model: torch.nn.Module) -> None:
-        d = self.current_decay()
-        self.updates += 1
-        if getattr(self, "_source", None) is not model:  # the two models' tensors, paired by name, once
+    def _pair(self, model: torch.nn.Module) -> None:
+        """The two models' tensors, paired by name, once per source model."""
+        if getattr(self, "_source", None) is not model:
             src, src_b = dict(model.named_parameters()), dict(model.named_buffers())
-            self._pairs = [(p, src[n]) for n, p in self.model.named_parameters()]
+            pairs = [(p, src[n]) for n, p in self.model.named_parameters()]
+            self._own, self._src = [p for p, _ in pairs], [q.detach() for _, q in pairs]
             self._buffers = [(b, src_b[n]) for n, b in self.model.named_buffers()]
             self._source = model
-        own = [p for p, _ in self._pairs]
-        torch._foreach_mul_(own, d)
-        torch._foreach_add_(own, [q.detach() for _, q in self._pairs], alpha=1.0 - d)
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module) -> None:
+        """One step of the average of the parameters (buffers follow in ``sync_buffers``, before the average is used)."""
+        d = self.current_decay()
+        self.updates += 1
+        self._pair(model)
+        torch._foreach_lerp_(self._own, self._src, 1.0 - d)  # own + (1 - d) (src - own) = d own + (1 - d) src
+
+    @torch.no_grad()
+    def sync_buffers(self, model: torch.nn.Module) -> None:
+        """Copy the model's buffers (normalisation statistics: not averaged) into the average."""
+        self._pair(model)
         for b, q in self._buffers:
             b.copy_(q)
 
