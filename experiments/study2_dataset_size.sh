@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Study 2, Figure 8: bc_state and bc_transformer trained on the first N training demos (--max-episodes), 100 test
-# episodes each; the demos as in study2_table1.sh.
+# episodes each; the demos as in study2_table1.sh (405 training demos: N = 1000 means all of them). The committed
+# points (docs/results/tables/s2_size.json) were trained at commit 5af99c0 on earlier conversions.
 set -euo pipefail
 for m in bc_state bc_transformer; do
   for n in 25 100 316 1000; do

@@ -81,18 +81,22 @@ def parse_options(items: list[str]) -> dict:
     return out
 
 
-def check_seeds(policy, env_id: str, seeds: list[int]) -> list[dict]:
-    """Each checkpoint of ``policy`` whose training data (its card) used some of ``seeds`` of ``env_id``: the
-    checkpoint and the overlapping seeds."""
+def check_seeds(policy, env_id: str, seeds: list[int]) -> tuple[list[dict], list[str]]:
+    """Each checkpoint of ``policy`` whose training data (its card) used some of ``seeds`` of ``env_id`` (the
+    checkpoint and the overlapping seeds), and the checkpoints whose card records no training data (unchecked)."""
     from policies.train.seeds import overlap, seed_ranges
     from policies.train.zoo import card_of
 
-    out = []
+    out, unchecked = [], []
     for ckpt in getattr(policy, "checkpoints", []):
-        ov = overlap(card_of(ckpt).get("training_data", []), env_id, seeds)
+        data = card_of(ckpt).get("training_data")
+        if not data:
+            unchecked.append(ckpt)
+            continue
+        ov = overlap(data, env_id, seeds)
         if ov:
             out.append(dict(checkpoint=ckpt, env_id=env_id, seeds=seed_ranges(ov)))
-    return out
+    return out, unchecked
 
 
 def _finished(path: str) -> dict[int, dict]:
@@ -369,7 +373,9 @@ def evaluate(args: Args) -> dict:
     options = parse_options(args.opt)
     policy = make_policy(args.policy, **options)
     seeds = [args.seed + i for i in range(args.episodes)]
-    leaks = check_seeds(policy, args.env, seeds)
+    leaks, unchecked = check_seeds(policy, args.env, seeds)
+    for ckpt in unchecked:
+        print(f"warning: {ckpt} records no training data (no card): its training seeds cannot be checked", file=sys.stderr)
     if leaks and not args.allow_train_seeds:
         from policies.train.seeds import describe_ranges
 
@@ -420,6 +426,7 @@ def evaluate(args: Args) -> dict:
     s = summarize(records, args, policy, policy.options)
     s["options_given"] = options
     s["train_seed_overlap"] = leaks
+    s["unchecked_checkpoints"] = unchecked
     s["args"] = asdict(args)
     write_json_atomic(os.path.join(args.out, "summary.json"), s)
     with open(os.path.join(args.out, "summary.md"), "w") as f:

@@ -40,7 +40,6 @@ def _type_name(tp) -> str:
 def _convert(value: Any, tp, key: str):
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
-        errors = []
         args = typing.get_args(tp)
         if type(None) in args and (value is None or (isinstance(value, str) and value.lower() in ("none", "null", ""))):
             return None
@@ -49,8 +48,8 @@ def _convert(value: Any, tp, key: str):
                 continue
             try:
                 return _convert(value, a, key)
-            except OptionError as e:
-                errors.append(str(e))
+            except OptionError:
+                pass
         raise OptionError(f"option {key}={value!r}: expected {_type_name(tp)}")
     if origin is Literal:
         choices = typing.get_args(tp)
@@ -69,7 +68,11 @@ def _convert(value: Any, tp, key: str):
         raise OptionError(f"option {key}={value!r}: expected a boolean (1/0, true/false)")
     if tp in (int, float, str):
         try:
+            if tp in (int, float) and isinstance(value, bool):
+                raise ValueError(value)
             if tp is int and isinstance(value, str) and not value.strip().lstrip("+-").isdigit():
+                raise ValueError(value)
+            if tp is int and isinstance(value, float) and not value.is_integer():
                 raise ValueError(value)
             return tp(value)
         except (TypeError, ValueError):

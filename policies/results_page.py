@@ -141,7 +141,7 @@ def render_table(t: dict, rel: str) -> list[str]:
     return out
 
 
-def render_page(root: str, page_dir: str, figures: list[str]) -> str:
+def render_page(root: str, page_dir: str, figures: list[str], strips: list[str] = ()) -> str:
     studies = json.load(open(os.path.join(root, "studies.json")))
     tables = load_tables(root)
     intro = json.load(open(os.path.join(root, "page.json")))
@@ -158,10 +158,8 @@ def render_page(root: str, page_dir: str, figures: list[str]) -> str:
             f"- **{s['short']}**: {s['authors']}, *{s['title']}*, {s['venue']}. `{os.path.relpath(s['file'], page_dir)}` ({key})."
         )
     out += ["", "## Figures", ""]
-    strips = [f for f in figures if os.sep + "strips" + os.sep in f]
     for f in figures:
-        if f not in strips:
-            out.append(f"![{os.path.basename(f)}]({os.path.relpath(f, page_dir)})")
+        out.append(f"![{os.path.basename(f)}]({os.path.relpath(f, page_dir)})")
     if strips:
         out += [
             "",
@@ -359,9 +357,10 @@ def build(root: str = "docs/results", page: str = "docs/results.md", figures: bo
             os.makedirs(fig_dir, exist_ok=True)
             if make(p):
                 figs.append(p)
+            elif os.path.exists(p):  # nothing to draw any more: a figure left from earlier summaries goes
+                os.remove(p)
         elif os.path.exists(p):
             figs.append(p)
-    figs += sorted(glob.glob(os.path.join(root, "strips", "*.png")))
-    return render_page(
-        root, os.path.dirname(os.path.abspath(page)) if os.path.isabs(page) else os.path.dirname(page) or ".", figs
-    )
+    strips = sorted(glob.glob(os.path.join(root, "strips", "*.png")))
+    page_dir = os.path.dirname(os.path.abspath(page)) if os.path.isabs(page) else os.path.dirname(page) or "."
+    return render_page(root, page_dir, figs, strips)

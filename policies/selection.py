@@ -20,6 +20,11 @@ import tyro
 from policies.train.seeds import SELECT_SEEDS
 
 
+def rank(row: dict) -> tuple:
+    """The order of candidates: success rate, then mean score (control policies), then the later step."""
+    return (row["success_rate"], row["avg_score"] or 0.0, row["step"])
+
+
 def select_after_training(family, args, result: dict) -> dict | None:
     """``--select-by rollouts`` at the end of a training run (``result`` from ``policies.train.fit``); None otherwise
     (or when the run stopped early with ``--stop-at``)."""
@@ -48,7 +53,7 @@ def select_by_rollouts(
     rows = []
     for path in snaps:
         step = int(os.path.basename(path)[5:-3])
-        out = os.path.join(run, "selection", f"step_{step:07d}")
+        out = os.path.join(run, "selection", f"{policy}_{env_id}", f"step_{step:07d}")
         s = evaluate(
             EvalArgs(
                 policy=policy,
@@ -75,7 +80,7 @@ def select_by_rollouts(
                 seeds=[SELECT_SEEDS.start, SELECT_SEEDS.start + episodes - 1],
             )
         )
-    best = max(rows, key=lambda r: (r["success_rate"], r["avg_score"] or 0.0, r["step"]))
+    best = max(rows, key=rank)
     d = load_state(best["path"])
     card = d["extra"].get("card", {})
     card.update(
@@ -101,12 +106,15 @@ class Args:
     """episodes per snapshot, seeds 2000 and up"""
     last: int = 4
     """compare the last this many snapshots"""
+    max_steps: int | None = None
+    """decisions per episode of a high-level policy (the GQ-CNN's training-time selection uses 1)"""
     threads: int = 1
     quiet: bool = False
 
 
 def main(args: Args) -> int:
-    res = select_by_rollouts(args.run, args.policy, args.env, args.episodes, args.last, args.threads, args.quiet)
+    kw = {} if args.max_steps is None else dict(max_steps=args.max_steps)
+    res = select_by_rollouts(args.run, args.policy, args.env, args.episodes, args.last, args.threads, args.quiet, **kw)
     for r in res["candidates"]:
         print(f"step {r['step']:>7}: success {r['success_rate']:.2f}  score {r['avg_score']}")
     print(f"chosen: step {res['chosen_step']} -> {os.path.join(args.run, 'best.pt')}")

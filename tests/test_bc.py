@@ -433,8 +433,9 @@ def test_a_chunking_model_masks_the_steps_past_the_demo_and_chunk_1_is_the_singl
     single = BCModel(BCConfig(model="bc_state"))
     loss, parts = single.loss(x, a[:, 0])
     mu, log_std = single(x)
-    dist = torch.distributions.Normal(mu, log_std.exp())
-    assert parts["nll"] == pytest.approx(float(-dist.log_prob(a[:, 0]).sum(-1).mean()), rel=1e-6)
+    fit, nll, ent, chunk_parts = single._chunk_terms(mu, log_std, a[:, 0], None)  # the chunk's form with one step
+    assert parts["nll"] == pytest.approx(float(nll), rel=1e-6) and parts["mse"] == pytest.approx(chunk_parts["mse"], rel=1e-6)
+    assert parts["entropy"] == pytest.approx(float(ent), rel=1e-6)
     assert single.act(x).shape == (6, 7)
 
 
@@ -466,5 +467,6 @@ def test_checkpoints_chosen_by_rollouts_on_the_selection_seeds_and_a_chunking_po
     assert all(c["seeds"] == [2000, 2000] for c in sel["candidates"]) and res["selection"]["chosen_step"] in (10, 20)
     card = torch.load(run / "best.pt", weights_only=True)["extra"]["card"]
     assert card["selected_by"].startswith("rollouts: success") and card["step"] == sel["chosen_step"]
-    recs = [json.loads(line) for line in open(run / "selection" / "step_0000010" / "episodes.jsonl")]
+    assert res["best_step"] == sel["chosen_step"] and res["selected_by"] == "rollouts"
+    recs = [json.loads(line) for line in open(run / "selection" / "bc_state_HLRelocate-v1" / "step_0000010" / "episodes.jsonl")]
     assert [r["seed"] for r in recs] == [2000]

@@ -27,11 +27,12 @@ class Toy(torch.nn.Module):
         super().__init__()
         self.cfg = ToyConfig()
         self.lin = torch.nn.Linear(3, 4)
+        self.norm = torch.nn.BatchNorm1d(4)  # buffers that change every step: the EMA copies them when it is used
         self.out = torch.nn.Linear(4, 1)
         self.drop = torch.nn.Dropout(0.2)  # uses the global torch RNG: a resume must restore it
 
     def forward(self, x):
-        return self.out(self.drop(torch.relu(self.lin(x))))
+        return self.out(self.drop(torch.relu(self.norm(self.lin(x)))))
 
 
 class ToyFamily:
@@ -93,6 +94,12 @@ def test_training_n_steps_equals_n_over_2_and_a_resume_bit_for_bit(tmp_path):
     card = best["extra"]["card"]
     assert card["family"] == "toy" and card["training_data"][0]["seeds"] == [[0, 2]] and "train_state" not in best
     assert (tmp_path / "full" / "curves.png").exists()
+    # stopped between two validations: the weights still match, the stopped run has one more record
+    fit(ToyFamily(), _args(tmp_path / "odd", stop_at=15))
+    fit(ToyFamily(), _args(tmp_path / "odd", auto_resume=True))
+    c = torch.load(tmp_path / "odd" / "last.pt", weights_only=True)
+    assert all(torch.equal(a["state_dict"][k], c["state_dict"][k]) for k in a["state_dict"])
+    assert [r["step"] for r in _untimed(tmp_path / "odd" / "metrics.jsonl")] == [10, 15, 20, 30, 40]
 
 
 def test_the_schedule_warms_up_then_decays_as_a_cosine():
@@ -202,3 +209,21 @@ def test_every_shipped_checkpoint_loads_through_the_registry_with_its_recorded_o
     card = card_of(name)
     assert card["training_data"] and all(e["env_id"].startswith("HL") for e in card["training_data"])
     assert math.isfinite(sum(got))
+
+
+def test_rollout_selection_ranks_by_success_then_score_then_the_later_step():
+    from policies.selection import rank
+
+    rows = [
+        dict(step=10, success_rate=0.8, avg_score=50.0),
+        dict(step=20, success_rate=0.8, avg_score=60.0),
+        dict(step=30, success_rate=0.7, avg_score=90.0),
+        dict(step=40, success_rate=0.8, avg_score=60.0),
+    ]
+    assert max(rows, key=rank)["step"] == 40
+    rows[3]["avg_score"] = 59.0
+    assert max(rows, key=rank)["step"] == 20
+    assert (
+        max([dict(step=5, success_rate=0.5, avg_score=None), dict(step=3, success_rate=0.5, avg_score=None)], key=rank)["step"]
+        == 5
+    )

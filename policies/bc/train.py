@@ -71,7 +71,7 @@ class Args(TrainArgs):
     chunk: int = 1
     """actions predicted per step (action chunking; the policy executes their temporal ensemble); 1: single actions"""
     max_episodes: int | None = None
-    """train on the first N episode indices of the training split only (the dataset-size study)"""
+    """train on the first N successful demos of the training split only (the dataset-size study)"""
     val_batches: int = 20
     """validation batches (of --batch-size rows, drawn with a fixed seed) per evaluation"""
 
@@ -104,9 +104,8 @@ class BCFamily:
         idx = [e["episode_index"] for e in eps]
         train_idx = [i for i in idx if split_of(i) == "train"]
         val_idx = [i for i in idx if split_of(i) == "val"]
-        if args.max_episodes is not None:
-            train_idx = train_idx[: args.max_episodes]
-        self.ds = BCDataset(folder, train_idx, images=probe.images, window=probe.input_window)
+        # the first N successful training demos (failed conversions are no demos)
+        self.ds = BCDataset(folder, train_idx, images=probe.images, window=probe.input_window, max_episodes=args.max_episodes)
         self.val = BCDataset(folder, val_idx, images=probe.images, window=probe.input_window) if val_idx else None
         self.cfg = BCConfig(
             model=args.model,

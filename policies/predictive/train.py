@@ -3,7 +3,7 @@ the shared loop.
 
     python -m policies.predictive.train --data runs/data/random1000 --out runs/train/predictive
     python -m policies.predictive.train --data runs/data/random1000 --out runs/train/cvae --model cvae --flips lr+ud
-    python -m policies.predictive.train --data runs/data/babbling1000 --out runs/train/babbling --transport False --self-feed False
+    python -m policies.predictive.train --data runs/data/babbling1000 --out runs/train/babbling --no-transport --no-transport-mask --no-self-feed --last-weight 1
     python -m policies.predictive.train --data runs/data/random1000 --out runs/train/finetune --init predictive --steps 1000
     python -m policies.predictive.train ... --auto-resume     # continue OUT/last.pt
 
@@ -126,7 +126,7 @@ class PredictiveFamily:
                 f"error: --init {self.args.init} is a {init['kind']} with another architecture; use the --config and options it had"
             )
         if init_cfg.transport and not self.cfg.transport:
-            raise SystemExit(f"error: --init {self.args.init} has the transport source; train with --transport True")
+            raise SystemExit(f"error: --init {self.args.init} has the transport source; train with --transport")
         sd = init["state_dict"]
         if self.cfg.transport and not init_cfg.transport:
             sd = CompositingDecoder.grow_state_dict(sd, model.state_dict())

@@ -78,12 +78,18 @@ def selection_task(family: Family, args: TrainArgs) -> tuple[str, str]:
         raise SystemExit(
             f"error: --select-by rollouts is for models that are policies; {family.name} models are not (use --select-by loss)"
         )
-    if args.select_env:
-        return policy, args.select_env
+    from policies.train.seeds import SELECT_SEEDS, overlap
+
     envs = sorted({e["env_id"] for e in family.data_card()})
-    if len(envs) != 1:
+    if not args.select_env and len(envs) != 1:
         raise SystemExit(f"error: --select-by rollouts: the training data holds the tasks {envs}; name one with --select-env")
-    return policy, envs[0]
+    env = args.select_env or envs[0]
+    seeds = range(SELECT_SEEDS.start, SELECT_SEEDS.start + args.select_episodes)
+    if overlap(family.data_card(), env, seeds):
+        raise SystemExit(
+            f"error: --select-by rollouts: the training data uses selection seeds of {env} ({seeds.start}-{seeds.stop - 1})"
+        )
+    return policy, env
 
 
 def _rng_state(gen: torch.Generator, rng: np.random.Generator) -> dict:
@@ -158,6 +164,8 @@ def fit(family: Family, args: TrainArgs, after: Callable | None = None) -> dict:
         raise SystemExit(f"error: --steps must be at least 1, got {args.steps}")
     if not 0.0 <= args.ema < 1.0:
         raise SystemExit(f"error: --ema must be in [0, 1), got {args.ema}")
+    if args.eval_every < 1:
+        raise SystemExit(f"error: --eval-every must be at least 1, got {args.eval_every}")
     if args.select_by == "rollouts":
         selection_task(family, args)  # refused before training, not after
     torch.set_num_threads(args.threads)
@@ -279,6 +287,8 @@ def fit(family: Family, args: TrainArgs, after: Callable | None = None) -> dict:
         args=asdict(args),
     )
     res["selection"] = after(family, args, res) if after is not None else None  # may choose another best.pt
+    if res["selection"]:
+        res.update(best_step=res["selection"]["chosen_step"], best_val=None, selected_by="rollouts")
     if hasattr(family, "result_extras"):
         res.update(family.result_extras())
     write_json_atomic(os.path.join(args.out, "result.json"), res)
