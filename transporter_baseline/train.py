@@ -20,9 +20,9 @@ import numpy as np
 import torch
 import tyro
 
-from policies.train import TrainArgs, fit
+from policies.train import TrainArgs
 from policies.train.seeds import data_entry, merge_entries, split_of
-from policies.train_cli import run_cli
+from policies.train_cli import fit_selected, run_cli
 from transporter_baseline.config import PRESETS, TransporterConfig
 from transporter_baseline.data import TransporterDataset
 from transporter_baseline.model import Transporter
@@ -101,15 +101,11 @@ class TransporterFamily:
 
 
 def train(args: Args) -> dict:
-    from policies.selection import select_after_training
-
-    return fit(TransporterFamily(args), args, after=select_after_training)
+    return fit_selected(TransporterFamily(args), args)
 
 
 def main(args: Args) -> int:
-    return run_cli(
-        TransporterFamily, args, ("steps", "train_demos", "val_demos", "best_step", "best_val", "steps_per_second_this_run")
-    )
+    return run_cli(train, args, ("steps", "train_demos", "val_demos", "best_step", "best_val", "steps_per_second_this_run"))
 
 
 if __name__ == "__main__":

@@ -24,9 +24,9 @@ import tyro
 
 from policies.bc import env as E
 from policies.bc.models import MODELS, BCConfig, BCModel
-from policies.train import TrainArgs, fit
+from policies.train import TrainArgs
 from policies.train.seeds import data_entry, merge_entries, split_of
-from policies.train_cli import run_cli
+from policies.train_cli import fit_selected, run_cli
 
 
 @dataclass
@@ -194,14 +194,12 @@ class BCFamily:
 
 
 def train(args: Args) -> dict:
-    from policies.selection import select_after_training
-
-    return fit(BCFamily(args), args, after=select_after_training)
+    return fit_selected(BCFamily(args), args)
 
 
 def main(args: Args) -> int:
     return run_cli(
-        BCFamily,
+        train,
         args,
         ("model", "steps", "params", "train_episodes", "best_step", "best_val", "steps_per_second_this_run", "selection"),
     )

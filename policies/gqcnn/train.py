@@ -24,9 +24,9 @@ import torch.nn.functional as F
 import tyro
 
 from policies.gqcnn.network import GQCNN, PRESETS, load_model
-from policies.train import TrainArgs, fit
+from policies.train import TrainArgs
 from policies.train.seeds import data_entry, merge_entries, split_of
-from policies.train_cli import run_cli
+from policies.train_cli import fit_selected, run_cli
 
 
 @dataclass
@@ -147,13 +147,11 @@ class GQCNNFamily:
 
 
 def train(args: Args) -> dict:
-    from policies.selection import select_after_training
-
-    return fit(GQCNNFamily(args), args, after=select_after_training)
+    return fit_selected(GQCNNFamily(args), args)
 
 
 def main(args: Args) -> int:
-    return run_cli(GQCNNFamily, args, ("steps", "train_grasps", "test_grasps", "test", "params", "best_step"))
+    return run_cli(train, args, ("steps", "train_grasps", "test_grasps", "test", "params", "best_step"))
 
 
 if __name__ == "__main__":

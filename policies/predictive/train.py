@@ -26,9 +26,9 @@ import tyro
 from policies.predictive.augment import flip_batch
 from policies.predictive.batches import batch_of, split_indices, validate
 from policies.predictive.config import PRESETS, PredictiveConfig
-from policies.train import TrainArgs, fit
+from policies.train import TrainArgs
 from policies.train.seeds import data_entry, merge_entries
-from policies.train_cli import run_cli
+from policies.train_cli import fit_selected, run_cli
 
 
 @dataclass
@@ -155,14 +155,12 @@ class PredictiveFamily:
 
 
 def train(args: Args) -> dict:
-    from policies.selection import select_after_training
-
-    return fit(PredictiveFamily(args), args, after=select_after_training)
+    return fit_selected(PredictiveFamily(args), args)
 
 
 def main(args: Args) -> int:
     return run_cli(
-        PredictiveFamily,
+        train,
         args,
         ("model", "steps", "params", "train_episodes", "best_step", "best_val", "steps_per_second_this_run"),
     )
