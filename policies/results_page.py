@@ -157,11 +157,16 @@ def render_page(root: str, page_dir: str, figures: list[str], strips: list[str] 
         out.append(
             f"- **{s['short']}**: {s['authors']}, *{s['title']}*, {s['venue']}. `{os.path.relpath(s['file'], page_dir)}` ({key})."
         )
-    out += ["", "## Figures", "",
-            "Drawn by `python -m policies.report` from the summaries below (each bar and curve is a row of a table, with its",
-            "command and seeds there; success bars carry Wilson 95% intervals; prediction curves: seeds 6000-6099 of",
-            "HLPickPlaceRandom-v1; training curves: `docs/results/training/*.jsonl`, the trainers' own `metrics.jsonl`), on",
-            "this project's 2-core CPU machine.", ""]
+    out += [
+        "",
+        "## Figures",
+        "",
+        "Drawn by `python -m policies.report` from the summaries below (each bar and curve is a row of a table, with its",
+        "command and seeds there; success bars carry Wilson 95% intervals; prediction curves: seeds 6000-6099 of",
+        "HLPickPlaceRandom-v1; training curves: `docs/results/training/*.jsonl`, the trainers' own `metrics.jsonl`), on",
+        "this project's 2-core CPU machine.",
+        "",
+    ]
     for f in figures:
         out.append(f"![{os.path.basename(f)}]({os.path.relpath(f, page_dir)})")
     if strips:
