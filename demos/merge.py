@@ -1,7 +1,13 @@
 """Build the ManiSkill trajectory files of a dataset, or merge several datasets into one.
 
     python -m demos.merge DIR                 # (re)write DIR/trajectory.h5 + DIR/trajectory.json
-    python -m demos.merge --out NEW DIR1 DIR2  # copy the episodes of DIR1, DIR2 into NEW, renumbered
+    python -m demos.merge --out ALL DIR_0 DIR_1   # join shards (collect_demos --shard K/N): indices and seeds kept
+    python -m demos.merge --out NEW DIR1 DIR2 --renumber   # pool unrelated datasets, episodes renumbered from 0
+
+Joining keeps every episode's index (episode ``i`` has seed ``seed + i``), so the joined folder is the dataset an
+unsharded run would have written: ``collect_demos --resume`` continues it (the shards' manifests, which must
+agree on every setting, become one), and ``demos.validate`` and ManiSkill's replay read it. Two inputs holding
+the same index are refused, with both files named.
 
 The ``trajectory.h5/json`` pair is ManiSkill's format (``traj_<id>`` groups with ``actions``,
 ``env_states``, ``success`` ...; the json holds ``env_info`` and one entry per episode with its
@@ -19,9 +25,9 @@ from dataclasses import dataclass
 import h5py
 import tyro
 
-from demos.format import EPISODES_DIR, TRAJECTORY_H5, TRAJECTORY_JSON, episode_filename
-from demos.reader import DatasetError, episode_paths, read_episode
-from demos.writer import write_json_atomic
+from demos.format import EPISODES_DIR, MANIFEST_JSON, TRAJECTORY_H5, TRAJECTORY_JSON, episode_filename
+from demos.reader import DatasetError, episode_index_of, episode_paths, load_manifest, read_episode
+from demos.writer import host_tag, write_json_atomic
 
 
 def write_maniskill_trajectory(dataset_dir: str, source_desc: str = "hl-tasks motion-planned pick-and-place") -> tuple[str, int]:
@@ -30,7 +36,7 @@ def write_maniskill_trajectory(dataset_dir: str, source_desc: str = "hl-tasks mo
     if not paths:
         raise DatasetError(f"{dataset_dir}: no episodes to merge")
     out_h5 = os.path.join(dataset_dir, TRAJECTORY_H5)
-    tmp_h5 = out_h5 + f".{os.getpid()}.tmp"
+    tmp_h5 = out_h5 + f".{host_tag()}.tmp"
     episodes, env_info, sources = [], None, set()
     try:
         with h5py.File(tmp_h5, "w") as out:
@@ -74,24 +80,75 @@ def write_maniskill_trajectory(dataset_dir: str, source_desc: str = "hl-tasks mo
     return out_h5, len(episodes)
 
 
-def merge_datasets(out_dir: str, inputs: list[str]) -> int:
-    """Copy the episodes of several datasets into ``out_dir``, renumbered from 0, then write its trajectory files."""
-    os.makedirs(os.path.join(out_dir, EPISODES_DIR), exist_ok=False)
-    n = 0
-    origin = []
+RUN_KEYS = ("out", "shard", "num_procs", "backend", "ray_address", "resume", "quiet", "num_episodes")
+"""collection arguments that say how a shard ran, not what its episodes are: shards may differ in these"""
+
+
+def merge_datasets(out_dir: str, inputs: list[str], renumber: bool = False) -> int:
+    """Copy the episodes of several datasets into ``out_dir`` and write its trajectory files. By default every
+    episode keeps its index (shards of one collection; a collision is refused), with ``renumber`` they are
+    numbered from 0 in input order (unrelated datasets)."""
+    plan: list[tuple[str, int]] = []
+    owner: dict[int, str] = {}
     for d in inputs:
-        for path in episode_paths(d):
+        paths = episode_paths(d)
+        if not paths:
+            raise DatasetError(f"{d}: no episodes to merge")
+        for path in paths:
             read_episode(path, load_images=False)  # refuse corrupt inputs
-            dst = os.path.join(out_dir, EPISODES_DIR, episode_filename(n))
-            shutil.copyfile(path, dst + ".tmp")
-            with h5py.File(dst + ".tmp", "r+") as f:
-                f.attrs["episode_index"] = n
-            os.replace(dst + ".tmp", dst)
-            origin.append(dict(index=n, from_dataset=os.path.abspath(d), from_file=os.path.basename(path)))
-            n += 1
+            idx = len(plan) if renumber else episode_index_of(path)
+            if idx in owner:
+                raise DatasetError(
+                    f"episode index {idx} is in both {owner[idx]} and {path}: these are not shards of one collection "
+                    "(pass --renumber to pool unrelated datasets)"
+                )
+            owner[idx] = path
+            plan.append((path, idx))
+    manifest = None if renumber else _joined_manifest(inputs, sorted(owner))
+    os.makedirs(os.path.join(out_dir, EPISODES_DIR), exist_ok=False)
+    origin = []
+    for path, idx in plan:
+        dst = os.path.join(out_dir, EPISODES_DIR, episode_filename(idx))
+        tmp = os.path.join(out_dir, EPISODES_DIR, f".{episode_filename(idx)}.{host_tag()}.tmp")
+        shutil.copyfile(path, tmp)
+        if renumber:
+            with h5py.File(tmp, "r+") as f:
+                f.attrs["episode_index"] = idx
+        os.replace(tmp, dst)
+        origin.append(dict(index=idx, from_dataset=os.path.abspath(os.path.dirname(os.path.dirname(path))), from_file=os.path.basename(path)))
     write_json_atomic(os.path.join(out_dir, "merged_from.json"), origin)
-    write_maniskill_trajectory(out_dir)
+    path, n = write_maniskill_trajectory(out_dir)
+    if manifest is not None:
+        manifest.update(out=os.path.abspath(out_dir), maniskill_trajectory=os.path.basename(path))
+        write_json_atomic(os.path.join(out_dir, MANIFEST_JSON), manifest)
     return n
+
+
+def _joined_manifest(inputs: list[str], indices: list[int]) -> dict | None:
+    """One manifest for the shards of one collection (None when the inputs have none); shards whose settings
+    differ are refused with the setting named."""
+    mans = [(d, load_manifest(d)) for d in inputs]
+    if not all(m for _, m in mans):
+        return None
+    first_dir, first = mans[0]
+    same = {k: v for k, v in first["args"].items() if k not in RUN_KEYS}
+    for d, m in mans[1:]:
+        for k, v in same.items():
+            if m["args"].get(k) != v:
+                raise DatasetError(f"{first_dir} and {d} differ in {k} ({v!r} vs {m['args'].get(k)!r}): not shards of one collection")
+    n = max(int(m["args"].get("num_episodes", 0)) for _, m in mans)
+    args = dict(first["args"], shard=None, num_episodes=n, num_procs=None, backend=None, ray_address=None)
+    return dict(
+        args=args,
+        seed=first.get("seed"),
+        num_episodes=n,
+        shard=None,
+        env_id=first.get("env_id"),
+        policy=first.get("policy"),
+        complete=set(range(n)) <= set(indices),
+        episodes_found=len(indices),
+        merged_from=[os.path.abspath(d) for d in inputs],
+    )
 
 
 @dataclass
@@ -99,19 +156,21 @@ class Args:
     datasets: tyro.conf.Positional[list[str]]
     """dataset folders"""
     out: str | None = None
-    """with several datasets: the new folder to merge them into (episodes renumbered)"""
+    """the new folder to merge the datasets into (indices kept)"""
+    renumber: bool = False
+    """number the episodes from 0 in input order (pooling unrelated datasets, whose indices collide)"""
 
 
 def main(args: Args) -> int:
     try:
         if args.out is None:
             if len(args.datasets) != 1:
-                print("give --out NEW to merge several datasets", file=sys.stderr)
+                print("error: give --out NEW to merge several datasets", file=sys.stderr)
                 return 2
             path, n = write_maniskill_trajectory(args.datasets[0])
             print(f"wrote {path} ({n} episodes)")
         else:
-            n = merge_datasets(args.out, args.datasets)
+            n = merge_datasets(args.out, args.datasets, renumber=args.renumber)
             print(f"merged {n} episodes into {args.out}")
     except (DatasetError, FileExistsError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -109,3 +109,33 @@ def load_manifest(dataset_dir: str) -> dict:
         return {}
     with open(path) as f:
         return json.load(f)
+
+
+TIMING_KEYS = ("seconds", "plan_seconds")
+"""meta entries that measure the machine, not the episode"""
+
+
+def episode_digest(path: str) -> str:
+    """A hash of everything an episode file records except how long it took (``TIMING_KEYS``): every dataset's
+    bytes, the attributes and the meta. Two runs of the same seed on any backend give the same digest."""
+    import hashlib
+
+    h = hashlib.sha256()
+    try:
+        with h5py.File(path, "r") as f:
+
+            def visit(name, obj):
+                if isinstance(obj, h5py.Dataset):
+                    h.update(name.encode())
+                    h.update(np.ascontiguousarray(obj[()]).tobytes())
+
+            f.visititems(visit)
+            attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
+    except OSError as e:
+        raise DatasetError(f"{path}: not a readable episode file ({e})") from e
+    meta = json.loads(attrs.pop("meta_json", "{}"))
+    for k in TIMING_KEYS:
+        meta.pop(k, None)
+    attrs.pop("seconds", None)
+    h.update(json.dumps(dict(attrs=attrs, meta=meta), sort_keys=True, default=str).encode())
+    return h.hexdigest()

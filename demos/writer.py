@@ -44,6 +44,13 @@ class EpisodeRecord:
     meta: dict[str, Any] = field(default_factory=dict)
 
 
+def host_tag() -> str:
+    """``host-pid``: part of every temporary file name, so writers on different machines sharing a disk never collide."""
+    import socket
+
+    return f"{socket.gethostname()}-{os.getpid()}"
+
+
 def write_states(group: h5py.Group, states: list[dict]) -> None:
     for kind in ("actors", "articulations"):
         sub = group.create_group(kind)
@@ -59,7 +66,7 @@ def write_h5_atomic(final: str, fill, copy_of: str | None = None) -> str:
     import shutil
 
     os.makedirs(os.path.dirname(os.path.abspath(final)), exist_ok=True)
-    tmp = os.path.join(os.path.dirname(final), f".{os.path.basename(final)}.{os.getpid()}.tmp")
+    tmp = os.path.join(os.path.dirname(final), f".{os.path.basename(final)}.{host_tag()}.tmp")
     try:
         if copy_of is not None:
             shutil.copyfile(copy_of, tmp)
@@ -114,7 +121,7 @@ def write_episode(out_dir: str, rec: EpisodeRecord) -> str:
 
 
 def write_json_atomic(path: str, data: Any) -> None:
-    tmp = f"{path}.{os.getpid()}.tmp"
+    tmp = f"{path}.{host_tag()}.tmp"
     with open(tmp, "w") as f:
         json.dump(data, f, indent=2, sort_keys=True, default=_json_default)
         f.flush()

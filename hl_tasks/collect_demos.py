@@ -5,21 +5,25 @@
     python -m hl_tasks.collect_demos --env HLPickPlaceRandom-v1 --policy random --num-episodes 5000
     python -m hl_tasks.collect_demos --out DIR --resume    # continue an interrupted collection
 
-Episode ``i`` uses seed ``--seed + i`` whatever the number of processes, so a dataset is the same
-however it was sharded. Every finished episode is written atomically to ``DIR/episodes/``; after
-Ctrl-C, a crash or a killed worker, ``--resume`` collects only the missing episodes. At the end the
-episodes are merged into ManiSkill's ``DIR/trajectory.h5`` + ``trajectory.json`` and
-``DIR/manifest.json`` records the arguments, success rate and failure reasons.
+    python -m hl_tasks.collect_demos ... --backend ray --num-procs 16 --ray-address auto   # on a Ray cluster
+    python -m hl_tasks.collect_demos ... --shard 3/8 --out DIR_3   # one task of a job array (then demos.merge)
+
+Episode ``i`` uses seed ``--seed + i`` whatever the backend, the number of workers or the sharding, so a
+dataset is the same however it was made (``hl_tasks.parallel``: one episode is the unit of work, handed to
+whichever worker is free; a worker that dies is replaced and its episode collected again). This process is
+the only writer: every finished episode is written atomically to ``DIR/episodes/``; after Ctrl-C or a crash,
+``--resume`` collects only the missing episodes. At the end the episodes are merged into ManiSkill's
+``DIR/trajectory.h5`` + ``trajectory.json`` and ``DIR/manifest.json`` records the arguments, success rate and
+failure reasons. Shards (``--shard K/N``: the episodes with ``i % N == K``) are joined, indices kept, by
+``python -m demos.merge --out ALL DIR_0 ... DIR_N-1``.
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
 import shutil
 import sys
 import time
-import traceback
 from collections import Counter
 from dataclasses import asdict, dataclass
 from typing import Literal
@@ -28,12 +32,13 @@ import tyro
 
 from demos.format import EPISODES_DIR, MANIFEST_JSON
 from demos.reader import DatasetError, episode_index_of, episode_paths, load_manifest, read_episode
+from hl_tasks.parallel import ScaleArgs, WorkError, WorkerSpec, run_indexed, shard_of
 
 DEFAULT_ENV = "HLPlaceRoundBowl-v1"
 
 
 @dataclass
-class Args:
+class Args(ScaleArgs):
     env: str = DEFAULT_ENV
     """task id (one of the hl-tasks tasks)"""
     num_episodes: int = 8
@@ -44,8 +49,6 @@ class Args:
     """oracle: the scripted task expert; random: random pick-and-place; babbling: 20 random end-effector moves"""
     seed: int = 0
     """seed of episode 0; episode i uses seed + i"""
-    num_procs: int = 1
-    """worker processes (the CPU simulator runs one env per process)"""
     image_size: int = 64
     """side of the square scene-camera keyframe images"""
     resume: bool = False
@@ -79,8 +82,10 @@ def check_args(args: Args) -> str:
         raise CollectError(f"unknown env id {args.env!r}{hint}; choose one of: {known}")
     if args.num_episodes < 1:
         raise CollectError(f"--num-episodes must be at least 1, got {args.num_episodes}")
-    if args.num_procs < 1:
-        raise CollectError(f"--num-procs must be at least 1, got {args.num_procs}")
+    try:
+        args.scale_backend(), args.scale_shard()
+    except WorkError as e:
+        raise CollectError(str(e)) from None
     if args.image_size < 16 or args.image_size > 1024:
         raise CollectError(f"--image-size must be in [16, 1024], got {args.image_size}")
     from hl_tasks.decomposer import MIN_T
@@ -106,8 +111,8 @@ def check_args(args: Args) -> str:
     return out
 
 
-MANIFEST_KEYS = ("env", "policy", "seed", "image_size", "T", "pick_object_prob", "pick_jitter", "place_in_bowl_prob")
-MANIFEST_DEFAULTS = {"pick_jitter": 0.01, "place_in_bowl_prob": 0.0}
+MANIFEST_KEYS = ("env", "policy", "seed", "image_size", "T", "pick_object_prob", "pick_jitter", "place_in_bowl_prob", "shard")
+MANIFEST_DEFAULTS = {"pick_jitter": 0.01, "place_in_bowl_prob": 0.0, "shard": None}
 """values of keys added after a manifest was written (older collections used these)"""
 
 
@@ -149,47 +154,50 @@ def scan_existing(out: str, args: Args, log=print) -> set[int]:
     return {i for i in done if i < args.num_episodes}
 
 
-# ----------------------------------------------------------------------------- workers
-def _worker(args_dict: dict, out: str, indices: list[int], queue) -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    try:
+def wanted_indices(args: Args) -> list[int]:
+    """The episode indices this collection holds: all of ``range(num_episodes)``, or the shard's share."""
+    return shard_of(range(args.num_episodes), args.scale_shard())
+
+
+# ----------------------------------------------------------------------------- the job
+class CollectWorker:
+    """One env and its executor (built once per worker); ``worker(i)`` collects episode ``i``."""
+
+    def __init__(self, args_dict: dict):
         import torch
 
-        torch.set_num_threads(1)
-        from demos.writer import write_episode
         from hl_tasks.collection import CollectConfig, EpisodeCollector
 
-        args = Args(**args_dict)
-        col = EpisodeCollector(
-            CollectConfig(
-                args.env, args.policy, args.image_size, args.T, args.pick_object_prob, args.pick_jitter, args.place_in_bowl_prob
-            )
+        torch.set_num_threads(1)
+        a = Args(**args_dict)
+        self.seed = a.seed
+        self.collector = EpisodeCollector(
+            CollectConfig(a.env, a.policy, a.image_size, a.T, a.pick_object_prob, a.pick_jitter, a.place_in_bowl_prob)
         )
-        for i in indices:
-            rec = col.collect(i, args.seed + i)
-            write_episode(out, rec)
-            queue.put(("done", i, rec.success, rec.status))
-        col.close()
-        queue.put(("exit", None, None, None))
-    except BaseException as e:  # report, then die: the main process tells the user to --resume
-        queue.put(("error", None, f"{type(e).__name__}: {e}", traceback.format_exc()))
-        raise
+
+    def __call__(self, i: int):
+        return self.collector.collect(i, self.seed + i)
+
+    def close(self) -> None:
+        self.collector.close()
 
 
 def run_collection(args: Args, log=print) -> dict:
     """Collect (or finish collecting) the dataset; returns the manifest written."""
     from demos.merge import write_maniskill_trajectory
-    from demos.writer import write_json_atomic
+    from demos.writer import write_episode, write_json_atomic
 
     out = check_args(args)
     done = scan_existing(out, args, log)
-    todo = [i for i in range(args.num_episodes) if i not in done]
+    wanted = wanted_indices(args)
+    todo = [i for i in wanted if i not in done]
     manifest_path = os.path.join(out, MANIFEST_JSON)
     manifest = dict(
         args=asdict(args),
         out=os.path.abspath(out),
         seed=args.seed,
         num_episodes=args.num_episodes,
+        shard=args.shard,
         env_id=args.env,
         policy=args.policy,
         complete=False,
@@ -199,62 +207,39 @@ def run_collection(args: Args, log=print) -> dict:
         log(f"resuming {out}: {len(done)} episode(s) kept, {len(todo)} to collect")
     t0 = time.time()
     results: dict[int, tuple[bool, str]] = {}
-    procs = min(args.num_procs, max(1, len(todo)))
-    shards = [todo[k::procs] for k in range(procs)]
     bar = None
     if not args.quiet and todo:
         from tqdm import tqdm
 
         bar = tqdm(total=len(todo), desc=f"{args.env} {args.policy}", unit="ep", dynamic_ncols=True)
-    errors: list[str] = []
-    ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    workers = []
-    interrupted = False
-    try:
-        if todo:
-            for shard in shards:
-                p = ctx.Process(target=_worker, args=(asdict(args), out, shard, queue), daemon=True)
-                p.start()
-                workers.append(p)
-            alive = len(workers)
-            import queue as _q
 
-            while alive:
-                try:
-                    kind, i, a, b = queue.get(timeout=1.0)
-                except _q.Empty:
-                    dead = [w for w in workers if not w.is_alive() and w.exitcode not in (0, None)]
-                    if dead and all(not w.is_alive() for w in workers):
-                        for w in dead:
-                            errors.append(f"worker pid {w.pid} died with exit code {w.exitcode}")
-                        break
-                    continue
-                if kind == "done":
-                    results[i] = (a, b)
-                    if bar is not None:
-                        n_ok = sum(s for s, _ in results.values())
-                        bar.set_postfix(success=f"{n_ok / len(results):.0%}", eps=f"{len(results) / (time.time() - t0):.2f}/s")
-                        bar.update(1)
-                elif kind == "exit":
-                    alive -= 1
-                elif kind == "error":
-                    errors.append(a)
-                    log(b)
-                    alive -= 1
+    def on_done(d) -> None:
+        rec = d.result
+        write_episode(out, rec)
+        results[d.index] = (rec.success, rec.status)
+        if bar is not None:
+            n_ok = sum(s for s, _ in results.values())
+            bar.set_postfix(success=f"{n_ok / len(results):.0%}", eps=f"{len(results) / (time.time() - t0):.2f}/s")
+            bar.update(1)
+
+    errors: list[str] = []
+    interrupted = False
+    backend = args.scale_backend()
+    stats = None
+    try:
+        stats = run_indexed(WorkerSpec(CollectWorker, (asdict(args),)), todo, backend, on_done)
+    except WorkError as e:
+        errors.append(str(e))
+        log(f"error: {e}")
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        for w in workers:
-            if w.is_alive() and (interrupted or errors):
-                w.terminate()
-            w.join(timeout=10)
         if bar is not None:
             bar.close()
     elapsed = time.time() - t0
     paths = episode_paths(out)
-    indices = sorted(episode_index_of(p) for p in paths)
-    complete = len([i for i in indices if i < args.num_episodes]) == args.num_episodes
+    indices = {episode_index_of(p) for p in paths}
+    complete = all(i in indices for i in wanted)
     eps = [read_episode(p, load_images=False) for p in paths]
     manifest.update(
         complete=complete,
@@ -264,7 +249,9 @@ def run_collection(args: Args, log=print) -> dict:
         collected_now=len(results),
         seconds_now=elapsed,
         episodes_per_second_now=(len(results) / elapsed) if elapsed > 0 and results else 0.0,
-        num_procs=procs,
+        num_procs=args.num_procs,
+        backend=backend.describe(),
+        workers_lost=stats.workers_lost if stats else None,
         errors=errors,
     )
     if complete:
@@ -272,10 +259,10 @@ def run_collection(args: Args, log=print) -> dict:
         manifest["maniskill_trajectory"] = os.path.basename(path)
     write_json_atomic(manifest_path, manifest)
     if interrupted:
-        raise CollectError(f"interrupted: {len(eps)}/{args.num_episodes} episodes kept in {out}; rerun with --resume to finish")
+        raise CollectError(f"interrupted: {len(eps)}/{len(wanted)} episodes kept in {out}; rerun with --resume to finish")
     if errors or not complete:
         raise CollectError(
-            f"collection incomplete ({len(eps)}/{args.num_episodes} episodes in {out}): {'; '.join(errors) or 'workers stopped'}; "
+            f"collection incomplete ({len(eps)}/{len(wanted)} episodes in {out}): {'; '.join(errors) or 'workers stopped'}; "
             "rerun with --resume to finish"
         )
     return manifest
@@ -290,7 +277,7 @@ def main(args: Args) -> int:
     print(
         f"collected {m['episodes_found']} {m['policy']} episode(s) of {m['env_id']} into {m['out']}\n"
         f"  success rate {m['success_rate']:.1%}, outcomes {m['status_counts']}, "
-        f"{m['episodes_per_second_now']:.2f} episodes/s on {m['num_procs']} process(es)\n"
+        f"{m['episodes_per_second_now']:.2f} episodes/s on {m['backend']}\n"
         f"  ManiSkill trajectory: {os.path.join(m['out'], 'trajectory.h5')} (+ .json); validate with: python -m demos.validate {m['out']}"
     )
     return 0

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from demos.writer import host_tag
 from hl_tasks import geometry as G
 
 SCENES_DIR = "scenes"
@@ -43,7 +44,7 @@ def grasp_depth_image(env) -> tuple[np.ndarray, G.CameraGeometry]:
 def write_scene(out: str, sg: SceneGrasps) -> str:
     path = scene_path(out, sg.scene)
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    tmp = path + f".{os.getpid()}.tmp.npz"
+    tmp = path + f".{host_tag()}.tmp.npz"
     np.savez_compressed(
         tmp,
         scene=sg.scene,
