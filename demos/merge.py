@@ -115,7 +115,11 @@ def merge_datasets(out_dir: str, inputs: list[str], renumber: bool = False) -> i
             with h5py.File(tmp, "r+") as f:
                 f.attrs["episode_index"] = idx
         os.replace(tmp, dst)
-        origin.append(dict(index=idx, from_dataset=os.path.abspath(os.path.dirname(os.path.dirname(path))), from_file=os.path.basename(path)))
+        origin.append(
+            dict(
+                index=idx, from_dataset=os.path.abspath(os.path.dirname(os.path.dirname(path))), from_file=os.path.basename(path)
+            )
+        )
     write_json_atomic(os.path.join(out_dir, "merged_from.json"), origin)
     path, n = write_maniskill_trajectory(out_dir)
     if manifest is not None:
@@ -135,7 +139,9 @@ def _joined_manifest(inputs: list[str], indices: list[int]) -> dict | None:
     for d, m in mans[1:]:
         for k, v in same.items():
             if m["args"].get(k) != v:
-                raise DatasetError(f"{first_dir} and {d} differ in {k} ({v!r} vs {m['args'].get(k)!r}): not shards of one collection")
+                raise DatasetError(
+                    f"{first_dir} and {d} differ in {k} ({v!r} vs {m['args'].get(k)!r}): not shards of one collection"
+                )
     n = max(int(m["args"].get("num_episodes", 0)) for _, m in mans)
     args = dict(first["args"], shard=None, num_episodes=n, num_procs=None, backend=None, ray_address=None)
     return dict(

@@ -5,6 +5,10 @@
     python -m policies.evaluate ... --resume               # continue an interrupted evaluation
     python -m policies.evaluate ... --opt samples=200 ckpt=runs/train/pp/best.pt   # policy options
     python -m policies.evaluate --policy visual_planner --list-opts                # what the options are
+    python -m policies.evaluate ... --num-procs 2                                  # episodes on 2 local processes
+    python -m policies.evaluate ... --backend ray --num-procs 32 --ray-address auto   # on a Ray cluster
+    python -m policies.evaluate ... --shard 0/4 --out runs/eval/x_0                # a job array's task; then
+    python -m policies.evaluate_merge --out runs/eval/x runs/eval/x_0 ... runs/eval/x_3
 
 Episode ``i`` uses seed ``--seed + i``; the default first seed, 1000, starts the test seeds of the project's
 seed rule (``policies.train.seeds``: tables use 1000-1999, checkpoint selection 2000-2999). A policy's
@@ -23,6 +27,10 @@ settings. Writes, in ``--out``:
   the chosen action (where the policy predicts one) and the real outcome;
 * ``videos/seed_XXXX.gif``: the executed keyframes (``--videos``).
 
+Episodes run on this process, on ``--num-procs`` local processes or on Ray actors (``hl_tasks.parallel``: one
+episode is the unit of work, each worker builds the env and the policy once); this process writes every file,
+and the records are the same whatever the backend or the number of workers (``records_digest``).
+
 Policies: ``oracle``, ``random``, ``visual_planner``, ``perfect_planner``, ``visual_mpc`` (and those
 registered by later modules; an unknown name lists them).
 """
@@ -39,10 +47,11 @@ import numpy as np
 import tyro
 
 from demos.writer import write_json_atomic
+from hl_tasks.parallel import ScaleArgs, WorkError, WorkerSpec, run_indexed, shard_of
 
 
 @dataclass
-class Args:
+class Args(ScaleArgs):
     policy: str
     """registered policy name"""
     env: str = ""
@@ -68,6 +77,7 @@ class Args:
     videos: bool = True
     strips: bool = True
     threads: int = 2
+    """torch threads of this process when it runs the episodes itself (each worker process or actor uses 1)"""
     quiet: bool = False
 
 
@@ -114,6 +124,18 @@ def _finished(path: str) -> dict[int, dict]:
                 raise SystemExit(f"error: {path} line {n} is not JSON ({e}); fix or remove the line, then --resume") from e
             done[int(r["seed"])] = r
     return done
+
+
+RECORD_TIMING_KEYS = ("seconds", "plan_seconds", "avg_plan_seconds")
+"""record entries that measure the machine, not the episode"""
+
+
+def records_digest(records: list[dict]) -> str:
+    """A hash of the records (sorted by seed) without their timings: the same on every backend and worker count."""
+    import hashlib
+
+    rows = [{k: v for k, v in r.items() if k not in RECORD_TIMING_KEYS} for r in sorted(records, key=lambda r: r["seed"])]
+    return hashlib.sha256(json.dumps(rows, sort_keys=True).encode()).hexdigest()
 
 
 def make_env(env_id: str, policy_kind: str, max_steps: int, env_kwargs: dict | None = None):
@@ -361,6 +383,41 @@ def _markdown(s: dict) -> str:
     )
 
 
+class EpisodeWorker:
+    """One policy and its env (built once per worker); ``worker(i)`` runs episode ``i`` (seed ``seed + i``) and
+    returns its record, strip rows and frames."""
+
+    def __init__(self, args_dict: dict, threads: int):
+        import torch
+
+        from policies.registry import make_policy
+
+        torch.set_num_threads(threads)
+        args = Args(**args_dict)
+        self.seed = args.seed
+        self.policy = make_policy(args.policy, **parse_options(args.opt))
+        if self.policy.kind == "control":
+            from policies.bc.env import ControlWrapper
+
+            self.wenv = ControlWrapper(
+                args.env,
+                _max_steps(args, self.policy),
+                images=getattr(self.policy, "needs_images", True),
+                views=getattr(self.policy, "needs_views", ()),
+            )
+            every = 5 if args.videos else 0
+            self.episode = lambda p, w, sd: run_control_episode(p, w, sd, video_every=every)  # noqa: E731
+        else:
+            self.wenv = make_env(args.env, self.policy.kind, _max_steps(args, self.policy), self.policy.env_kwargs)
+            self.episode = run_episode
+
+    def __call__(self, i: int):
+        return self.episode(self.policy, self.wenv, self.seed + i)
+
+    def close(self) -> None:
+        self.wenv.close()
+
+
 def evaluate(args: Args) -> dict:
     import torch
     from tqdm import tqdm
@@ -370,9 +427,16 @@ def evaluate(args: Args) -> dict:
     torch.set_num_threads(args.threads)
     if not args.env or not args.out:
         raise SystemExit("error: --env and --out are required (only --list-opts runs without them)")
+    try:
+        backend, shard = args.scale_backend(), args.scale_shard()
+    except WorkError as e:
+        raise SystemExit(f"error: {e}") from None
+    if args.episodes < 1:
+        raise SystemExit(f"error: --episodes must be at least 1, got {args.episodes}")
     options = parse_options(args.opt)
     policy = make_policy(args.policy, **options)
-    seeds = [args.seed + i for i in range(args.episodes)]
+    indices = shard_of(range(args.episodes), shard)
+    seeds = [args.seed + i for i in indices]
     leaks, unchecked = check_seeds(policy, args.env, seeds)
     for ckpt in unchecked:
         print(f"warning: {ckpt} records no training data (no card): its training seeds cannot be checked", file=sys.stderr)
@@ -389,29 +453,19 @@ def evaluate(args: Args) -> dict:
     if os.path.exists(ep_path) and not args.resume:
         raise SystemExit(f"error: {ep_path} exists; pass --resume to continue it or choose another --out")
     done = _finished(ep_path)
-    todo = [s for s in seeds if s not in done]
+    todo = [i for i in indices if args.seed + i not in done]
     records = [done[s] for s in seeds if s in done]
+    stats = None
     if todo:
-        if policy.kind == "control":
-            from policies.bc.env import ControlWrapper
-
-            wenv = ControlWrapper(
-                args.env,
-                _max_steps(args, policy),
-                images=getattr(policy, "needs_images", True),
-                views=getattr(policy, "needs_views", ()),
-            )
-            episode = lambda p, w, sd: run_control_episode(p, w, sd, video_every=5 if args.videos else 0)  # noqa: E731
-        else:
-            wenv = make_env(args.env, policy.kind, _max_steps(args, policy), policy.env_kwargs)
-            episode = run_episode
         if args.strips:
             os.makedirs(os.path.join(args.out, "strips"), exist_ok=True)
         if args.videos:
             os.makedirs(os.path.join(args.out, "videos"), exist_ok=True)
-        bar = tqdm(todo, desc=f"{args.policy} on {args.env}", disable=args.quiet, dynamic_ncols=True)
-        for seed in bar:
-            rec, rows, frames = episode(policy, wenv, seed)
+        bar = tqdm(total=len(todo), desc=f"{args.policy} on {args.env}", disable=args.quiet, dynamic_ncols=True)
+
+        def on_done(d) -> None:
+            rec, rows, frames = d.result
+            seed = rec["seed"]
             records.append(rec)
             with open(ep_path, "a") as f:
                 f.write(json.dumps(rec) + "\n")
@@ -421,13 +475,26 @@ def evaluate(args: Args) -> dict:
                 import imageio.v2 as imageio
 
                 imageio.mimsave(os.path.join(args.out, "videos", f"seed_{seed:04d}.gif"), frames, duration=0.15, loop=0)
+            bar.update(1)
             bar.set_postfix(success=f"{np.mean([r['success'] for r in records]):.0%}")
-        wenv.close()
+
+        inline = backend.kind == "local" and backend.workers == 1
+        spec = WorkerSpec(EpisodeWorker, (asdict(args), args.threads if inline else 1))
+        try:
+            stats = run_indexed(spec, todo, backend, on_done)
+        except WorkError as e:
+            raise SystemExit(f"error: {e}\n{len(records)} episode(s) kept in {ep_path}; rerun with --resume to finish") from None
+        finally:
+            bar.close()
+    records.sort(key=lambda r: r["seed"])
     s = summarize(records, args, policy, policy.options)
     s["options_given"] = options
     s["train_seed_overlap"] = leaks
     s["unchecked_checkpoints"] = unchecked
     s["args"] = asdict(args)
+    s["backend"] = backend.describe()
+    s["workers_lost"] = stats.workers_lost if stats else 0
+    s["records_digest"] = records_digest(records)
     write_json_atomic(os.path.join(args.out, "summary.json"), s)
     with open(os.path.join(args.out, "summary.md"), "w") as f:
         f.write(_markdown(s))

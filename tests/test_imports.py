@@ -26,6 +26,7 @@ LAYERS = [  # (module prefix, layer); the longest matching prefix wins
     ("policies.agents", 5),
     ("policies.models", 5),
     ("policies.evaluate", 6),
+    ("policies.evaluate_merge", 6),
     ("policies.selection", 6),
     ("policies.eval_prediction", 6),
     ("policies.report", 6),

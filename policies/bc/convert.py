@@ -2,6 +2,14 @@
 
     python -m policies.bc.convert --src runs/demos/relocate600 --out runs/bc/relocate --num-procs 2
     python -m policies.bc.convert --src runs/demos/relocate600 --out runs/bc/relocate --resume
+    python -m policies.bc.convert ... --backend ray --num-procs 32 --ray-address auto   # on a Ray cluster
+    python -m policies.bc.convert ... --shard 2/4 --out runs/bc/relocate_2   # a job array's task; then
+    python -m policies.bc.merge --out runs/bc/relocate --src runs/bc/relocate_0 ... runs/bc/relocate_3
+
+One demo is the unit of work (``hl_tasks.parallel``: this process, local processes or Ray actors, each building
+the BC env once; ``--shard K/N`` converts the demos with index % N == K); this process writes every file. On a
+Ray cluster the workers read the demos themselves, so ``--src`` must be readable at the same path on every node
+(a shared disk, or a copy at that path).
 
 The project's own closed-loop converter (ManiSkill's replay tool converts the control mode too, but
 cannot record the state vector and the goal-marked camera image in one pass): each demo is reset with
@@ -25,7 +33,6 @@ Writes ``OUT/episodes/ep_XXXXXX.h5`` (one per demo, atomically; same index as th
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 import sys
 import time
@@ -37,6 +44,7 @@ import torch
 import tyro
 
 from hl_tasks import geometry as G
+from hl_tasks.parallel import ScaleArgs, WorkError, WorkerSpec, run_indexed, shard_of
 from policies.bc import env as E
 from policies.bc.data import BC_FORMAT, BC_FORMAT_VERSION
 
@@ -44,13 +52,12 @@ ROUND_KINDS = ("football",)
 
 
 @dataclass
-class Args:
+class Args(ScaleArgs):
     src: str
     """oracle demo dataset (python -m hl_tasks.collect_demos --policy oracle)"""
     out: str
     num_episodes: int | None = None
     """convert only the first N demos (default: all)"""
-    num_procs: int = 1
     resume: bool = False
     index_offset: int = 0
     """the converted episode of demo ``i`` gets index ``i + index_offset`` (its ``source`` attribute names the
@@ -339,13 +346,21 @@ def write_converted(out_dir: str, c: Converted) -> str:
 
 
 # ----------------------------------------------------------------------------- the job
-_CONV: Converter | None = None
+class ConvertWorker:
+    """A converter (the BC env, built once per worker); ``worker(i)`` converts the demo of index ``i`` in ``--src``."""
 
+    def __init__(self, env_id: str, args_dict: dict):
+        torch.set_num_threads(1)
+        self.args = Args(**args_dict)
+        self.converter = Converter(env_id, self.args)
 
-def _init(env_id: str, args_dict: dict) -> None:
-    global _CONV
-    torch.set_num_threads(1)
-    _CONV = Converter(env_id, Args(**args_dict))
+    def __call__(self, i: int) -> Converted:
+        from demos.format import EPISODES_DIR, episode_filename
+
+        return self.converter.convert(os.path.join(self.args.src, EPISODES_DIR, episode_filename(i)))
+
+    def close(self) -> None:
+        self.converter.close()
 
 
 def episode_score(at_goal: np.ndarray, steps: int = E.EPISODE_STEPS) -> int:
@@ -354,21 +369,21 @@ def episode_score(at_goal: np.ndarray, steps: int = E.EPISODE_STEPS) -> int:
     return int(a.sum() + (steps - len(a)) * bool(a[-1])) if len(a) else 0
 
 
-def _work(path: str) -> tuple[int, bool, int, int]:
-    c = _CONV.convert(path)
-    write_converted(_CONV.args.out, c)
-    return c.index, c.success, len(c.actions), episode_score(c.at_goal)
-
-
 def run(args: Args, log=print) -> dict:
     from tqdm import tqdm
 
     from demos.reader import DatasetError, episode_index_of, episode_paths, read_episode
     from policies.bc.data import BCDataError, read_bc_episode
 
+    try:
+        backend, shard = args.scale_backend(), args.scale_shard()
+    except WorkError as e:
+        raise SystemExit(f"error: {e}") from None
     srcs = episode_paths(args.src)
     if args.num_episodes is not None:
         srcs = srcs[: args.num_episodes]
+    keep = set(shard_of([episode_index_of(p) for p in srcs], shard))
+    srcs = [p for p in srcs if episode_index_of(p) in keep]
     if not srcs:
         raise SystemExit(f"error: {args.src} holds no episodes")
     env_id = read_episode(srcs[0], load_images=False).env_id
@@ -399,23 +414,24 @@ def run(args: Args, log=print) -> dict:
                 log(f"corrupt converted episode, converting it again: {err}")
                 os.makedirs(os.path.join(args.out, "corrupt"), exist_ok=True)
                 os.replace(p, os.path.join(args.out, "corrupt", n))
-    todo = [p for p in srcs if episode_index_of(p) + args.index_offset not in done]
+    todo = [episode_index_of(p) for p in srcs if episode_index_of(p) + args.index_offset not in done]
     t0 = time.perf_counter()
     results = dict(done)
-    ctx = mp.get_context("spawn")
-    pool = ctx.Pool(args.num_procs, initializer=_init, initargs=(env_id, asdict(args))) if args.num_procs > 1 else None
-    if pool is None and todo:
-        _init(env_id, asdict(args))
+    bar = tqdm(total=len(todo), desc="convert", disable=args.quiet, dynamic_ncols=True)
+
+    def on_done(d) -> None:
+        c = d.result
+        write_converted(args.out, c)
+        results[c.index] = (c.success, len(c.actions), episode_score(c.at_goal))
+        bar.update(1)
+        bar.set_postfix(success=f"{np.mean([v[0] for v in results.values()]):.0%}")
+
     try:
-        it = pool.imap_unordered(_work, todo) if pool is not None else map(_work, todo)
-        bar = tqdm(it, total=len(todo), desc="convert", disable=args.quiet, dynamic_ncols=True)
-        for i, ok, n, score in bar:
-            results[i] = (ok, n, score)
-            bar.set_postfix(success=f"{np.mean([v[0] for v in results.values()]):.0%}")
+        run_indexed(WorkerSpec(ConvertWorker, (env_id, asdict(args))), todo, backend, on_done)
+    except WorkError as e:
+        raise SystemExit(f"error: {e}\n{len(results)} episode(s) kept in {args.out}; rerun with --resume to finish") from None
     finally:
-        if pool is not None:
-            pool.close()
-            pool.join()
+        bar.close()
     from demos.writer import write_json_atomic
 
     dt = time.perf_counter() - t0
@@ -432,6 +448,8 @@ def run(args: Args, log=print) -> dict:
         control_freq=E.CONTROL_FREQ,
         env_kwargs=E.bc_env_kwargs(),
         seconds_this_run=dt,
+        backend=backend.describe(),
+        shard=args.shard,
         episodes_per_second_this_run=len(todo) / dt if dt > 0 else None,
     )
     os.makedirs(args.out, exist_ok=True)

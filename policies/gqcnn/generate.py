@@ -2,6 +2,9 @@
 
     python -m policies.gqcnn.generate --num-grasps 20000 --out runs/grasps/main --num-procs 2
     python -m policies.gqcnn.generate --num-grasps 20000 --out runs/grasps/main --resume   # after an interruption
+    python -m policies.gqcnn.generate ... --backend ray --num-procs 32 --ray-address auto   # on a Ray cluster
+    python -m policies.gqcnn.generate ... --shard 1/4 --out runs/grasps/main_1   # a job array's task, then
+    python -m policies.gqcnn.merge --out runs/grasps/main runs/grasps/main_0 ... runs/grasps/main_3
 
 Scene ``s`` is an episode of ``--envs[s % len(envs)]`` reset with seed ``--seed + s`` (by default the
 random pick-and-place scene twice in three, and the relocate, obstacle and round-bowl task scenes;
@@ -10,7 +13,10 @@ antipodal candidates (``grasps.sample_antipodal``); each is executed from the sa
 (``trial.GraspTrialRunner``: approach, close, lift, shake) and labelled 1 if an object is still held.
 Candidates without an IK solution are not labels and are only counted.
 
-Every scene is written atomically to ``OUT/scenes/scene_XXXXXX.npz`` (crops, gripper depths, labels,
+A scene is the unit of work (``hl_tasks.parallel``: this process, local processes or Ray actors, each building
+its envs once); scene ``s`` is the same whatever the backend, the worker count or the shard (``--shard K/N``
+generates the scenes with ``s % N == K`` until it holds ``ceil(num_grasps / N)`` grasps). This process writes
+every file: every scene is written atomically to ``OUT/scenes/scene_XXXXXX.npz`` (crops, gripper depths, labels,
 grasps, the held object, the depth image, the scene seed); ``--resume`` generates only the missing
 scenes, and a corrupt scene file is reported and generated again. ``OUT/manifest.json`` holds the
 arguments, the count, the positive rate and the throughput (labelled grasps per second of one
@@ -20,7 +26,6 @@ process, from the time each scene took).
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 import sys
 import time
@@ -30,6 +35,7 @@ import numpy as np
 import tyro
 
 from hl_tasks import geometry as G
+from hl_tasks.parallel import ScaleArgs, WorkError, WorkerSpec, run_indexed
 from policies.gqcnn.scenes import (
     HELD_NONE,
     SCENES_DIR,
@@ -51,7 +57,7 @@ DEFAULT_ENVS = (
 
 
 @dataclass
-class Args:
+class Args(ScaleArgs):
     num_grasps: int = 2000
     """labelled grasps the dataset should hold (scenes are added until it does)"""
     out: str = "runs/grasps/default"
@@ -61,7 +67,6 @@ class Args:
     """scene s is an episode of envs[s % len(envs)]"""
     seed: int = 0
     """seed of scene 0; scene s uses seed + s"""
-    num_procs: int = 1
     resume: bool = False
     quiet: bool = False
 
@@ -89,6 +94,17 @@ class SceneGenerator:
     def __init__(self, args: Args):
         self.args = args
         self.envs, self.runners = {}, {}
+
+    @classmethod
+    def from_args(cls, args_dict: dict) -> SceneGenerator:
+        """The worker of a parallel run (``hl_tasks.parallel``): one torch thread, ``gen(s)`` labels scene ``s``."""
+        import torch
+
+        torch.set_num_threads(1)
+        return cls(Args(**args_dict))
+
+    def __call__(self, s: int) -> SceneGrasps:
+        return self.scene(s)
 
     def _env(self, env_id: str):
         from policies.gqcnn.trial import GraspTrialRunner
@@ -145,23 +161,6 @@ class SceneGenerator:
 
 
 # ----------------------------------------------------------------------------- generation
-_GEN: SceneGenerator | None = None
-
-
-def _init_worker(args_dict: dict) -> None:
-    global _GEN
-    import torch
-
-    torch.set_num_threads(1)
-    _GEN = SceneGenerator(Args(**args_dict))
-
-
-def _work(s: int) -> tuple[int, int, int, int, float]:
-    sg = _GEN.scene(s)
-    write_scene(_GEN.args.out, sg)
-    return s, len(sg.labels), int(sg.labels.sum()), sg.unreachable, sg.seconds
-
-
 def existing_scenes(out: str, log=print) -> dict[int, tuple[int, int]]:
     """Scenes already written: index -> (grasps, positives, seconds, unreachable candidates); corrupt files
     are reported and moved aside."""
@@ -197,6 +196,10 @@ def generate(args: Args, log=print) -> dict:
 
     if args.num_grasps < 1 or args.grasps_per_scene < 1:
         raise SystemExit("error: --num-grasps and --grasps-per-scene must be at least 1")
+    try:
+        backend, shard = args.scale_backend(), args.scale_shard()
+    except WorkError as e:
+        raise SystemExit(f"error: {e}") from None
     import hl_tasks
 
     bad = [e for e in args.envs if e not in hl_tasks.TASK_IDS]
@@ -211,36 +214,36 @@ def generate(args: Args, log=print) -> dict:
     done = existing_scenes(args.out, log) if args.resume else {}
     count = sum(v[0] for v in done.values())
     pos = sum(v[1] for v in done.values())
+    target = args.num_grasps if shard is None else -(-args.num_grasps // shard[1])
     t0 = time.perf_counter()
-    bar = tqdm(
-        total=args.num_grasps, initial=min(count, args.num_grasps), desc="labelled grasps", disable=args.quiet, dynamic_ncols=True
-    )
-    next_scene = 0
-    ctx = mp.get_context("spawn")
-    pool = ctx.Pool(args.num_procs, initializer=_init_worker, initargs=(asdict(args),)) if args.num_procs > 1 else None
-    if pool is None:
-        _init_worker(asdict(args))
+    bar = tqdm(total=target, initial=min(count, target), desc="labelled grasps", disable=args.quiet, dynamic_ncols=True)
+    k, n_shards = shard or (0, 1)
+    next_scene = k
+    spec = WorkerSpec(SceneGenerator.from_args, (asdict(args),))
+
+    def on_done(d) -> None:
+        nonlocal count, pos
+        sg = d.result
+        write_scene(args.out, sg)
+        n, p = len(sg.labels), int(sg.labels.sum())
+        done[sg.scene] = (n, p, sg.seconds, sg.unreachable)
+        count += n
+        pos += p
+        bar.update(min(n, max(0, target - bar.n)))
+        bar.set_postfix(positive=f"{pos / max(1, count):.0%}", scenes=len(done))
+
     try:
-        while count < args.num_grasps:
-            need = args.num_grasps - count
+        while count < target:  # rounds: as many scenes as should reach the target, then a few more if some fell short
+            need = target - count
             batch = []
             while len(batch) < max(args.num_procs, int(np.ceil(need / args.grasps_per_scene))):
                 if next_scene not in done:
                     batch.append(next_scene)
-                next_scene += 1
-            results = pool.imap_unordered(_work, batch) if pool is not None else map(_work, batch)
-            for s, n, p, unr, sec in results:
-                done[s] = (n, p, sec, unr)
-                count += n
-                pos += p
-                bar.update(min(n, max(0, args.num_grasps - bar.n)))
-                bar.set_postfix(positive=f"{pos / max(1, count):.0%}", scenes=len(done))
+                next_scene += n_shards
+            run_indexed(spec, batch, backend, on_done)
+    except WorkError as e:
+        raise SystemExit(f"error: {e}\n{len(done)} scene(s) kept in {args.out}; rerun with --resume to finish") from None
     finally:
-        if pool is not None:
-            pool.close()
-            pool.join()
-        elif _GEN is not None:
-            _GEN.close()
         bar.close()
     from demos.writer import write_json_atomic
 
@@ -255,6 +258,8 @@ def generate(args: Args, log=print) -> dict:
         scene_seconds=sim_seconds,
         grasps_per_process_second=count / sim_seconds if sim_seconds > 0 else None,
         wall_seconds_this_run=time.perf_counter() - t0,
+        backend=backend.describe(),
+        shard=args.shard,
         grasp_image_size=G.GRASP_IMAGE_SIZE,
         crop_size=G.GRASP_CROP_SIZE,
         machine=f"{os.cpu_count()} CPUs",
