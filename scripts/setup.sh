@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One-step set-up for hl-tasks on a fresh machine (idempotent; a second run takes seconds).
-#   1. creates .venv with Python 3.11 and installs the package with its [dev] extra;
+#   1. creates .venv with Python 3.11 and installs the package with its [dev] and [cluster] (Ray) extras;
 #   2. makes sure SAPIEN finds a Vulkan render device. On Debian 12 as root with none, it installs
 #      Mesa >= 24.3 (lavapipe) from bookworm-backports, reusing the URIs of the machine's own Debian
 #      source; elsewhere it stops and says what to install.
@@ -27,9 +27,9 @@ fi
 STAMP="$VENV/.hl_tasks_installed"
 WANT="$(cat pyproject.toml | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$WANT" ]; then
-    log "installing hl-tasks[dev] into $VENV (first run: a few minutes)"
+    log "installing hl-tasks[dev,cluster] into $VENV (first run: a few minutes)"
     "$VENV/bin/python" -m pip install -q --upgrade "pip>=23" >/dev/null
-    "$VENV/bin/python" -m pip install -q -e ".[dev]"
+    "$VENV/bin/python" -m pip install -q -e ".[dev,cluster]"
     echo "$WANT" > "$STAMP"
 else
     log "package already installed ($VENV)"

@@ -1,0 +1,195 @@
+"""Scale-out (``hl_tasks.parallel``): the scheduler's contract on local processes, then the real jobs on the
+real simulator: the same seeds give the same episodes on every backend, worker count and sharding, a killed
+worker loses nothing, and shards join into the unsharded dataset. The Ray tests run a real local Ray cluster
+(``num_cpus=2``) and skip, saying why, when the ``[cluster]`` extra is not installed."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from dataclasses import asdict
+
+import pytest
+
+from demos.reader import DatasetError, episode_digest, episode_paths
+from hl_tasks.parallel import Backend, WorkError, WorkerSpec, parse_shard, run_indexed, shard_of
+
+try:
+    import ray
+except ImportError:  # the suite runs without the extra
+    ray = None
+
+needs_ray = pytest.mark.skipif(ray is None, reason="Ray is not installed: pip install -e '.[cluster]' (make test installs it)")
+ENV_ID = "HLRelocate-v1"
+N = 4
+
+
+# ----------------------------------------------------------------------------- pure logic
+def test_shards_split_a_job_exactly():
+    assert parse_shard(None) is None and parse_shard("") is None
+    assert parse_shard("2/5") == (2, 5)
+    parts = [shard_of(range(23), (k, 4)) for k in range(4)]
+    assert sorted(i for p in parts for i in p) == list(range(23))
+    assert shard_of(range(5), None) == list(range(5))
+    for bad, word in (("5/5", "0 <= K < N"), ("1-2", "not K/N"), ("a/b", "not K/N"), ("0/0", "0 <= K < N")):
+        with pytest.raises(WorkError, match=word):
+            parse_shard(bad)
+    with pytest.raises(WorkError, match="unknown backend 'slurm'"):
+        Backend("slurm")
+    with pytest.raises(WorkError, match="at least 1"):
+        Backend("local", 0)
+    with pytest.raises(WorkError, match="needs --backend ray"):
+        Backend("local", 2, "auto")
+
+
+class Square:
+    """A worker without a simulator: squares its index, slowly; index 13 raises."""
+
+    def __init__(self, delay: float):
+        self.delay = delay
+
+    def __call__(self, i: int) -> int:
+        time.sleep(self.delay)
+        if i == 13:
+            raise ValueError("thirteen")
+        return i * i
+
+
+def test_processes_deliver_every_index_once_and_replace_a_killed_worker():
+    got, pids = {}, []
+
+    def on_done(d):
+        assert d.index not in got
+        got[d.index] = d.result
+        if not pids:  # kill the worker that finished first while it works on its next index
+            pids.append(d.pid)
+            threading.Timer(0.1, os.kill, (d.pid, signal.SIGKILL)).start()
+
+    stats = run_indexed(WorkerSpec(Square, (0.4,)), range(10), Backend("local", 2), on_done)
+    assert got == {i: i * i for i in range(10)}
+    assert stats.workers_lost >= 1 and stats.workers_started >= 3 and stats.done == 10
+
+
+def test_a_worker_exception_stops_the_run_with_its_traceback_and_keeps_the_results():
+    got = {}
+    with pytest.raises(WorkError, match="index 13[\\s\\S]*ValueError: thirteen"):
+        run_indexed(
+            WorkerSpec(Square, (0.05,)), [11, 12, 13, 14, 15, 16], Backend("local", 2), lambda d: got.update({d.index: d.result})
+        )
+    assert {11, 12} <= set(got) and 13 not in got
+
+
+# ----------------------------------------------------------------------------- the real jobs
+def _collect(out, **kw):
+    from hl_tasks.collect_demos import Args, run_collection
+
+    return run_collection(Args(env=ENV_ID, num_episodes=N, out=str(out), quiet=True, **kw), log=lambda *_: None)
+
+
+def _digests(folder) -> list[str]:
+    return [episode_digest(p) for p in episode_paths(str(folder))]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The episodes 0..N-1 collected in this process (the serial run every other run must equal)."""
+    out = tmp_path_factory.mktemp("serial")
+    _collect(out)
+    return out, _digests(out)
+
+
+def test_two_shards_merged_equal_the_unsharded_run_and_a_collision_is_refused(reference, tmp_path):
+    from demos.merge import merge_datasets
+    from demos.validate import validate
+    from hl_tasks.collect_demos import Args, run_collection
+
+    ref_dir, ref = reference
+    for k in (0, 1):
+        m = _collect(tmp_path / f"s{k}", shard=f"{k}/2")
+        assert m["complete"] and m["episodes_found"] == N // 2
+    assert merge_datasets(str(tmp_path / "all"), [str(tmp_path / "s0"), str(tmp_path / "s1")]) == N
+    assert _digests(tmp_path / "all") == ref
+    assert validate(str(tmp_path / "all")).ok
+    # the joined folder is the unsharded dataset: --resume extends it by seed = seed + i
+    m = run_collection(
+        Args(env=ENV_ID, num_episodes=N + 1, out=str(tmp_path / "all"), resume=True, quiet=True), log=lambda *_: None
+    )
+    assert m["complete"] and m["collected_now"] == 1
+    with pytest.raises(DatasetError) as e:
+        merge_datasets(str(tmp_path / "bad"), [str(tmp_path / "s0"), str(ref_dir)])
+    assert str(tmp_path / "s0" / "episodes" / "ep_000000.h5") in str(e.value) and str(
+        ref_dir / "episodes" / "ep_000000.h5"
+    ) in str(e.value)
+    assert not (tmp_path / "bad").exists()
+
+
+def test_collection_on_two_processes_equals_the_serial_run(reference, tmp_path):
+    m = _collect(tmp_path / "p2", num_procs=2)
+    assert m["backend"] == "2 local processes" and _digests(tmp_path / "p2") == reference[1]
+
+
+def test_evaluation_records_are_the_same_serial_on_two_processes_and_in_shards(tmp_path):
+    from policies.evaluate import Args, evaluate
+    from policies.evaluate_merge import Args as MergeArgs
+    from policies.evaluate_merge import merge
+
+    kw = dict(policy="bc_state", env=ENV_ID, episodes=N, quiet=True, videos=False, strips=False)
+    serial = evaluate(Args(out=str(tmp_path / "serial"), **kw))
+    two = evaluate(Args(out=str(tmp_path / "two"), num_procs=2, **kw))
+    assert two["records_digest"] == serial["records_digest"] and two["success_rate"] == serial["success_rate"]
+    for k in (0, 1):
+        evaluate(Args(out=str(tmp_path / f"s{k}"), shard=f"{k}/2", **kw))
+    joined = merge(MergeArgs(shards=[str(tmp_path / "s0"), str(tmp_path / "s1")], out=str(tmp_path / "joined")))
+    assert joined["records_digest"] == serial["records_digest"] and joined["complete"]
+    with pytest.raises(SystemExit, match="seed 1000 is in both"):
+        merge(MergeArgs(shards=[str(tmp_path / "s0"), str(tmp_path / "serial")], out=str(tmp_path / "bad")))
+
+
+# ----------------------------------------------------------------------------- Ray
+@pytest.fixture(scope="module")
+def ray_cluster():
+    if ray is None:
+        pytest.skip("Ray is not installed: pip install -e '.[cluster]' (make test installs it)")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    yield
+    ray.shutdown()
+
+
+@needs_ray
+def test_ray_collects_the_serial_episodes(reference, ray_cluster, tmp_path):
+    m = _collect(tmp_path / "ray", backend="ray", num_procs=2)
+    assert m["backend"].startswith("ray (2 actor(s)") and _digests(tmp_path / "ray") == reference[1]
+
+
+@needs_ray
+def test_a_killed_ray_actor_loses_no_episode_and_writes_none_twice(reference, ray_cluster, tmp_path):
+    from demos.writer import write_episode
+    from hl_tasks.collect_demos import Args, CollectWorker
+
+    out = tmp_path / "killed"
+    written, killed = [], []
+
+    def on_done(d):
+        written.append(d.index)
+        write_episode(str(out), d.result)
+        if not killed:  # the actor that finished first is mid-way through its next episode a second later
+            killed.append(d.pid)
+            threading.Timer(1.0, os.kill, (d.pid, signal.SIGKILL)).start()
+
+    args = Args(env=ENV_ID, num_episodes=N, out=str(out))
+    stats = run_indexed(WorkerSpec(CollectWorker, (asdict(args),)), range(N), Backend("ray", 2), on_done)
+    assert stats.workers_lost >= 1
+    assert sorted(written) == list(range(N))
+    assert _digests(out) == reference[1]
+
+
+@needs_ray
+def test_ray_evaluation_gives_the_serial_records(ray_cluster, tmp_path):
+    from policies.evaluate import Args, evaluate
+
+    kw = dict(policy="oracle", env="HLPlaceRoundBowl-v1", episodes=3, quiet=True, videos=False, strips=False)
+    serial = evaluate(Args(out=str(tmp_path / "serial"), **kw))
+    on_ray = evaluate(Args(out=str(tmp_path / "ray"), backend="ray", num_procs=2, **kw))
+    assert on_ray["records_digest"] == serial["records_digest"] and on_ray["episodes"] == 3
