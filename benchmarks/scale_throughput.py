@@ -1,6 +1,6 @@
 """Scale-out speed: the real commands' throughput on 1 and 2 workers, locally and on Ray, in one run.
 
-    python benchmarks/scale_throughput.py [--collect-episodes 30] [--eval-episodes 40] [--json FILE]
+    python benchmarks/scale_throughput.py [--collect-episodes 30] [--eval-episodes 100] [--jobs collect evaluate] [--json FILE]
 
 Runs, one after another on this machine (nothing else should be running):
 1. ``hl_tasks.collect_demos`` (oracle, HLRelocate-v1): this process; 2 local processes; 1 Ray actor; 2 Ray actors
@@ -34,7 +34,7 @@ import tyro
 @dataclass
 class Args:
     collect_episodes: int = 30
-    eval_episodes: int = 40
+    eval_episodes: int = 100
     env: str = "HLRelocate-v1"
     policy: str = "bc_state"
     jobs: tuple[str, ...] = ("collect", "evaluate")
