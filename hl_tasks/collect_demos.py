@@ -86,6 +86,8 @@ def check_args(args: Args) -> str:
         args.scale_backend(), args.scale_shard()
     except WorkError as e:
         raise CollectError(str(e)) from None
+    if not wanted_indices(args):
+        raise CollectError(f"--shard {args.shard} of {args.num_episodes} episodes holds no episode")
     if args.image_size < 16 or args.image_size > 1024:
         raise CollectError(f"--image-size must be in [16, 1024], got {args.image_size}")
     from hl_tasks.decomposer import MIN_T
@@ -196,7 +198,8 @@ def run_collection(args: Args, log=print) -> dict:
         args=asdict(args),
         out=os.path.abspath(out),
         seed=args.seed,
-        num_episodes=args.num_episodes,
+        # what this folder holds when complete (a shard: its share of --num-episodes)
+        num_episodes=len(wanted),
         shard=args.shard,
         env_id=args.env,
         policy=args.policy,

@@ -150,10 +150,14 @@ def build_hammer(scene, name: str = "hammer"):
     return b.build(name=name)
 
 
+BOWL_COLORS = {"blue": (0.2, 0.35, 0.8), "orange": (0.9, 0.5, 0.1)}
+"""the round bowl is blue, the rectangle tray orange (HLPlaceRectBowl-v1's ``tray_color`` can make it blue)"""
+
+
 def build_round_bowl(scene, name: str = "round_bowl", segments: int = 20):
     """A hollow round bowl: a floor disc and a wall of box segments (a real container)."""
     r, t, h = ROUND_BOWL_RADIUS, BOWL_WALL_T, BOWL_HEIGHT
-    m, pm = _mat([0.2, 0.35, 0.8], 0.8), _physx(0.8)
+    m, pm = _mat(BOWL_COLORS["blue"], 0.8), _physx(0.8)
     b = scene.create_actor_builder()
     floor = sapien.Pose([0, 0, BOWL_FLOOR_T / 2]) * _Z_UP_CYLINDER
     b.add_cylinder_collision(floor, r, BOWL_FLOOR_T / 2, material=pm, density=600)
@@ -169,11 +173,11 @@ def build_round_bowl(scene, name: str = "round_bowl", segments: int = 20):
     return b.build(name=name)
 
 
-def build_rect_bowl(scene, name: str = "rect_bowl"):
+def build_rect_bowl(scene, name: str = "rect_bowl", color: str = "orange"):
     """A hollow rectangle bowl (tray): a floor plate and four walls. Held out of all training data."""
     hx, hy = RECT_BOWL_HALF
     t, h = BOWL_WALL_T, BOWL_HEIGHT
-    m, pm = _mat([0.9, 0.5, 0.1], 0.8), _physx(0.8)
+    m, pm = _mat(BOWL_COLORS[color], 0.8), _physx(0.8)
     b = scene.create_actor_builder()
     boxes = [
         ([0, 0, BOWL_FLOOR_T / 2], [hx, hy, BOWL_FLOOR_T / 2]),

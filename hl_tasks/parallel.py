@@ -24,7 +24,6 @@ indices with ``index % N == K``, so N shards together are exactly the unsharded 
 from __future__ import annotations
 
 import os
-import queue as queue_mod
 import socket
 import time
 import traceback
@@ -164,101 +163,124 @@ def _run_inline(spec: WorkerSpec, todo: list[int], on_done, stats: RunStats) -> 
 
 
 # ----------------------------------------------------------------------------- local processes
-def _process_main(spec: WorkerSpec, slot: int, inbox, outbox) -> None:
+def _process_main(spec: WorkerSpec, inbox, outbox) -> None:
+    """A worker process: builds the worker, then answers each index from ``inbox`` on its own pipe ``outbox``
+    (a pipe per worker, pickled here: a worker killed mid-send can only break its own pipe)."""
+    import pickle
+
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
         worker = spec.build()
     except BaseException:
-        outbox.put(("error", slot, None, f"building the worker failed:\n{traceback.format_exc()}"))
+        outbox.send_bytes(pickle.dumps(("error", None, f"building the worker failed:\n{traceback.format_exc()}")))
         return
     try:
         while True:
-            i = inbox.get()
+            i = inbox.recv()
             if i is None:
                 break
             try:
-                payload = _call(worker, i)
+                msg = pickle.dumps(("done", i, _call(worker, i)))
             except BaseException:
-                outbox.put(("error", slot, i, traceback.format_exc()))
+                outbox.send_bytes(pickle.dumps(("error", i, traceback.format_exc())))
                 break
-            outbox.put(("done", slot, i, payload))
+            outbox.send_bytes(msg)
     finally:
         _close(worker)
 
 
 def _run_processes(spec: WorkerSpec, todo: list[int], n: int, on_done, max_retries: int, stats: RunStats) -> None:
     import multiprocessing as mp
+    import pickle
+    from multiprocessing.connection import wait
 
     ctx = mp.get_context("spawn")
-    outbox = ctx.Queue()
     pending = deque(todo)
-    procs: dict[int, Any] = {}
-    inboxes: dict[int, Any] = {}
-    in_flight: dict[int, int] = {}
+    workers: dict[int, dict] = {}  # slot -> process, its pipes, the index it works on
     finished: set[int] = set()
     deaths: dict[int, int] = {}
     stopping = False
 
     def start(slot: int) -> None:
-        inboxes[slot] = ctx.Queue()
-        procs[slot] = ctx.Process(target=_process_main, args=(spec, slot, inboxes[slot], outbox), daemon=True)
-        procs[slot].start()
+        from_driver, to_w = ctx.Pipe(duplex=False)  # Pipe(duplex=False) is (receiving end, sending end)
+        from_w, to_driver = ctx.Pipe(duplex=False)
+        p = ctx.Process(target=_process_main, args=(spec, from_driver, to_driver), daemon=True)
+        p.start()
+        from_driver.close()
+        to_driver.close()
+        workers[slot] = dict(proc=p, send=to_w, recv=from_w, index=None)
         stats.workers_started += 1
 
     def dispatch(slot: int) -> None:
-        if pending and not stopping:
-            in_flight[slot] = pending.popleft()
-            inboxes[slot].put(in_flight[slot])
-        else:
-            inboxes[slot].put(None)
+        w = workers[slot]
+        w["index"] = pending.popleft() if pending and not stopping else None
+        try:
+            w["send"].send(w["index"])
+        except (BrokenPipeError, OSError):
+            pass  # it died: its sentinel says so next
+
+    def lost(slot: int) -> None:
+        nonlocal stopping
+        w = workers.pop(slot)
+        i = w["index"]
+        w["proc"].join(timeout=5)
+        if i is None or i in finished:
+            return
+        stats.workers_lost += 1
+        deaths[i] = deaths.get(i, 0) + 1
+        if deaths[i] > max_retries:
+            stats.errors.append(f"index {i} killed {deaths[i]} worker processes (last exit code {w['proc'].exitcode})")
+            stopping = True
+            return
+        pending.appendleft(i)
+        if not stopping:
+            start(slot)
+            dispatch(slot)
 
     try:
         for slot in range(min(n, len(todo))):
             start(slot)
             dispatch(slot)
-        while in_flight:
-            try:
-                kind, slot, i, payload = outbox.get(timeout=0.5)
-            except queue_mod.Empty:
-                for slot, p in list(procs.items()):
-                    if slot in in_flight and not p.is_alive():
-                        i = in_flight.pop(slot)
-                        stats.workers_lost += 1
-                        deaths[i] = deaths.get(i, 0) + 1
-                        if deaths[i] > max_retries:
-                            stats.errors.append(f"index {i} killed {deaths[i]} worker processes (last exit code {p.exitcode})")
-                            stopping = True
-                            continue
-                        if i not in finished:
-                            pending.appendleft(i)
-                        if not stopping:
-                            start(slot)
-                            dispatch(slot)
-                continue
-            if kind == "done":
-                in_flight.pop(slot, None)
-                if i not in finished:
-                    finished.add(i)
-                    stats.done += 1
-                    r, host, pid, dt = payload
-                    on_done(Done(i, r, host, pid, dt))
-                dispatch(slot)
-            else:  # a Python error in the worker (or while building it): stop handing out work
-                in_flight.pop(slot, None)
-                stats.errors.append(f"worker error{'' if i is None else f' on index {i}'}:\n{payload}")
-                stopping = True
-    finally:
-        for slot, p in procs.items():
-            if p.is_alive():
+        while any(w["index"] is not None for w in workers.values()):
+            by_conn = {id(w["recv"]): s for s, w in workers.items()}
+            by_sentinel = {w["proc"].sentinel: s for s, w in workers.items()}
+            ready = wait([w["recv"] for w in workers.values()] + list(by_sentinel))
+            for r in ready:
+                slot = by_conn.get(id(r))
+                if slot is None or slot not in workers:
+                    continue
                 try:
-                    inboxes[slot].put(None)
-                except (OSError, ValueError):
-                    pass
-        for p in procs.values():
-            p.join(timeout=10 if not stopping else 2)
-            if p.is_alive():
-                p.terminate()
-                p.join(timeout=5)
+                    kind, i, payload = pickle.loads(r.recv_bytes())
+                except (EOFError, OSError, pickle.UnpicklingError):
+                    lost(slot)  # died, maybe mid-message
+                    continue
+                if kind == "done":
+                    if i not in finished:
+                        finished.add(i)
+                        stats.done += 1
+                        res, host, pid, dt = payload
+                        on_done(Done(i, res, host, pid, dt))
+                    dispatch(slot)
+                else:  # a Python error in the worker (or while building it): stop handing out work
+                    workers[slot]["index"] = None
+                    stats.errors.append(f"worker error{'' if i is None else f' on index {i}'}:\n{payload}")
+                    stopping = True
+            for r in ready:
+                slot = by_sentinel.get(r)
+                if slot is not None and slot in workers and not workers[slot]["recv"].poll():
+                    lost(slot)
+    finally:
+        for w in workers.values():
+            try:
+                w["send"].send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        deadline = time.monotonic() + (10 if not stopping else 2)
+        for w in workers.values():
+            w["proc"].join(timeout=max(0.0, deadline - time.monotonic()))
+            if w["proc"].is_alive():
+                w["proc"].terminate()
+                w["proc"].join(timeout=5)
 
 
 # ----------------------------------------------------------------------------- Ray
@@ -306,6 +328,8 @@ def _run_ray(spec: WorkerSpec, todo: list[int], backend: Backend, on_done, max_r
         if pending and not stopping:
             i = pending.popleft()
             refs[actors[slot].run.remote(i)] = (slot, i)
+        else:  # nothing left for it: free its CPU for actors still waiting for one
+            ray.kill(actors.pop(slot), no_restart=True)
 
     try:
         for slot in range(min(backend.workers, len(todo))):
@@ -317,6 +341,11 @@ def _run_ray(spec: WorkerSpec, todo: list[int], backend: Backend, on_done, max_r
             try:
                 r, host, pid, dt = ray.get(ref)
             except RayActorError as e:  # the actor died: replace it and hand the index out again
+                if getattr(e, "actor_init_failed", False):  # a Python error while building it: a bug, not a death
+                    if not stopping:
+                        stats.errors.append(f"building the worker failed:\n{e}")
+                    stopping = True
+                    continue
                 stats.workers_lost += 1
                 deaths[i] = deaths.get(i, 0) + 1
                 if deaths[i] > max_retries:

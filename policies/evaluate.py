@@ -67,6 +67,8 @@ class Args(ScaleArgs):
     """decisions per episode for low-level policies"""
     max_control_steps: int | None = None
     """control steps of an episode for closed-loop control policies (BC; default policies.bc.env.EPISODE_STEPS)"""
+    env_kwarg: list[str] = field(default_factory=list)
+    """task options as key=value pairs passed to gym.make: --env-kwarg tray_color=blue (HLPlaceRectBowl-v1)"""
     opt: list[str] = field(default_factory=list)
     """policy options as key=value pairs: --opt samples=100 ckpt=PATH (--list-opts lists them)"""
     list_opts: bool = False
@@ -88,6 +90,17 @@ def parse_options(items: list[str]) -> dict:
             raise SystemExit(f"error: --opt {it!r} is not key=value")
         k, v = it.split("=", 1)
         out[k.strip()] = v.strip()
+    return out
+
+
+def parse_env_kwargs(items: list[str]) -> dict:
+    """``key=value`` task options; a value that reads as JSON (a number, true, a list) is that, else a string."""
+    out = {}
+    for k, v in parse_options(items).items():
+        try:
+            out[k] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k] = v
     return out
 
 
@@ -396,8 +409,12 @@ class EpisodeWorker:
         args = Args(**args_dict)
         self.seed = args.seed
         self.policy = make_policy(args.policy, **parse_options(args.opt))
+        env_kwargs = parse_env_kwargs(args.env_kwarg)
         if self.policy.kind == "control":
             from policies.bc.env import ControlWrapper
+
+            if env_kwargs:
+                raise ValueError(f"--env-kwarg is not supported for control policies ({args.policy})")
 
             self.wenv = ControlWrapper(
                 args.env,
@@ -408,7 +425,9 @@ class EpisodeWorker:
             every = 5 if args.videos else 0
             self.episode = lambda p, w, sd: run_control_episode(p, w, sd, video_every=every)  # noqa: E731
         else:
-            self.wenv = make_env(args.env, self.policy.kind, _max_steps(args, self.policy), self.policy.env_kwargs)
+            self.wenv = make_env(
+                args.env, self.policy.kind, _max_steps(args, self.policy), {**self.policy.env_kwargs, **env_kwargs}
+            )
             self.episode = run_episode
 
     def __call__(self, i: int):
@@ -416,6 +435,31 @@ class EpisodeWorker:
 
     def close(self) -> None:
         self.wenv.close()
+
+
+def _check_env_kwargs(env_id: str, kwargs: dict, policy_name: str, kind: str) -> None:
+    """Refuse, before any episode runs, task options that the task's constructor does not take."""
+    import inspect
+
+    from mani_skill.utils.registration import REGISTERED_ENVS
+
+    import hl_tasks  # noqa: F401
+
+    if kind == "control":
+        raise SystemExit(f"error: --env-kwarg is not supported for control policies ({policy_name})")
+    if env_id not in REGISTERED_ENVS:
+        raise SystemExit(f"error: unknown env id {env_id!r}")
+    names = set()
+    for c in REGISTERED_ENVS[env_id].cls.__mro__:
+        if "__init__" in c.__dict__:
+            names |= {
+                p.name
+                for p in inspect.signature(c.__init__).parameters.values()
+                if p.kind == p.KEYWORD_ONLY or p.default is not p.empty
+            }
+    unknown = sorted(set(kwargs) - names)
+    if unknown:
+        raise SystemExit(f"error: {env_id} takes no option(s) {', '.join(unknown)}; its options: {', '.join(sorted(names))}")
 
 
 def evaluate(args: Args) -> dict:
@@ -435,6 +479,8 @@ def evaluate(args: Args) -> dict:
         raise SystemExit(f"error: --episodes must be at least 1, got {args.episodes}")
     options = parse_options(args.opt)
     policy = make_policy(args.policy, **options)
+    if args.env_kwarg:
+        _check_env_kwargs(args.env, parse_env_kwargs(args.env_kwarg), args.policy, policy.kind)
     indices = shard_of(range(args.episodes), shard)
     seeds = [args.seed + i for i in indices]
     leaks, unchecked = check_seeds(policy, args.env, seeds)

@@ -23,7 +23,18 @@ import tyro
 from demos.writer import write_json_atomic
 from policies import evaluate as E
 
-SAME = ("policy", "env", "seed", "episodes", "opt", "max_steps", "max_low_level_steps", "max_control_steps", "allow_train_seeds")
+SAME = (
+    "policy",
+    "env",
+    "env_kwarg",
+    "seed",
+    "episodes",
+    "opt",
+    "max_steps",
+    "max_low_level_steps",
+    "max_control_steps",
+    "allow_train_seeds",
+)
 """evaluation arguments every shard must share"""
 
 

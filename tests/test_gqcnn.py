@@ -113,6 +113,8 @@ def test_generation_resumes_and_reports_corrupt_scene_files(grasp_data, tmp_path
     assert man["grasps"] >= 20 and len(scene_files(out)) == len(files)
     with pytest.raises(SystemExit, match="--resume"):
         generate(Args(**{**args.__dict__, "out": out}))
+    with pytest.raises(SystemExit, match="other settings.*grasps_per_scene"):
+        generate(Args(**{**args.__dict__, "out": out, "resume": True, "grasps_per_scene": args.grasps_per_scene + 1}))
 
 
 def test_gqcnn_training_lowers_the_loss_and_checkpoints_keep_normalisation(tmp_path):

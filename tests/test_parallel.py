@@ -81,6 +81,20 @@ def test_a_worker_exception_stops_the_run_with_its_traceback_and_keeps_the_resul
     assert {11, 12} <= set(got) and 13 not in got
 
 
+class Unpicklable:
+    """A worker whose result cannot travel back to the driver."""
+
+    def __call__(self, i: int):
+        return lambda: i
+
+
+def test_a_result_that_cannot_be_sent_and_a_worker_that_cannot_be_built_are_errors_not_hangs():
+    with pytest.raises(WorkError, match="index 0[\\s\\S]*pickle"):
+        run_indexed(WorkerSpec(Unpicklable), [0, 1], Backend("local", 2), lambda d: None)
+    with pytest.raises(WorkError, match="building the worker failed[\\s\\S]*TypeError"):
+        run_indexed(WorkerSpec(Square), [0, 1], Backend("local", 2), lambda d: None)
+
+
 # ----------------------------------------------------------------------------- the real jobs
 def _collect(out, **kw):
     from hl_tasks.collect_demos import Args, run_collection
@@ -108,7 +122,11 @@ def test_two_shards_merged_equal_the_unsharded_run_and_a_collision_is_refused(re
     ref_dir, ref = reference
     for k in (0, 1):
         m = _collect(tmp_path / f"s{k}", shard=f"{k}/2")
-        assert m["complete"] and m["episodes_found"] == N // 2
+        assert m["complete"] and m["episodes_found"] == N // 2 and validate(str(tmp_path / f"s{k}")).ok
+    from hl_tasks.collect_demos import CollectError
+
+    with pytest.raises(CollectError, match="holds no episode"):
+        _collect(tmp_path / "empty", shard="5/8")
     assert merge_datasets(str(tmp_path / "all"), [str(tmp_path / "s0"), str(tmp_path / "s1")]) == N
     assert _digests(tmp_path / "all") == ref
     assert validate(str(tmp_path / "all")).ok
@@ -183,6 +201,14 @@ def test_a_killed_ray_actor_loses_no_episode_and_writes_none_twice(reference, ra
     assert stats.workers_lost >= 1
     assert sorted(written) == list(range(N))
     assert _digests(out) == reference[1]
+
+
+@needs_ray
+def test_a_ray_worker_that_cannot_be_built_is_an_error_with_its_reason(ray_cluster):
+    from hl_tasks.collect_demos import CollectWorker
+
+    with pytest.raises(WorkError, match="building the worker failed[\\s\\S]*NoSuchTask"):
+        run_indexed(WorkerSpec(CollectWorker, (dict(env="NoSuchTask-v9"),)), [0, 1], Backend("ray", 2), lambda d: None)
 
 
 @needs_ray

@@ -240,3 +240,42 @@ def test_make_by_module_prefix_in_a_fresh_process():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "HLRelocateEnv" in out.stdout
+
+
+def test_tray_colour_option_paints_the_tray_the_round_bowls_blue_and_its_oracle_still_succeeds(tmp_path):
+    from policies.evaluate import Args, evaluate
+
+    imgs = {}
+    for colour in ("orange", "blue"):
+        env = make_env("HLPlaceRectBowl-v1", tray_color=colour)
+        env.reset(seed=1000)
+        imgs[colour] = env.unwrapped.render_scene_camera()["rgb"][0].numpy().astype(int)
+        env.close()
+    tray = np.abs(imgs["orange"] - imgs["blue"]).sum(-1) > 30  # the pixels that only the colour changes
+    assert tray.sum() > 30
+    orange, blue = imgs["orange"][tray].mean(0), imgs["blue"][tray].mean(0)
+    assert orange[0] > orange[2] + 40 and blue[2] > blue[0] + 40
+    env = make_env("HLPlaceRoundBowl-v1")  # the same blue as the round bowl: its pixels, under the same light
+    env.reset(seed=1000)
+    seg = env.unwrapped.render_scene_camera(segmentation=True)
+    bowl_id = env.unwrapped.objects["round_bowl"].per_scene_id[0].item()
+    bowl_px = seg["rgb"][0].numpy()[seg["segmentation"][0, ..., 0].numpy() == bowl_id].mean(0)
+    env.close()
+    assert np.abs(bowl_px - blue).max() < 40
+    with pytest.raises(ValueError, match="unknown tray_color 'green'"):
+        make_env("HLPlaceRectBowl-v1", tray_color="green")
+    s = evaluate(
+        Args(
+            policy="oracle",
+            env="HLPlaceRectBowl-v1",
+            env_kwarg=["tray_color=blue"],
+            episodes=2,
+            out=str(tmp_path / "oracle_blue"),
+            quiet=True,
+            videos=False,
+            strips=False,
+        )
+    )
+    assert s["success_rate"] == 1.0
+    with pytest.raises(SystemExit, match="takes no option"):
+        evaluate(Args(policy="oracle", env="HLPlaceRectBowl-v1", env_kwarg=["tray_colour=blue"], out=str(tmp_path / "x")))

@@ -159,9 +159,13 @@ class HLTaskEnv(BaseEnv):
         self.scene.add_directional_light([0.3, 0.2, -1.0], [0.8, 0.8, 0.8], shadow=self.enable_shadow)
         self.scene.add_directional_light([-0.2, -0.3, -1.0], [0.3, 0.3, 0.3])
 
+    def _builder_kwargs(self, kind: str) -> dict:
+        """Extra arguments of an object's builder (a task option such as the tray's colour)."""
+        return {}
+
     def _load_scene(self, options: dict):
         self.table = build_workspace_surface(self.scene)
-        self.objects = {kind: BUILDERS[kind](self.scene, name=kind) for kind in self.object_kinds}
+        self.objects = {kind: BUILDERS[kind](self.scene, name=kind, **self._builder_kwargs(kind)) for kind in self.object_kinds}
         b = self.scene.create_actor_builder()
         b.add_cylinder_visual(
             sapien.Pose([0, 0, 0.001], [0.7071068, 0.0, 0.7071068, 0.0]),

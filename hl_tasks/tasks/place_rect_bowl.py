@@ -2,6 +2,7 @@
 
 from mani_skill.utils.registration import register_env
 
+from hl_tasks.objects import BOWL_COLORS
 from hl_tasks.tasks.bowl_task import HLPlaceBowlEnv
 
 
@@ -21,6 +22,20 @@ class HLPlaceRectBowlEnv(HLPlaceBowlEnv):
     - the xy of the target's geometric centre lies inside the tray's inner rectangle (``is_obj_in_bowl_footprint``)
     - its centre is below the rim (``is_obj_below_rim``)
     - it is released and at rest (``is_released``, ``is_obj_at_rest``)
+
+    **Options:**
+    - ``tray_color="orange"`` (default) or ``"blue"``, the round bowl's colour: with blue the tray differs from the
+      training bowl in shape only, so a generalization result separates shape from colour
+      (``gym.make("HLPlaceRectBowl-v1", tray_color="blue")``; ``policies.evaluate --env-kwarg tray_color=blue``)
     """
 
     bowl_kind = "rect_bowl"
+
+    def __init__(self, *args, tray_color: str = "orange", **kwargs):
+        if tray_color not in BOWL_COLORS:
+            raise ValueError(f"unknown tray_color {tray_color!r}; choose one of: {', '.join(BOWL_COLORS)}")
+        self.tray_color = tray_color
+        super().__init__(*args, **kwargs)
+
+    def _builder_kwargs(self, kind: str) -> dict:
+        return dict(color=self.tray_color) if kind == self.bowl_kind else {}

@@ -379,6 +379,7 @@ def run(args: Args, log=print) -> dict:
         backend, shard = args.scale_backend(), args.scale_shard()
     except WorkError as e:
         raise SystemExit(f"error: {e}") from None
+    args.src = os.path.abspath(args.src)  # workers on other nodes read it at this path
     srcs = episode_paths(args.src)
     if args.num_episodes is not None:
         srcs = srcs[: args.num_episodes]

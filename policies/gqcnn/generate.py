@@ -191,6 +191,10 @@ def existing_scenes(out: str, log=print) -> dict[int, tuple[int, int]]:
     return done
 
 
+RESUME_KEYS = ("envs", "seed", "grasps_per_scene", "shard")
+RESUME_DEFAULTS = {"shard": None}
+
+
 def generate(args: Args, log=print) -> dict:
     from tqdm import tqdm
 
@@ -210,6 +214,16 @@ def generate(args: Args, log=print) -> dict:
     man_path = os.path.join(args.out, "manifest.json")
     if os.path.exists(man_path) and not args.resume:
         raise SystemExit(f"error: {args.out} already holds a grasp dataset; pass --resume to extend it or choose another --out")
+    if os.path.exists(man_path):  # --resume: the same dataset, or a mix of scenes would be counted
+        with open(man_path) as f:
+            was = json.load(f)["args"]
+        now = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(args).items()}
+        diff = {k: (was.get(k), now[k]) for k in RESUME_KEYS if was.get(k, RESUME_DEFAULTS.get(k)) != now[k]}
+        if diff:
+            raise SystemExit(
+                f"error: --resume with other settings than {man_path}: "
+                + ", ".join(f"{k}: was {a!r}, now {b!r}" for k, (a, b) in diff.items())
+            )
     os.makedirs(os.path.join(args.out, SCENES_DIR), exist_ok=True)
     done = existing_scenes(args.out, log) if args.resume else {}
     count = sum(v[0] for v in done.values())
