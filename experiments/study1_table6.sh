@@ -1,17 +1,22 @@
 #!/usr/bin/env bash
-# Study 1, Table 6: Transporter (plain, goal-conditioned) trained on 500 round-bowl demos, then the round and the
-# unseen rectangle bowl. SEED=0 reproduces the committed rows (the demos' own scenes: --allow-train-seeds);
-# SEED=1000 measures on the test seeds. The visual planner's columns come from study1_table5.sh.
+# Study 1, Table 6: Transporter (plain, goal-conditioned) trained on 500 round-bowl demos (seeds 0-499), then the
+# round bowl, the unseen rectangle bowl (orange) and the same tray in the round bowl's blue (shape only changes), on
+# the test seeds 1000+. The shipped checkpoints by default; TRAIN=1 retrains them first. The visual planner's
+# columns come from study1_table5.sh.
 set -euo pipefail
-SEED=${SEED:-0}; N=${N:-20}
-ALLOW=""; [ "$SEED" -lt 500 ] && ALLOW="--allow-train-seeds"
-python -m hl_tasks.collect_demos --env HLPlaceRoundBowl-v1 --num-episodes 500 --num-procs 2 --out runs/demos/round500 --resume
-python -m transporter_baseline.train --data runs/demos/round500 --out runs/transporter/plain500 --auto-resume
-python -m transporter_baseline.train --data runs/demos/round500 --out runs/transporter/goal500 --goal --auto-resume
-for t in HLPlaceRoundBowl-v1 HLPlaceRectBowl-v1; do
-  python -m policies.evaluate --policy transporter --env $t --episodes $N --seed $SEED --max-steps 3 $ALLOW \
-      --opt ckpt=runs/transporter/plain500/best.pt --out runs/eval/table6/transporter_s$SEED/$t --resume
-  python -m policies.evaluate --policy transporter_goal --env $t --episodes $N --seed $SEED --max-steps 3 $ALLOW \
-      --opt ckpt=runs/transporter/goal500/best.pt --out runs/eval/table6/transporter_goal_s$SEED/$t --resume
+SEED=${SEED:-1000}; N=${N:-30}; PROCS=${PROCS:-2}
+PLAIN=transporter; GOAL=transporter_goal
+if [ "${TRAIN:-0}" = 1 ]; then
+  python -m hl_tasks.collect_demos --env HLPlaceRoundBowl-v1 --num-episodes 500 --num-procs $PROCS --out runs/demos/round500 --resume
+  python -m transporter_baseline.train --data runs/demos/round500 --out runs/transporter/plain500 --auto-resume
+  python -m transporter_baseline.train --data runs/demos/round500 --out runs/transporter/goal500 --goal --auto-resume
+  PLAIN=runs/transporter/plain500/best.pt; GOAL=runs/transporter/goal500/best.pt
+fi
+for pol in transporter transporter_goal; do
+  CK=$PLAIN; [ $pol = transporter_goal ] && CK=$GOAL
+  common="--policy $pol --opt ckpt=$CK --episodes $N --seed $SEED --max-steps 3 --num-procs $PROCS --no-videos --resume"
+  python -m policies.evaluate $common --env HLPlaceRoundBowl-v1 --out runs/eval/table6/${pol}_s$SEED/round
+  python -m policies.evaluate $common --env HLPlaceRectBowl-v1 --out runs/eval/table6/${pol}_s$SEED/rect
+  python -m policies.evaluate $common --env HLPlaceRectBowl-v1 --env-kwarg tray_color=blue --out runs/eval/table6/${pol}_s$SEED/rect_blue
 done
-python -m policies.report evaluation runs/eval/table6/*/*/summary.json
+python -m policies.report evaluation runs/eval/table6/*_s$SEED/*/summary.json
