@@ -17,6 +17,7 @@ registered) can replay and convert it.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import sys
@@ -128,20 +129,37 @@ def merge_datasets(out_dir: str, inputs: list[str], renumber: bool = False) -> i
     return n
 
 
+def check_shards_agree(records: list[tuple[str, dict]], keys) -> None:
+    """Refuse shards (folder, record with an ``args`` dict) whose ``args`` differ in one of ``keys``, naming it."""
+    first_dir, first = records[0]
+    for d, r in records[1:]:
+        for k in keys:
+            a, b = first["args"].get(k), r["args"].get(k)
+            if a != b:
+                raise DatasetError(f"{first_dir} and {d} differ in {k} ({a!r} vs {b!r}): not shards of one job")
+
+
+def load_shard_records(folders: list[str], name: str, keys) -> list[tuple[str, dict]]:
+    """Each shard's ``name`` JSON (a manifest or an evaluation summary), checked to agree on ``keys``."""
+    out = []
+    for d in folders:
+        p = os.path.join(d, name)
+        if not os.path.exists(p):
+            raise DatasetError(f"{d} holds no {name} (an unfinished shard? finish it with --resume)")
+        with open(p) as f:
+            out.append((d, json.load(f)))
+    check_shards_agree(out, keys)
+    return out
+
+
 def _joined_manifest(inputs: list[str], indices: list[int]) -> dict | None:
     """One manifest for the shards of one collection (None when the inputs have none); shards whose settings
     differ are refused with the setting named."""
     mans = [(d, load_manifest(d)) for d in inputs]
     if not all(m for _, m in mans):
         return None
-    first_dir, first = mans[0]
-    same = {k: v for k, v in first["args"].items() if k not in RUN_KEYS}
-    for d, m in mans[1:]:
-        for k, v in same.items():
-            if m["args"].get(k) != v:
-                raise DatasetError(
-                    f"{first_dir} and {d} differ in {k} ({v!r} vs {m['args'].get(k)!r}): not shards of one collection"
-                )
+    first = mans[0][1]
+    check_shards_agree(mans, [k for k in first["args"] if k not in RUN_KEYS])
     n = max(int(m["args"].get("num_episodes", 0)) for _, m in mans)
     args = dict(first["args"], shard=None, num_episodes=n, num_procs=None, backend=None, ray_address=None)
     return dict(

@@ -150,6 +150,16 @@ def _close(worker) -> None:
         close()
 
 
+def _may_retry(i: int, deaths: dict[int, int], max_retries: int, stats: RunStats, what: str) -> bool:
+    """Count a worker lost while on index ``i``; False (and an error recorded) once ``i`` killed too many of them."""
+    stats.workers_lost += 1
+    deaths[i] = deaths.get(i, 0) + 1
+    if deaths[i] > max_retries:
+        stats.errors.append(f"index {i} killed {deaths[i]} {what}")
+        return False
+    return True
+
+
 def _run_inline(spec: WorkerSpec, todo: list[int], on_done, stats: RunStats) -> None:
     worker = spec.build()
     stats.workers_started = 1
@@ -226,10 +236,7 @@ def _run_processes(spec: WorkerSpec, todo: list[int], n: int, on_done, max_retri
         w["proc"].join(timeout=5)
         if i is None or i in finished:
             return
-        stats.workers_lost += 1
-        deaths[i] = deaths.get(i, 0) + 1
-        if deaths[i] > max_retries:
-            stats.errors.append(f"index {i} killed {deaths[i]} worker processes (last exit code {w['proc'].exitcode})")
+        if not _may_retry(i, deaths, max_retries, stats, f"worker processes (last exit code {w['proc'].exitcode})"):
             stopping = True
             return
         pending.appendleft(i)
@@ -346,10 +353,7 @@ def _run_ray(spec: WorkerSpec, todo: list[int], backend: Backend, on_done, max_r
                         stats.errors.append(f"building the worker failed:\n{e}")
                     stopping = True
                     continue
-                stats.workers_lost += 1
-                deaths[i] = deaths.get(i, 0) + 1
-                if deaths[i] > max_retries:
-                    stats.errors.append(f"index {i} killed {deaths[i]} Ray actors (last: {type(e).__name__})")
+                if not _may_retry(i, deaths, max_retries, stats, f"Ray actors (last: {type(e).__name__})"):
                     stopping = True
                     continue
                 pending.appendleft(i)

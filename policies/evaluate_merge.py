@@ -47,18 +47,14 @@ class Args:
 
 
 def merge(args: Args) -> dict:
-    sums = []
-    for d in args.shards:
-        p = os.path.join(d, "summary.json")
-        if not os.path.exists(p):
-            raise SystemExit(f"error: {d} holds no summary.json (an unfinished shard? finish it with --resume)")
-        with open(p) as f:
-            sums.append((d, json.load(f)))
-    first_dir, first = sums[0]
-    for d, s in sums[1:]:
-        for k in SAME:
-            if s["args"].get(k) != first["args"].get(k):
-                raise SystemExit(f"error: {first_dir} and {d} differ in {k} ({first['args'].get(k)!r} vs {s['args'].get(k)!r})")
+    from demos.merge import load_shard_records
+    from demos.reader import DatasetError
+
+    try:
+        sums = load_shard_records(args.shards, "summary.json", SAME)
+    except DatasetError as e:
+        raise SystemExit(f"error: {e}") from None
+    first = sums[0][1]
     owner: dict[int, str] = {}
     records = []
     for d, _ in sums:

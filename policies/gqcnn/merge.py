@@ -9,7 +9,6 @@ settings (``envs``, ``seed``, ``grasps_per_scene``, ``num_grasps``). ``OUT/manif
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import sys
@@ -32,18 +31,13 @@ class Args:
 
 
 def merge(args: Args) -> dict:
-    mans = []
-    for d in args.shards:
-        p = os.path.join(d, "manifest.json")
-        if not os.path.exists(p):
-            raise SystemExit(f"error: {d} holds no manifest.json (an unfinished shard? finish it with --resume)")
-        with open(p) as f:
-            mans.append((d, json.load(f)))
-    for d, m in mans[1:]:
-        for k in SAME:
-            a, b = mans[0][1]["args"].get(k), m["args"].get(k)
-            if a != b:
-                raise SystemExit(f"error: {mans[0][0]} and {d} differ in {k} ({a!r} vs {b!r}): not shards of one dataset")
+    from demos.merge import load_shard_records
+    from demos.reader import DatasetError
+
+    try:
+        mans = load_shard_records(args.shards, "manifest.json", SAME)
+    except DatasetError as e:
+        raise SystemExit(f"error: {e}") from None
     owner, grasps, pos = {}, 0, 0
     for d, _ in mans:
         for path in scene_files(d):
