@@ -84,7 +84,8 @@ def hl_throughput(env_id: str, n: int, procs: int, pin: bool) -> dict:
     )
 
 
-def maniskill_tool_seconds(n: int) -> float:
+def maniskill_tool_seconds(n: int, cpu: int | None = None) -> float:
+    """Wall seconds of ManiSkill's motion-planning tool collecting ``n`` PickCube-v1 episodes (on core ``cpu`` if given)."""
     with tempfile.TemporaryDirectory() as d:
         cmd = [
             sys.executable,
@@ -100,7 +101,8 @@ def maniskill_tool_seconds(n: int) -> float:
         ]
         env = dict(os.environ, OMP_NUM_THREADS="1")
         t = time.perf_counter()
-        subprocess.run(cmd + [str(n)], check=True, capture_output=True, env=env)
+        pin = (lambda: os.sched_setaffinity(0, {cpu})) if cpu is not None else None
+        subprocess.run(cmd + [str(n)], check=True, capture_output=True, env=env, preexec_fn=pin)
         return time.perf_counter() - t
 
 

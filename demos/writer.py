@@ -18,7 +18,9 @@ class TrajectoryRecord:
     """The ManiSkill part of an episode: control actions and the env state before/after each."""
 
     actions: list[np.ndarray] = field(default_factory=list)
-    env_states: list[dict] = field(default_factory=list)  # N + 1 state dicts (numpy)
+    env_states: Any = field(default_factory=list)
+    """the N + 1 env states: a list of ``{group: {name: (D,)}}`` dicts, or any object whose ``stacked()``
+    gives ``{group: {name: (N + 1, D)}}`` (``hl_tasks.sim_state.StateLog``)"""
     terminated: list[bool] = field(default_factory=list)
     truncated: list[bool] = field(default_factory=list)
     success: list[bool] = field(default_factory=list)
@@ -51,7 +53,13 @@ def host_tag() -> str:
     return f"{socket.gethostname()}-{os.getpid()}"
 
 
-def write_states(group: h5py.Group, states: list[dict]) -> None:
+def write_states(group: h5py.Group, states) -> None:
+    if hasattr(states, "stacked"):
+        for kind, arrays in states.stacked().items():
+            sub = group.create_group(kind)
+            for name, arr in arrays.items():
+                sub.create_dataset(name, data=np.asarray(arr, np.float32))
+        return
     for kind in ("actors", "articulations"):
         sub = group.create_group(kind)
         names = states[0][kind].keys()

@@ -7,6 +7,6 @@ that never imported the pack.
 
 __version__ = "0.1.0"
 
-from hl_tasks.tasks import TASK_IDS  # noqa: E402  (registers the envs)
+from hl_tasks.tasks import CONTROL_TASK_IDS, TASK_IDS  # noqa: E402  (registers the envs)
 
-__all__ = ["TASK_IDS", "__version__"]
+__all__ = ["TASK_IDS", "CONTROL_TASK_IDS", "__version__"]

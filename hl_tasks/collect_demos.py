@@ -4,6 +4,8 @@
     python -m hl_tasks.collect_demos --env HLRelocate-v1 --num-episodes 500 --num-procs 2
     python -m hl_tasks.collect_demos --env HLPickPlaceRandom-v1 --policy random --num-episodes 5000
     python -m hl_tasks.collect_demos --out DIR --resume    # continue an interrupted collection
+    python -m hl_tasks.collect_demos --env HLCubeToGoal-v1 --num-episodes 3000 --seed 10000 --num-procs 2
+                               # the behaviour-cloning study's setting: its reactive expert, state + image every step
 
     python -m hl_tasks.collect_demos ... --backend ray --num-procs 16 --ray-address auto   # on a Ray cluster
     python -m hl_tasks.collect_demos ... --shard 3/8 --out DIR_3   # one task of a job array (then demos.merge)
@@ -15,7 +17,9 @@ the only writer: every finished episode is written atomically to ``DIR/episodes/
 ``--resume`` collects only the missing episodes. At the end the episodes are merged into ManiSkill's
 ``DIR/trajectory.h5`` + ``trajectory.json`` and ``DIR/manifest.json`` records the arguments, success rate and
 failure reasons. Shards (``--shard K/N``: the episodes with ``i % N == K``) are joined, indices kept, by
-``python -m demos.merge --out ALL DIR_0 ... DIR_N-1``.
+``python -m demos.merge --out ALL DIR_0 ... DIR_N-1``. A control task (``HLCubeToGoal-v1``) writes control
+episodes instead (``demos.control_episode``: the state, the 96x96 frame, the expert's action and the env state
+at every step), one file each, with the same resume, scale-out and manifest.
 """
 
 from __future__ import annotations
@@ -45,8 +49,9 @@ class Args(ScaleArgs):
     """number of episodes (high-level examples) the dataset should hold"""
     out: str | None = None
     """output folder (default: runs/demos/<env>-<policy>)"""
-    policy: Literal["oracle", "random", "babbling"] = "oracle"
-    """oracle: the scripted task expert; random: random pick-and-place; babbling: 20 random end-effector moves"""
+    policy: Literal["oracle", "random", "babbling", "expert"] = "oracle"
+    """oracle: the scripted task expert; random: random pick-and-place; babbling: 20 random end-effector moves;
+    expert: a control task's reactive expert (HLCubeToGoal-v1; its only policy, chosen by itself)"""
     seed: int = 0
     """seed of episode 0; episode i uses seed + i"""
     image_size: int = 64
@@ -76,10 +81,21 @@ def check_args(args: Args) -> str:
 
     import hl_tasks
 
-    if args.env not in hl_tasks.TASK_IDS:
-        known = ", ".join(hl_tasks.TASK_IDS)
+    if args.env not in hl_tasks.TASK_IDS + hl_tasks.CONTROL_TASK_IDS:
+        known = ", ".join(hl_tasks.TASK_IDS + hl_tasks.CONTROL_TASK_IDS)
         hint = " (a ManiSkill task, but not an hl-tasks one)" if args.env in REGISTERED_ENVS else ""
         raise CollectError(f"unknown env id {args.env!r}{hint}; choose one of: {known}")
+    if is_control(args) and args.policy == "oracle":
+        args.policy = "expert"  # a control task's one policy
+    if is_control(args) != (args.policy == "expert"):
+        raise CollectError(
+            f"--policy {args.policy} does not apply to {args.env}: "
+            + (
+                "a control task collects its reactive expert (--policy expert)"
+                if is_control(args)
+                else "--policy expert is for the control tasks"
+            )
+        )
     if args.num_episodes < 1:
         raise CollectError(f"--num-episodes must be at least 1, got {args.num_episodes}")
     try:
@@ -113,6 +129,24 @@ def check_args(args: Args) -> str:
     return out
 
 
+def is_control(args: Args) -> bool:
+    """Whether the task is a closed-loop control task (control episodes, ``demos.control_episode``)."""
+    import hl_tasks
+
+    return args.env in hl_tasks.CONTROL_TASK_IDS
+
+
+def episode_summary(path: str, control: bool) -> tuple[str, int, bool, str]:
+    """(env id, seed, success, status) of a finished episode file; ``DatasetError`` if it cannot be read."""
+    if control:
+        from demos.control_episode import read_control_attrs
+
+        a = read_control_attrs(path)
+        return str(a["env_id"]), int(a["seed"]), bool(a["success"]), "ok" if a["success"] else "not_at_goal"
+    ep = read_episode(path, load_images=False)
+    return ep.env_id, ep.seed, ep.success, ep.status
+
+
 MANIFEST_KEYS = ("env", "policy", "seed", "image_size", "T", "pick_object_prob", "pick_jitter", "place_in_bowl_prob", "shard")
 MANIFEST_DEFAULTS = {"pick_jitter": 0.01, "place_in_bowl_prob": 0.0, "shard": None}
 """values of keys added after a manifest was written (older collections used these)"""
@@ -143,9 +177,9 @@ def scan_existing(out: str, args: Args, log=print) -> set[int]:
     for p in paths:
         idx = episode_index_of(p)
         try:
-            ep = read_episode(p, load_images=False)
-            if ep.env_id != args.env or ep.seed != args.seed + idx:
-                raise DatasetError(f"{p}: env {ep.env_id} seed {ep.seed} does not belong to this collection")
+            env_id, seed, _, _ = episode_summary(p, is_control(args))
+            if env_id != args.env or seed != args.seed + idx:
+                raise DatasetError(f"{p}: env {env_id} seed {seed} does not belong to this collection")
             done.add(idx)
         except DatasetError as e:
             bad_dir = os.path.join(ep_dir, "corrupt")
@@ -173,6 +207,11 @@ class CollectWorker:
         torch.set_num_threads(1)
         a = Args(**args_dict)
         self.seed = a.seed
+        if a.policy == "expert":
+            from hl_tasks.control_collection import ControlCollector
+
+            self.collector = ControlCollector(a.env)
+            return
         self.collector = EpisodeCollector(
             CollectConfig(a.env, a.policy, a.image_size, a.T, a.pick_object_prob, a.pick_jitter, a.place_in_bowl_prob)
         )
@@ -216,10 +255,18 @@ def run_collection(args: Args, log=print) -> dict:
 
         bar = tqdm(total=len(todo), desc=f"{args.env} {args.policy}", unit="ep", dynamic_ncols=True)
 
+    control = is_control(args)
+
     def on_done(d) -> None:
         rec = d.result
-        write_episode(out, rec)
-        results[d.index] = (rec.success, rec.status)
+        if control:
+            from demos.control_episode import write_control_episode
+
+            write_control_episode(out, rec)
+            results[d.index] = (rec.success, "ok" if rec.success else "not_at_goal")
+        else:
+            write_episode(out, rec)
+            results[d.index] = (rec.success, rec.status)
         if bar is not None:
             n_ok = sum(s for s, _ in results.values())
             bar.set_postfix(success=f"{n_ok / len(results):.0%}", eps=f"{len(results) / (time.time() - t0):.2f}/s")
@@ -243,12 +290,12 @@ def run_collection(args: Args, log=print) -> dict:
     paths = episode_paths(out)
     indices = {episode_index_of(p) for p in paths}
     complete = all(i in indices for i in wanted)
-    eps = [read_episode(p, load_images=False) for p in paths]
+    eps = [episode_summary(p, control) for p in paths]
     manifest.update(
         complete=complete,
         episodes_found=len(eps),
-        success_rate=(sum(e.success for e in eps) / len(eps)) if eps else 0.0,
-        status_counts=dict(Counter(e.status for e in eps)),
+        success_rate=(sum(e[2] for e in eps) / len(eps)) if eps else 0.0,
+        status_counts=dict(Counter(e[3] for e in eps)),
         collected_now=len(results),
         seconds_now=elapsed,
         episodes_per_second_now=(len(results) / elapsed) if elapsed > 0 and results else 0.0,
@@ -257,7 +304,7 @@ def run_collection(args: Args, log=print) -> dict:
         workers_lost=stats.workers_lost if stats else None,
         errors=errors,
     )
-    if complete:
+    if complete and not control:  # control episodes stay one file each (demos.control_episode)
         path, n = write_maniskill_trajectory(out)
         manifest["maniskill_trajectory"] = os.path.basename(path)
     write_json_atomic(manifest_path, manifest)
@@ -280,9 +327,12 @@ def main(args: Args) -> int:
     print(
         f"collected {m['episodes_found']} {m['policy']} episode(s) of {m['env_id']} into {m['out']}\n"
         f"  success rate {m['success_rate']:.1%}, outcomes {m['status_counts']}, "
-        f"{m['episodes_per_second_now']:.2f} episodes/s on {m['backend']}\n"
-        f"  ManiSkill trajectory: {os.path.join(m['out'], 'trajectory.h5')} (+ .json); validate with: python -m demos.validate {m['out']}"
+        f"{m['episodes_per_second_now']:.2f} episodes/s on {m['backend']}"
     )
+    if "maniskill_trajectory" in m:
+        print(
+            f"  ManiSkill trajectory: {os.path.join(m['out'], 'trajectory.h5')} (+ .json); validate with: python -m demos.validate {m['out']}"
+        )
     return 0
 
 

@@ -20,6 +20,7 @@ from hl_tasks.decomposer import DecomposerConfig, actions_from_keyframes
 from hl_tasks.executor import ExecutorConfig, KeyframeExecutor
 from hl_tasks.oracles import oracle_action
 from hl_tasks.random_policies import BabblingConfig, RandomPickPlaceConfig, babbling_keyframes, random_pick_place
+from hl_tasks.sim_state import StateLog
 from hl_tasks.wrappers import HighLevelConfig, default_executor_config, plan_pick_place
 
 POLICIES = ("oracle", "random", "babbling")
@@ -58,9 +59,15 @@ def make_collection_env(cfg: CollectConfig):
     return gym.make(cfg.env_id, **cfg.env_kwargs())
 
 
-def _state_numpy(env) -> dict:
-    s = env.unwrapped.get_state_dict()
-    return {grp: {k: v[0].cpu().numpy().copy() for k, v in d.items()} for grp, d in s.items()}
+def freeze_startup_heap() -> None:
+    """Move every object alive now (the imported modules: torch, SAPIEN, mplib) out of the garbage collector's
+    reach, so that the full ``gc.collect()`` ManiSkill runs at every scene rebuild (each reset here) walks only
+    the objects made since: 0.3 s a reset becomes ~0.1 ms. Nothing alive now is ever freed by a cycle
+    collection afterwards, so call it in a worker after its imports and before its env exists."""
+    import gc
+
+    gc.collect()
+    gc.freeze()
 
 
 class EpisodeCollector:
@@ -71,6 +78,7 @@ class EpisodeCollector:
             raise ValueError(f"unknown policy {cfg.policy!r}; expected one of {POLICIES}")
         self.cfg = cfg
         self.source = source or cfg.policy
+        freeze_startup_heap()
         self.env = make_collection_env(cfg)
         self.hl_cfg = HighLevelConfig(decomposer=DecomposerConfig(T=cfg.T))
         ex_cfg: ExecutorConfig = default_executor_config(self.env)
@@ -86,7 +94,7 @@ class EpisodeCollector:
         _, _, terminated, truncated, info = out
         t = self._traj
         t.actions.append(np.asarray(action, dtype=np.float32))
-        t.env_states.append(_state_numpy(self.env))
+        t.env_states.append()
         t.terminated.append(bool(np.asarray(terminated).reshape(-1)[0]))
         t.truncated.append(bool(np.asarray(truncated).reshape(-1)[0]))
         t.success.append(bool(np.asarray(info["success"]).reshape(-1)[0]))
@@ -103,7 +111,8 @@ class EpisodeCollector:
         if reset:
             env.reset(seed=seed)
         u = env.unwrapped
-        self._traj = TrajectoryRecord(env_states=[_state_numpy(env)])
+        self._traj = TrajectoryRecord(env_states=StateLog(env))  # bound to this reset's scene
+        self._traj.env_states.append()
         rng = np.random.RandomState(seed + 7919)  # the policy's own randomness, fixed by the episode seed
         cam = u.scene_camera_geometry()
         hl: dict[str, np.ndarray] = {}
@@ -175,6 +184,7 @@ class EpisodeCollector:
             goal_depth=goal["depth"][0, ..., 0].cpu().numpy().astype(np.int16),
         )
         traj, self._traj = self._traj, None
+        traj.env_states = traj.env_states.freeze()
         meta = dict(
             env_kwargs=cfg.env_kwargs(),
             max_episode_steps=int(env.spec.max_episode_steps or 0),

@@ -403,12 +403,14 @@ class EpisodeWorker:
     def __init__(self, args_dict: dict, threads: int):
         import torch
 
+        from hl_tasks.collection import freeze_startup_heap
         from policies.registry import make_policy
 
         torch.set_num_threads(threads)
         args = Args(**args_dict)
         self.seed = args.seed
         self.policy = make_policy(args.policy, **parse_options(args.opt))
+        freeze_startup_heap()  # after the policy's imports and weights, before its env
         env_kwargs = parse_env_kwargs(args.env_kwarg)
         if self.policy.kind == "control":
             from policies.bc.env import ControlWrapper

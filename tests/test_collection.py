@@ -1,10 +1,8 @@
 """Motion-planned execution, oracles and `collect_demos` in the real simulator."""
 
 import os
-import signal
 import subprocess
 import sys
-import time
 
 import h5py
 import numpy as np
@@ -138,81 +136,33 @@ def test_random_and_babbling_datasets_share_one_format(tmp_path):
             assert set(item["frame_stage"].tolist()) == {0, 1, 2, 3}
 
 
-def test_killed_worker_then_resume_gives_exactly_n_valid_episodes(tmp_path):
-    import psutil
+def test_bad_inputs_are_clear_errors_and_lose_nothing(tmp_path, capsys):
+    """(A worker killed mid-collection, and --resume after it: tests/test_parallel.py.)"""
+    from hl_tasks.collect_demos import Args, main
 
-    out = tmp_path / "killed"
-    n = 6
-    proc = subprocess.Popen(
-        [
-            PY,
-            "-m",
-            "hl_tasks.collect_demos",
-            "--env",
-            "HLRelocate-v1",
-            "--num-episodes",
-            str(n),
-            "--num-procs",
-            "2",
-            "--out",
-            str(out),
-            "--quiet",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=ENV,
-    )
-    deadline = time.time() + 300
-    while time.time() < deadline and len(list((out / "episodes").glob("ep_*.h5"))) < 1:
-        time.sleep(0.5)
-    workers = psutil.Process(proc.pid).children(recursive=True)
-    workers = [w for w in workers if "python" in w.name().lower() and w.pid != proc.pid]
-    assert workers, "no worker processes found"
-    os.kill(workers[-1].pid, signal.SIGKILL)
-    _, err = proc.communicate(timeout=600)
-    found_before = {os.path.basename(p) for p in episode_paths(str(out))}
-    if proc.returncode != 0:
-        assert "--resume" in err
-    r = _run(
-        "hl_tasks.collect_demos",
-        "--env",
-        "HLRelocate-v1",
-        "--num-episodes",
-        str(n),
-        "--num-procs",
-        "2",
-        "--out",
-        str(out),
-        "--quiet",
-        "--resume",
-    )
-    assert r.returncode == 0, r.stderr[-3000:]
-    paths = episode_paths(str(out))
-    names = [os.path.basename(p) for p in paths]
-    assert names == [f"ep_{i:06d}.h5" for i in range(n)]
-    assert found_before <= set(names)
-    assert validate(str(out)).ok
-
-
-def test_bad_inputs_are_clear_errors_and_lose_nothing(tmp_path):
-    r = _run("hl_tasks.collect_demos", "--env", "NoSuchTask-v9", "--out", str(tmp_path / "x"))
+    r = _run("hl_tasks.collect_demos", "--env", "NoSuchTask-v9", "--out", str(tmp_path / "x"))  # the CLI's exit code
     assert r.returncode == 1 and "unknown env id 'NoSuchTask-v9'" in r.stderr
-    r = _run("hl_tasks.collect_demos", "--num-episodes", "0", "--out", str(tmp_path / "x"))
-    assert r.returncode == 1 and "--num-episodes must be at least 1" in r.stderr
-    r = _run("hl_tasks.collect_demos", "--policy", "random", "--place-in-bowl-prob", "1.5", "--out", str(tmp_path / "x"))
-    assert r.returncode == 1 and "--place-in-bowl-prob must be a probability in [0, 1], got 1.5" in r.stderr
+
+    def refused(message: str, **kw) -> None:
+        assert main(Args(**kw)) == 1
+        assert message in capsys.readouterr().err
+
+    refused("--num-episodes must be at least 1", num_episodes=0, out=str(tmp_path / "x"))
+    refused(
+        "--place-in-bowl-prob must be a probability in [0, 1], got 1.5",
+        policy="random",
+        place_in_bowl_prob=1.5,
+        out=str(tmp_path / "x"),
+    )
     blocker = tmp_path / "a_file"
     blocker.write_text("not a folder")
-    r = _run("hl_tasks.collect_demos", "--out", str(blocker / "sub"))
-    assert r.returncode == 1 and "cannot write to --out" in r.stderr
+    refused("cannot write to --out", out=str(blocker / "sub"))
 
     out = tmp_path / "ds"
-    r = _run("hl_tasks.collect_demos", "--env", "HLRelocate-v1", "--num-episodes", "2", "--out", str(out), "--quiet")
-    assert r.returncode == 0, r.stderr[-2000:]
+    kw = dict(env="HLRelocate-v1", num_episodes=2, out=str(out), quiet=True)
+    assert main(Args(**kw)) == 0
     # collecting again into the same folder without --resume refuses, and keeps what is there
-    r = _run("hl_tasks.collect_demos", "--env", "HLRelocate-v1", "--num-episodes", "2", "--out", str(out), "--quiet")
-    assert r.returncode == 1 and "pass --resume" in r.stderr
+    refused("pass --resume", **kw)
     assert len(episode_paths(str(out))) == 2
     # a truncated episode file is reported by name by the validator and recollected on resume
     victim = episode_paths(str(out))[1]
@@ -220,12 +170,13 @@ def test_bad_inputs_are_clear_errors_and_lose_nothing(tmp_path):
     size = os.path.getsize(victim)
     with open(victim, "r+b") as f:
         f.truncate(size // 3)
-    r = _run("demos.validate", str(out))
-    assert r.returncode == 1 and os.path.basename(victim) in r.stdout
+    report = validate(str(out))
+    assert not report.ok and any(os.path.basename(victim) in p for p in report.problems)
     mtime_good = os.path.getmtime(good)
-    r = _run("hl_tasks.collect_demos", "--env", "HLRelocate-v1", "--num-episodes", "2", "--out", str(out), "--quiet", "--resume")
-    assert r.returncode == 0, r.stderr[-2000:]
-    assert "corrupt episode file" in r.stdout and os.path.basename(victim) in r.stdout
+    capsys.readouterr()
+    assert main(Args(**kw, resume=True)) == 0
+    said = capsys.readouterr().out
+    assert "corrupt episode file" in said and os.path.basename(victim) in said
     assert os.path.getmtime(good) == mtime_good  # the good episode was kept, not rewritten
     assert validate(str(out)).ok
     assert list((out / "episodes" / "corrupt").iterdir())  # the bad file was moved aside, not deleted

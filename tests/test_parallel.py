@@ -9,7 +9,6 @@ import os
 import signal
 import threading
 import time
-from dataclasses import asdict
 
 import pytest
 
@@ -143,9 +142,44 @@ def test_two_shards_merged_equal_the_unsharded_run_and_a_collision_is_refused(re
     assert not (tmp_path / "bad").exists()
 
 
-def test_collection_on_two_processes_equals_the_serial_run(reference, tmp_path):
-    m = _collect(tmp_path / "p2", num_procs=2)
-    assert m["backend"] == "2 local processes" and _digests(tmp_path / "p2") == reference[1]
+def _kill_when_first_episode_lands(out, match, killed: list, timeout: float = 300.0) -> threading.Thread:
+    """A thread that SIGKILLs one of this process's worker processes (``match(command line)``) once ``out`` holds an
+    episode, so the worker dies in the middle of its next one."""
+    import psutil
+
+    def run():
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            if list((out / "episodes").glob("ep_*.h5")):
+                for p in psutil.Process().children(recursive=True):  # this test's own workers only
+                    try:
+                        cmd = " ".join(p.cmdline())
+                    except psutil.Error:
+                        continue
+                    if match(cmd):
+                        os.kill(p.pid, signal.SIGKILL)
+                        killed.append(p.pid)
+                        return
+            time.sleep(0.2)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    return t
+
+
+def test_a_killed_worker_process_loses_nothing_and_resume_finishes_a_cut_collection(reference, tmp_path):
+    """collect_demos on 2 local processes, one SIGKILLed mid-episode: every episode written once and equal to the
+    serial run's; then an episode file lost from the folder is collected again by --resume."""
+    out, killed = tmp_path / "p2", []
+    t = _kill_when_first_episode_lands(out, lambda cmd: "spawn_main" in cmd and "resource_tracker" not in cmd, killed)
+    m = _collect(out, num_procs=2)
+    t.join(5)
+    assert killed, "no worker process was found to kill"
+    assert m["backend"] == "2 local processes" and m["workers_lost"] >= 1 and m["collected_now"] == N, m
+    assert _digests(out) == reference[1]
+    os.remove(episode_paths(str(out))[1])
+    m = _collect(out, resume=True)
+    assert m["complete"] and m["collected_now"] == 1 and _digests(out) == reference[1]
 
 
 def test_evaluation_records_are_the_same_serial_on_two_processes_and_in_shards(tmp_path):
@@ -176,30 +210,14 @@ def ray_cluster():
 
 
 @needs_ray
-def test_ray_collects_the_serial_episodes(reference, ray_cluster, tmp_path):
-    m = _collect(tmp_path / "ray", backend="ray", num_procs=2)
-    assert m["backend"].startswith("ray (2 actor(s)") and _digests(tmp_path / "ray") == reference[1]
-
-
-@needs_ray
-def test_a_killed_ray_actor_loses_no_episode_and_writes_none_twice(reference, ray_cluster, tmp_path):
-    from demos.writer import write_episode
-    from hl_tasks.collect_demos import Args, CollectWorker
-
-    out = tmp_path / "killed"
-    written, killed = [], []
-
-    def on_done(d):
-        written.append(d.index)
-        write_episode(str(out), d.result)
-        if not killed:  # the actor that finished first is mid-way through its next episode a second later
-            killed.append(d.pid)
-            threading.Timer(1.0, os.kill, (d.pid, signal.SIGKILL)).start()
-
-    args = Args(env=ENV_ID, num_episodes=N, out=str(out))
-    stats = run_indexed(WorkerSpec(CollectWorker, (asdict(args),)), range(N), Backend("ray", 2), on_done)
-    assert stats.workers_lost >= 1
-    assert sorted(written) == list(range(N))
+def test_collect_demos_on_ray_loses_nothing_to_a_killed_actor(reference, ray_cluster, tmp_path):
+    """--backend ray with an actor SIGKILLed mid-episode: replaced, its episode collected again, the serial episodes."""
+    out, killed = tmp_path / "ray", []
+    t = _kill_when_first_episode_lands(out, lambda cmd: "ray::_RayWorker" in cmd, killed)
+    m = _collect(out, backend="ray", num_procs=2)
+    t.join(5)
+    assert killed, "no Ray actor process was found to kill"
+    assert m["backend"].startswith("ray (2 actor(s)") and m["workers_lost"] >= 1 and m["collected_now"] == N
     assert _digests(out) == reference[1]
 
 

@@ -1,5 +1,6 @@
 """The hl-tasks tasks; importing this module registers them in ManiSkill's registry."""
 
+from hl_tasks.tasks.cube_to_goal import HLCubeToGoalEnv
 from hl_tasks.tasks.pick_place_random import HLPickPlaceRandomEnv
 from hl_tasks.tasks.place_rect_bowl import HLPlaceRectBowlEnv
 from hl_tasks.tasks.place_round_bowl import HLPlaceRoundBowlEnv
@@ -13,9 +14,14 @@ TASK_IDS = (
     "HLPlaceRectBowl-v1",
     "HLPickPlaceRandom-v1",
 )
+"""the pick-and-place tasks (goal images, oracle pick-and-places, the high-level action wrapper)"""
+CONTROL_TASK_IDS = ("HLCubeToGoal-v1",)
+"""closed-loop control tasks (a reactive expert, no goal image): the behaviour-cloning study's setting"""
 
 __all__ = [
     "TASK_IDS",
+    "CONTROL_TASK_IDS",
+    "HLCubeToGoalEnv",
     "HLRelocateEnv",
     "HLRelocateObstaclesEnv",
     "HLPlaceRoundBowlEnv",

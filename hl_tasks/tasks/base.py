@@ -16,6 +16,7 @@ import torch
 from mani_skill.agents.robots import Panda
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils.structs import Actor, Link
 from mani_skill.utils.structs.pose import Pose
 
 from hl_tasks import geometry as G
@@ -272,8 +273,40 @@ class HLTaskEnv(BaseEnv):
         stacked = torch.stack([fn(k) for k in kinds], dim=1)
         return stacked[torch.arange(self.num_envs, device=self.device), self._target_slot]
 
+    # ------------------------------------------------------------------ state reads of evaluate()
+    # evaluate() runs at every control step; on the CPU with one sub-environment a pose read through
+    # ManiSkill's batched wrappers costs ~0.1 ms (a list of sapien.Pose turned into tensors), about as
+    # much as a physics sub-step, so these read the same float32 numbers from SAPIEN directly.
+    direct_reads = True
+    """read evaluate()'s poses and velocities from SAPIEN directly where that is exact (False: ManiSkill's wrappers)"""
+
+    @property
+    def _direct_reads(self) -> bool:
+        return self.direct_reads and not self.gpu_sim_enabled and self.num_envs == 1
+
+    def pose_of(self, obj: Actor | Link) -> torch.Tensor:
+        """(n, 7) raw pose [p, wxyz] of an Actor or a Link: ``obj.pose.raw_pose``, read directly where possible."""
+        if not self._direct_reads:
+            return obj.pose.raw_pose
+        o = obj._objs[0]
+        p = o.entity_pose if isinstance(obj, Link) else o.pose
+        return torch.from_numpy(np.concatenate([p.p, p.q]))[None]
+
+    def speeds_of(self, actor: Actor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(n,) norms of an actor's linear and angular velocity."""
+        if not self._direct_reads:
+            return torch.linalg.norm(actor.linear_velocity, dim=-1), torch.linalg.norm(actor.angular_velocity, dim=-1)
+        body = actor._bodies[0]
+        v = torch.from_numpy(np.stack([body.linear_velocity, body.angular_velocity]))
+        n = torch.linalg.norm(v, dim=-1)
+        return n[:1], n[1:]
+
+    def tcp_p(self) -> torch.Tensor:
+        """(n, 3) world position of the TCP (``agent.tcp_pose.p``)."""
+        return self.pose_of(self.agent.tcp)[:, :3]
+
     def target_pose_pq(self) -> tuple[torch.Tensor, torch.Tensor]:
-        raw = self._select_target(lambda k: self.objects[k].pose.raw_pose)
+        raw = self._select_target(lambda k: self.pose_of(self.objects[k]))
         return raw[:, :3], raw[:, 3:]
 
     def target_centre(self) -> torch.Tensor:
@@ -300,10 +333,10 @@ class HLTaskEnv(BaseEnv):
         q = self.agent.robot.get_qpos()
         gap = q[:, -1] + q[:, -2]
         width = self._target_grasp_width
-        far = torch.linalg.norm(p - self.agent.tcp_pose.p, dim=-1) > self.grasp_query_radius
+        far = torch.linalg.norm(p - self.tcp_p(), dim=-1) > self.grasp_query_radius
         released = far | (gap > width + 0.005)
-        lin = self._select_target(lambda k: torch.linalg.norm(self.objects[k].linear_velocity, dim=-1))
-        ang = self._select_target(lambda k: torch.linalg.norm(self.objects[k].angular_velocity, dim=-1))
+        speeds = self._select_target(lambda k: torch.stack(self.speeds_of(self.objects[k]), dim=-1))
+        lin, ang = speeds[:, 0], speeds[:, 1]
         at_rest = (lin <= self.rest_lin_vel) & (ang <= self.rest_ang_vel)
         return released, at_rest
 

@@ -56,9 +56,10 @@ class HLPlaceBowlEnv(HLTaskEnv):
         return np.concatenate([[bowl.x, bowl.y, z], yaw_quat(yaw, pl.flipped)])
 
     def evaluate(self):
-        bowl = self.objects[self.bowl_kind].pose
-        d = self.target_centre()[:, :2] - bowl.p[:, :2]
-        yaw = quat_yaw(bowl.q)
+        bowl = self.pose_of(self.objects[self.bowl_kind])
+        centre = self.target_centre()
+        d = centre[:, :2] - bowl[:, :2]
+        yaw = quat_yaw(bowl[:, 3:])
         c, s = torch.cos(yaw), torch.sin(yaw)
         local = torch.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], dim=-1)
         hx, hy = OBJECT_SPECS[self.bowl_kind].inner_half_extent
@@ -67,7 +68,7 @@ class HLPlaceBowlEnv(HLTaskEnv):
         else:
             inside = (local[:, 0].abs() <= hx) & (local[:, 1].abs() <= hy)
         # the object's centre is below the rim: it rests within the bowl, not on top of its wall
-        below_rim = (self.target_centre_z() - bowl.p[:, 2]) < BOWL_HEIGHT
+        below_rim = (centre[:, 2] - bowl[:, 2]) < BOWL_HEIGHT
         released, at_rest = self._target_released_and_at_rest()
         return {
             "success": inside & below_rim & released & at_rest,

@@ -61,7 +61,7 @@ class HLRelocateEnv(HLTaskEnv):
 
     def evaluate(self):
         c = self.target_centre()
-        dist = torch.linalg.norm(c[:, :2] - self.goal_site.pose.p[:, :2], dim=-1)
+        dist = torch.linalg.norm(c[:, :2] - self.pose_of(self.goal_site)[:, :2], dim=-1)
         at_goal = dist <= self.goal_thresh
         released, at_rest = self._target_released_and_at_rest()
         return {

@@ -85,10 +85,10 @@ class HLRelocateObstaclesEnv(HLRelocateEnv):
         upright = torch.ones(n, dtype=torch.bool, device=self.device)
         for kind in OBSTACLE_KINDS:
             active = torch.as_tensor([kind in l.placements for l in self._layouts], device=self.device)
-            pose = self.objects[kind].pose
-            moved = torch.linalg.norm(pose.p[:, :2] - self._initial_object_pose[kind][:, :2], dim=-1)
+            pose = self.pose_of(self.objects[kind])
+            moved = torch.linalg.norm(pose[:, :2] - self._initial_object_pose[kind][:, :2], dim=-1)
             not_moved &= ~active | (moved <= OBSTACLE_MOVE_TOL)
-            upright &= ~active | (quat_tilt(pose.q) <= OBSTACLE_TILT_TOL)
+            upright &= ~active | (quat_tilt(pose[:, 3:]) <= OBSTACLE_TILT_TOL)
         out["obstacles_not_moved"] = not_moved
         out["obstacles_upright"] = upright
         out["fail"] = ~(not_moved & upright)

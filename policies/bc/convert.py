@@ -43,10 +43,10 @@ import sapien
 import torch
 import tyro
 
+from demos.control_episode import ControlEpisode, write_control_episode
 from hl_tasks import geometry as G
 from hl_tasks.parallel import ScaleArgs, WorkError, WorkerSpec, run_indexed, shard_of
 from policies.bc import env as E
-from policies.bc.data import BC_FORMAT, BC_FORMAT_VERSION
 
 ROUND_KINDS = ("football",)
 
@@ -158,32 +158,6 @@ def pose_error(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
 
 
 # ----------------------------------------------------------------------------- one episode
-@dataclass
-class Converted:
-    index: int
-    seed: int
-    env_id: str
-    success: bool
-    """the task's success at some step (ManiSkill's success_once)"""
-    success_at_end: bool
-    actions: np.ndarray
-    """the executed actions (with the noise): replaying them reproduces the episode"""
-    expert_actions: np.ndarray
-    """the expert's action at every step (the BC label)"""
-    obs: np.ndarray
-    rgb: np.ndarray | None
-    depth: np.ndarray | None
-    at_goal: np.ndarray
-    step_success: np.ndarray
-    env_states: list
-    seconds: float
-    source: str
-    target_kind: str
-    noise: float = 0.0
-    labeler: str = "converter"
-    """who gave the labels (the converter's controller)"""
-
-
 class Converter:
     def __init__(self, env_id: str, args: Args):
         self.env_id, self.args = env_id, args
@@ -192,9 +166,9 @@ class Converter:
     def close(self):
         self.env.close()
 
-    def convert(self, demo_path: str) -> Converted:
+    def convert(self, demo_path: str) -> ControlEpisode:
         from demos.reader import read_episode
-        from hl_tasks.collection import _state_numpy
+        from hl_tasks.sim_state import state_numpy
 
         a = self.args
         t0 = time.perf_counter()
@@ -208,7 +182,7 @@ class Converter:
         env = self.env
         obs, _ = env.reset(seed=ep.seed)
         out = dict(
-            actions=[], expert=[], obs=[E.state_vector(obs)], rgb=[], depth=[], at_goal=[], success=[], states=[_state_numpy(env)]
+            actions=[], expert=[], obs=[E.state_vector(obs)], rgb=[], depth=[], at_goal=[], success=[], states=[state_numpy(env)]
         )
 
         def record_images():
@@ -235,7 +209,7 @@ class Converter:
             out["obs"].append(E.state_vector(o))
             out["at_goal"].append(bool(info["is_obj_at_goal"][0]))
             out["success"].append(bool(info["success"][0]))
-            out["states"].append(_state_numpy(env))
+            out["states"].append(state_numpy(env))
             record_images()
 
         def reach(target, g, tol, rot_tol):
@@ -278,7 +252,7 @@ class Converter:
             after_toggle[0] = False
         info = env.unwrapped.evaluate()
         n = len(out["actions"])
-        return Converted(
+        return ControlEpisode(
             index=ep.episode_index + a.index_offset,
             seed=ep.seed,
             env_id=ep.env_id,
@@ -295,54 +269,11 @@ class Converter:
             seconds=time.perf_counter() - t0,
             source=os.path.abspath(demo_path),
             target_kind=str(env.unwrapped.target_kind()),
-            noise=a.noise,
-        )
-
-
-def write_converted(out_dir: str, c: Converted) -> str:
-    from demos.format import EPISODES_DIR, episode_filename
-    from demos.writer import write_h5_atomic, write_states
-
-    def fill(f):
-        t = f.create_group("traj")
-        t.create_dataset("actions", data=c.actions.astype(np.float32))
-        t.create_dataset("expert_actions", data=c.expert_actions.astype(np.float32))
-        t.create_dataset("obs", data=c.obs.astype(np.float32))
-        n = len(c.actions)
-        for key, val in (
-            ("success", c.step_success),
-            ("is_obj_at_goal", c.at_goal),
-            ("terminated", c.step_success),
-            ("truncated", np.zeros(n, bool)),
-            ("fail", np.zeros(n, bool)),
-        ):
-            t.create_dataset(key, data=np.asarray(val, bool))
-        write_states(t.create_group("env_states"), c.env_states)
-        if c.rgb is not None:
-            t.create_dataset("rgb", data=c.rgb, compression="gzip", compression_opts=4)
-            t.create_dataset("depth", data=c.depth, compression="gzip", compression_opts=4)
-        attrs = dict(
-            format=BC_FORMAT,
-            format_version=BC_FORMAT_VERSION,
-            env_id=c.env_id,
-            episode_index=c.index,
-            seed=c.seed,
-            success=c.success,
-            success_at_end=c.success_at_end,
-            num_steps=n,
-            noise=c.noise,
             control_mode=E.CONTROL_MODE,
             control_freq=E.CONTROL_FREQ,
-            source=c.source,
-            target_kind=c.target_kind,
-            labeler=c.labeler,
-            env_kwargs_json=json.dumps(E.bc_env_kwargs()),
-            seconds=c.seconds,
+            env_kwargs=E.bc_env_kwargs(),
+            noise=a.noise,
         )
-        for k, v in attrs.items():
-            f.attrs[k] = v
-
-    return write_h5_atomic(os.path.join(out_dir, EPISODES_DIR, episode_filename(c.index)), fill)
 
 
 # ----------------------------------------------------------------------------- the job
@@ -354,7 +285,7 @@ class ConvertWorker:
         self.args = Args(**args_dict)
         self.converter = Converter(env_id, self.args)
 
-    def __call__(self, i: int) -> Converted:
+    def __call__(self, i: int) -> ControlEpisode:
         from demos.format import EPISODES_DIR, episode_filename
 
         return self.converter.convert(os.path.join(self.args.src, EPISODES_DIR, episode_filename(i)))
@@ -422,7 +353,7 @@ def run(args: Args, log=print) -> dict:
 
     def on_done(d) -> None:
         c = d.result
-        write_converted(args.out, c)
+        write_control_episode(args.out, c)
         results[c.index] = (c.success, len(c.actions), episode_score(c.at_goal))
         bar.update(1)
         bar.set_postfix(success=f"{np.mean([v[0] for v in results.values()]):.0%}")

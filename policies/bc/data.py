@@ -14,9 +14,7 @@ import h5py
 import numpy as np
 import torch
 
-BC_FORMAT = "hl-tasks-bc-episode"
-"""the ``format`` attribute of a converted episode file (``policies.bc.convert`` writes them)"""
-BC_FORMAT_VERSION = 1
+from demos.control_episode import CONTROL_FORMAT as BC_FORMAT  # the file layout: demos.control_episode
 
 
 class BCDataError(RuntimeError):
