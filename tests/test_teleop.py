@@ -230,8 +230,9 @@ def test_browser_click_pick_and_place_then_save(tmp_path):
             page.click("#execute")
             page.wait_for_function("document.getElementById('status').textContent.startsWith('solved')", timeout=180000)
             page.wait_for_timeout(800)
-            os.makedirs("docs/images", exist_ok=True)
-            page.screenshot(path="docs/images/teleop.png", full_page=True)
+            shot = tmp_path / "teleop.png"  # docs/images/teleop.png is this screenshot, copied by hand
+            page.screenshot(path=str(shot), full_page=True)
+            assert shot.stat().st_size > 10_000
             page.keyboard.press("s")
             page.wait_for_function("document.getElementById('saved').textContent === '1'", timeout=60000)
             browser.close()
