@@ -78,7 +78,14 @@ def _floor_episode(env, rec, targets) -> dict:
     pending = False
     frames = []
 
+    spent = dict(physics=0.0, captures=0.0)
+
     def capture():
+        t = time.perf_counter()
+        _capture()
+        spent["captures"] += time.perf_counter() - t
+
+    def _capture():
         nonlocal pending
         if pending:
             frames.append((cam.get_picture("Color"), cam.get_picture("PositionSegmentation")))
@@ -92,10 +99,12 @@ def _floor_episode(env, rec, targets) -> dict:
         capture()
         k += 1
     for step, targ in enumerate(targets, start=1):
+        t = time.perf_counter()
         for j, x in zip(joints, targ):
             j.set_drive_target(x)
         for _ in range(n_sub):
             px.step()
+        spent["physics"] += time.perf_counter() - t
         while k < len(shots) and shots[k] == step:
             capture()
             k += 1
@@ -105,7 +114,9 @@ def _floor_episode(env, rec, targets) -> dict:
     art = u.agent.robot._objs[0]
     last = rec.trajectory.env_states.stacked()["articulations"][u.agent.robot.name][-1]
     exact = bool(np.array_equal(np.r_[art.qpos, art.qvel].astype(np.float32), np.r_[last[13:22], last[22:31]]))
-    return dict(seconds=seconds, reset_seconds=reset_s, captures=len(frames), exact=exact)
+    return dict(
+        seconds=seconds, reset_seconds=reset_s, captures=len(frames), exact=exact, **{f"{k}_seconds": v for k, v in spent.items()}
+    )
 
 
 def _collector_and_floor(env_id: str, n: int, seed: int, cpu: int | None, queue) -> None:
@@ -145,6 +156,8 @@ def _collector_and_floor(env_id: str, n: int, seed: int, cpu: int | None, queue)
             floor_seconds_per_episode=sum(f["seconds"] for f in floor) / n,
             floor_reset_seconds_per_episode=sum(f["reset_seconds"] for f in floor) / n,
             floor_captures_per_episode=sum(f["captures"] for f in floor) / n,
+            floor_physics_seconds_per_episode=sum(f["physics_seconds"] for f in floor) / n,
+            floor_capture_seconds_per_episode=sum(f["captures_seconds"] for f in floor) / n,
             floor_replay_exact=all(f["exact"] for f in floor),
         )
     )
@@ -164,18 +177,17 @@ def main(args: Args) -> dict:
     tn = maniskill_tool_seconds(args.maniskill_episodes + 1, cpu=cpu)
     ms = (tn - t1) / args.maniskill_episodes
     col = res["collector_seconds_per_episode"]
+    bound = (
+        res["floor_seconds_per_episode"] + res["collector_reset_seconds_per_episode"] + res["collector_plan_seconds_per_episode"]
+    )
     out = dict(
         machine=dict(cpus=os.cpu_count(), python=sys.version.split()[0]),
         env=args.env,
         seeds=[args.seed, args.seed + args.episodes - 1],
         **res,
         collector_over_floor=col / res["floor_seconds_per_episode"],
-        collector_over_floor_plus_reset_and_planning=col
-        / (
-            res["floor_seconds_per_episode"]
-            + res["collector_reset_seconds_per_episode"]
-            + res["collector_plan_seconds_per_episode"]
-        ),
+        floor_plus_reset_and_planning_seconds=bound,
+        collector_over_floor_plus_reset_and_planning=col / bound,
         maniskill_tool=dict(env="PickCube-v1", obs_mode="rgb", seconds_per_episode=ms, runs_seconds=(t1, tn)),
         ratio_vs_maniskill=ms / col,
         one_process=one,
@@ -188,12 +200,17 @@ def main(args: Args) -> dict:
         f"{res['collector_plan_seconds_per_episode']:.3f}; {res['control_steps_per_episode']:.0f} control steps, success {res['success_rate']:.0%})"
     )
     print(
-        f"  floor     {res['floor_seconds_per_episode']:.3f} s/ep ({res['floor_captures_per_episode']:.0f} captures; "
+        f"  floor     {res['floor_seconds_per_episode']:.3f} s/ep (physics {res['floor_physics_seconds_per_episode']:.3f}, "
+        f"{res['floor_captures_per_episode']:.0f} captures {res['floor_capture_seconds_per_episode']:.3f}; "
         f"replay exact: {res['floor_replay_exact']}); collector / floor = {out['collector_over_floor']:.2f}x, "
         f"collector / (floor + reset + planning) = {out['collector_over_floor_plus_reset_and_planning']:.2f}x"
     )
     print(
         f"  ManiSkill's tool (PickCube-v1, --obs-mode rgb) {ms:.3f} s/ep: {out['ratio_vs_maniskill']:.2f}x slower than the collector"
+    )
+    print(
+        f"  floor + reset + planning (what no cut of bookkeeping removes): {bound:.3f} s/ep, so the collector can be "
+        f"{ms / bound:.2f}x faster than ManiSkill's tool at most"
     )
     print(
         f"  2 processes {two['episodes_per_second']:.2f} ep/s against 1 process {one['episodes_per_second']:.2f} ep/s: "

@@ -43,10 +43,6 @@ class ControlCollector:
     def close(self) -> None:
         self.env.close()
 
-    def _frame(self):
-        out = self.u.render_scene_camera()
-        return out["rgb"][0].cpu().numpy(), out["depth"][0, ..., 0].cpu().numpy().astype(np.int16)
-
     def collect(self, index: int, seed: int) -> ControlEpisode:
         from hl_tasks.cube_expert import cube_expert_action
         from hl_tasks.tasks.cube_to_goal import CONTROL_FREQ
@@ -58,21 +54,29 @@ class ControlCollector:
         obs, rgb, depth, actions, at_goal, success = [], [], [], [], [], []
 
         def observe():
+            """The state now; the frame of now starts rendering and is fetched by ``fetch`` after the next
+            step (the expert acts from the state, so the CPU renderer works while the physics steps)."""
             obs.append(self.u.study_state()[0].cpu().numpy().astype(np.float32))
             if self.images:
-                r, d = self._frame()
-                rgb.append(r)
-                depth.append(d)
+                self.u.begin_scene_capture()
+
+        def fetch():
+            if self.images:
+                out = self.u.finish_scene_capture()
+                rgb.append(out["rgb"][0].cpu().numpy())
+                depth.append(out["depth"][0, ..., 0].cpu().numpy().astype(np.int16))
 
         observe()
         for _ in range(self.steps):
             a = cube_expert_action(obs[-1])
             _, _, _, _, info = self.env.step(a)
+            fetch()
             states.append()
             actions.append(a)
             at_goal.append(bool(info["is_obj_at_goal"][0]))
             success.append(bool(info["success"][0]))
             observe()
+        fetch()
         acts = np.stack(actions)
         return ControlEpisode(
             index=index,

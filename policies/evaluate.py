@@ -352,8 +352,13 @@ def summarize(records: list[dict], args: Args, policy, options: dict) -> dict:
 
 def _max_steps(args: Args, policy) -> int:
     if policy.kind == "control":
+        from policies.bc.cube_env import CUBE_ENV_ID
         from policies.bc.env import EPISODE_STEPS
 
+        if args.env == CUBE_ENV_ID:
+            from hl_tasks.tasks.cube_to_goal import EPISODE_STEPS as CUBE_STEPS
+
+            return args.max_control_steps or CUBE_STEPS
         return args.max_control_steps or EPISODE_STEPS
     return args.max_steps if policy.kind == "high_level" else args.max_low_level_steps
 
@@ -413,17 +418,20 @@ class EpisodeWorker:
         freeze_startup_heap()  # after the policy's imports and weights, before its env
         env_kwargs = parse_env_kwargs(args.env_kwarg)
         if self.policy.kind == "control":
+            from policies.bc.cube_env import CUBE_ENV_ID, CubeControlWrapper
             from policies.bc.env import ControlWrapper
 
             if env_kwargs:
                 raise ValueError(f"--env-kwarg is not supported for control policies ({args.policy})")
-
-            self.wenv = ControlWrapper(
-                args.env,
-                _max_steps(args, self.policy),
-                images=getattr(self.policy, "needs_images", True),
-                views=getattr(self.policy, "needs_views", ()),
-            )
+            if args.env == CUBE_ENV_ID:
+                self.wenv = CubeControlWrapper(_max_steps(args, self.policy), images=getattr(self.policy, "needs_images", True))
+            else:
+                self.wenv = ControlWrapper(
+                    args.env,
+                    _max_steps(args, self.policy),
+                    images=getattr(self.policy, "needs_images", True),
+                    views=getattr(self.policy, "needs_views", ()),
+                )
             every = 5 if args.videos else 0
             self.episode = lambda p, w, sd: run_control_episode(p, w, sd, video_every=every)  # noqa: E731
         else:

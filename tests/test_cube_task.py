@@ -95,3 +95,51 @@ def test_collect_demos_records_the_expert_state_and_image_at_every_step(tmp_path
     assert m["complete"] and m["collected_now"] == 1 and m["episodes_found"] == 3
     with pytest.raises(CollectError, match="--policy random does not apply to HLCubeToGoal-v1"):
         run_collection(Args(env="HLCubeToGoal-v1", policy="random", out=str(tmp_path / "x")), log=lambda *_: None)
+
+
+@pytest.fixture(scope="module")
+def cube_demos(tmp_path_factory):
+    """Expert demos 0-3 (seeds 10000-10003): index 0 is the test split, 1-3 train (policies.train.seeds)."""
+    from hl_tasks.collect_demos import Args, run_collection
+
+    out = tmp_path_factory.mktemp("cube_demos")
+    run_collection(Args(env="HLCubeToGoal-v1", num_episodes=4, seed=10000, out=str(out), quiet=True), log=lambda *_: None)
+    return str(out)
+
+
+@pytest.mark.parametrize("name", ["bc_state", "bc_cnn"])
+def test_bc_models_train_on_the_cube_demos_and_run_in_the_harness(cube_demos, tmp_path, name):
+    from policies.bc.checkpoint import load_bc
+    from policies.bc.train import Args, train
+    from policies.evaluate import Args as EvalArgs
+    from policies.evaluate import evaluate
+
+    res = train(Args(model=name, data=[cube_demos], out=str(tmp_path / "m"), steps=20, eval_every=10, warmup=0, quiet=True))
+    assert res["steps"] == 20 and res["train_episodes"] == 3
+    model, _ = load_bc(str(tmp_path / "m" / "last.pt"))
+    cfg = model.cfg
+    assert cfg.setting == "cube" and cfg.state_dim == C.STATE_DIM and cfg.action_dim == 4
+    if cfg.images:  # the study's image input: the 96x96 RGB frame alone
+        assert (cfg.image_size, cfg.image_channels, cfg.uses_proprio, cfg.aux_weight) == (96, 3, False, 0.0)
+    s = evaluate(
+        EvalArgs(
+            policy=name,
+            env="HLCubeToGoal-v1",
+            out=str(tmp_path / "ev"),
+            episodes=2,
+            seed=1000,
+            quiet=True,
+            opt=[f"ckpt={tmp_path / 'm' / 'last.pt'}"],
+        )
+    )
+    assert s["episodes"] == 2 and s["max_steps"] == C.EPISODE_STEPS and 0 <= s["avg_score"] <= C.EPISODE_STEPS
+
+
+def test_the_expert_row_runs_in_the_harness(tmp_path):
+    from policies.evaluate import Args as EvalArgs
+    from policies.evaluate import evaluate
+
+    s = evaluate(
+        EvalArgs(policy="cube_expert", env="HLCubeToGoal-v1", out=str(tmp_path / "ev"), episodes=3, seed=1000, quiet=True)
+    )
+    assert s["success_rate"] == 1.0 and s["avg_score"] > 30

@@ -68,6 +68,10 @@ class BCPolicy(Policy):
         self.t = 0
 
     def _input(self, obs) -> torch.Tensor:
+        if self.model.cfg.setting == "cube":
+            from policies.bc.cube_env import cube_image_input
+
+            return cube_image_input(obs["rgb"]) if self.model.cfg.images else torch.as_tensor(obs["state"], dtype=torch.float32)
         if self.model.cfg.images:
             from policies.bc.data import camera_input
 

@@ -38,3 +38,18 @@ class RandomPolicy(Policy):
             return Decision(random_pick_place(env, rs, RandomPickPlaceConfig()).to_array())
         lo, hi = action_bounds()
         return Decision(self.rng.uniform(lo, hi))
+
+
+@register("cube_expert")
+class CubeExpertPolicy(Policy):
+    """HLCubeToGoal-v1's reactive scripted expert (``hl_tasks.cube_expert``), from the study's state: the expert
+    row of the behaviour-cloning study's Table 1."""
+
+    kind = "control"
+    needs_images = False
+    needs_views = ()
+
+    def act(self, obs, env) -> Decision:
+        from hl_tasks.cube_expert import cube_expert_action
+
+        return Decision(cube_expert_action(obs["state"]))

@@ -162,6 +162,12 @@ class BCDataset(torch.utils.data.Dataset):
                 break
         if not eps:
             raise BCDataError(f"{folder}: no successful converted episodes in the selection")
+        from policies.bc.cube_env import setting_of
+
+        settings = {setting_of(str(e["attrs"]["env_id"])) for e in eps}
+        if len(settings) > 1:
+            raise BCDataError(f"{folder}: episodes of both BC settings ({sorted(settings)}); keep one task's demos a folder")
+        self.setting = settings.pop()
         self.images, self.window = images, window
         self.episode_index = [e["episode_index"] for e in eps]
         # the label is the expert's action (the executed one carries the DART noise)
@@ -169,8 +175,12 @@ class BCDataset(torch.utils.data.Dataset):
         # observation before each action (the last observation of an episode has no action)
         from policies.bc.env import kind_index, policy_state
 
-        kinds = np.concatenate([np.full(len(e["actions"]), kind_index(e["target_kind"])) for e in eps])
-        self.states = policy_state(np.concatenate([e["obs"][:-1] for e in eps]), kinds)
+        obs = np.concatenate([e["obs"][:-1] for e in eps])
+        if self.setting == "cube":  # the study's state vector as it is
+            self.states = torch.as_tensor(obs, dtype=torch.float32)
+        else:
+            kinds = np.concatenate([np.full(len(e["actions"]), kind_index(e["target_kind"])) for e in eps])
+            self.states = policy_state(obs, kinds)
         if images:
             self.rgb = torch.as_tensor(np.concatenate([e["rgb"][:-1] for e in eps]))
             self.depth = torch.as_tensor(np.concatenate([e["depth"][:-1] for e in eps]))
@@ -198,6 +208,10 @@ class BCDataset(torch.utils.data.Dataset):
         return len(self.actions)
 
     def _obs(self, rows: torch.Tensor) -> torch.Tensor:
+        if self.images and self.setting == "cube":
+            from policies.bc.cube_env import cube_image_input
+
+            return cube_image_input(self.rgb[rows].numpy())
         if self.images:
             return camera_input(self.rgb[rows].numpy(), self.depth[rows].numpy())
         return self.states[rows]
@@ -237,8 +251,11 @@ class BCDataset(torch.utils.data.Dataset):
         return self._obs(rows - self.step_in_episode[rows])
 
     def proprio(self, rows) -> torch.Tensor:
-        """The robot's state (n, 16) at dataset rows (the current step of each window)."""
+        """The robot's state (n, 16) at dataset rows (the current step of each window; the relocation setting)."""
         from policies.bc.env import proprio
+
+        if self.setting == "cube":
+            raise BCDataError("the cube setting's image models see the image only (no robot state input)")
 
         return proprio(self.states[torch.as_tensor(rows)])
 

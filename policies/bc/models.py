@@ -104,6 +104,9 @@ class BCConfig:
     """actions predicted per step (action chunking, Zhao et al. 2023): the head's Gaussian is over the next ``chunk``
     actions of the demo; steps past the demo's end are masked out of the loss. The policy executes the temporal
     ensemble of the overlapping chunks (``policies.bc.chunking``); 1 is the study's single action"""
+    setting: str = "relocate"
+    """``relocate`` (HLRelocate-v1's converted demos: the policy state of ``policies.bc.env``, RGB-D images) or
+    ``cube`` (HLCubeToGoal-v1, the study's own setting: its 25-number state, 96x96 RGB; ``policies.bc.cube_env``)"""
 
     def __post_init__(self):
         if self.model not in MODELS:
@@ -112,6 +115,19 @@ class BCConfig:
             raise ValueError(f"unknown image encoder {self.encoder!r}; choose from {ENCODERS}")
         if self.chunk < 1:
             raise ValueError(f"chunk must be at least 1, got {self.chunk}")
+        from policies.bc.cube_env import SETTINGS
+
+        if self.setting not in SETTINGS:
+            raise ValueError(f"unknown BC setting {self.setting!r}; choose from {SETTINGS}")
+        if (
+            self.setting == "cube"
+            and self.images
+            and (self.proprio or self.aux_weight > 0 or self.first_frame or self.bottleneck)
+        ):
+            raise ValueError(
+                "the cube setting's image models see the image only, as the study's: proprio, aux_weight, first_frame and "
+                "bottleneck are the relocation setting's (its robot state and scene read-out indices)"
+            )
         if self.bottleneck and self.images and self.aux_weight <= 0:
             raise ValueError("bottleneck=True feeds the head the auxiliary read-out of the scene state: it needs aux_weight > 0")
 
@@ -161,6 +177,7 @@ class BCConfig:
         d.setdefault("nll_beta", 0.0)
         d.setdefault("bottleneck", False)
         d.setdefault("chunk", 1)
+        d.setdefault("setting", "relocate")
         return cls(**d)
 
 
@@ -313,7 +330,8 @@ class BCModel(nn.Module):
             c = self.cfg.image_channels
             if x.shape[1] != c:
                 raise ValueError(
-                    f"{self.cfg.model}: image input has {x.shape[1]} channels, expected {c} (the scene camera's RGB-D)"
+                    f"{self.cfg.model}: image input has {x.shape[1]} channels, expected {c} (the scene camera's "
+                    f"{'RGB' if self.cfg.setting == 'cube' else 'RGB-D'})"
                 )
             scene = (x - self.image_mean[:, None, None]) / self.image_std[:, None, None]
             if self.cfg.first_frame:

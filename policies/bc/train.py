@@ -46,7 +46,8 @@ class Args(TrainArgs):
     """width of the head's hidden layer (the latent is half of it; the study's is 64)"""
     ignore_velocities: bool = True
     """drop the joint velocities from the state input (their normalisation makes them zero): cloned policies
-    that see them copy the expert's speed instead of its decisions"""
+    that see them copy the expert's speed instead of its decisions (the relocation setting; the cube setting's
+    state is the study's, used whole)"""
     toggle_weight: float = 10.0
     """draw the rows where the expert's gripper command flips (and the row after) this many times more often
     than the others (1: uniform, the study's setting); the decision to close or open happens in one or two
@@ -54,10 +55,11 @@ class Args(TrainArgs):
     encoder: str = BCConfig.encoder
     """image models' encoder: keypoints (spatial soft-argmax) or conv (the study's plain CNN)"""
     proprio: bool = BCConfig.proprio
-    """image models also see the robot's joint positions and TCP pose (not the object, goal or kind)"""
+    """image models also see the robot's joint positions and TCP pose (not the object, goal or kind); the
+    relocation setting only: on HLCubeToGoal-v1 demos image models see the image alone, as the study's"""
     aux_weight: float = BCConfig.aux_weight
     """image models: weight of the auxiliary read-out of the goal, object pose and kind from the image
-    feature (a training target, never an input; 0: off)"""
+    feature (a training target, never an input; 0: off); the relocation setting only, like --proprio"""
     nll_beta: float = BCConfig.nll_beta
     """beta-NLL: weight each action dimension's NLL by its predicted variance^beta (no gradient through the
     weight); 0: the study's plain NLL, 1: the mean learns as under a squared error"""
@@ -107,15 +109,25 @@ class BCFamily:
         # the first N successful training demos (failed conversions are no demos)
         self.ds = BCDataset(folder, train_idx, images=probe.images, window=probe.input_window, max_episodes=args.max_episodes)
         self.val = BCDataset(folder, val_idx, images=probe.images, window=probe.input_window) if val_idx else None
+        cube = self.ds.setting == "cube"
+        if cube and (args.first_frame or args.bottleneck):
+            raise SystemExit(
+                "error: --first-frame and --bottleneck are options of the relocation setting, not of HLCubeToGoal-v1"
+            )
+        image_size = self.ds.rgb.shape[1] if probe.images else BCConfig.image_size
         self.cfg = BCConfig(
             model=args.model,
+            setting=self.ds.setting,
             state_dim=self.ds.states.shape[1],
+            action_dim=self.ds.actions.shape[1],
+            image_size=image_size,
+            image_channels=3 if cube else BCConfig.image_channels,
             head_hidden=args.head_hidden,
             latent=args.head_hidden // 2,
             encoder=args.encoder,
-            proprio=args.proprio,
+            proprio=args.proprio and not cube,
             residual=args.residual,
-            aux_weight=args.aux_weight,
+            aux_weight=0.0 if cube else args.aux_weight,
             first_frame=args.first_frame,
             nll_beta=args.nll_beta,
             bottleneck=args.bottleneck,
@@ -139,7 +151,7 @@ class BCFamily:
             model.set_normalization(st.mean(0), st.std(0), sample.mean((0, 2, 3)), sample.std((0, 2, 3)))
         else:
             model.set_normalization(st.mean(0), st.std(0))
-        if self.args.ignore_velocities:
+        if self.args.ignore_velocities and self.cfg.setting == "relocate":
             with torch.no_grad():
                 model.state_std[E.VELOCITY_SLICE] = 1e6
                 model.state_mean[E.VELOCITY_SLICE] = 0.0
