@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Study 2, Table 1 in the study's own setting (HLCubeToGoal-v1): 3,000 expert demos (seeds 10000-12999; 2,400 train
+# by the index split), the six models in the study's form (head 64/32, plain NLL, uniform rows, no residual, the
+# plain CNN on the 96x96 RGB frame alone) with the shared schedule and EMA, each checkpoint chosen by rollouts on
+# seeds 2000+, then 200 test episodes (seeds 1000-1199). MODELS= picks a subset.
+set -euo pipefail
+MODELS=${MODELS:-"bc_state bc_lstm bc_transformer bc_cnn bc_cnn_lstm bc_cnn_transformer"}
+STEPS=${STEPS:-40000}
+NLL_BETA=${NLL_BETA:-0}   # 0: the study's plain Gaussian NLL; 1: beta-NLL (docs/notebook/bc.md: 4% against 92% on a probe)
+python -m hl_tasks.collect_demos --env HLCubeToGoal-v1 --num-episodes 3000 --seed 10000 --num-procs 2 \
+    --out runs/demos/cube3000 --resume
+python -m policies.evaluate --policy cube_expert --env HLCubeToGoal-v1 --episodes 200 --seed 1000 \
+    --out runs/eval/cube/expert --resume
+for m in $MODELS; do
+  python -m policies.bc.train --model $m --data runs/demos/cube3000 --out runs/bc_train/cube_${m}_b$NLL_BETA --steps $STEPS \
+      --head-hidden 64 --toggle-weight 1 --no-residual --encoder conv --nll-beta $NLL_BETA --select-by rollouts --auto-resume
+  python -m policies.evaluate --policy $m --env HLCubeToGoal-v1 --episodes 200 --seed 1000 --no-videos --no-strips \
+      --opt ckpt=runs/bc_train/cube_${m}_b$NLL_BETA/best.pt --out runs/eval/cube/${m}_b$NLL_BETA --resume
+done
+python -m policies.report bc --eval-root runs/eval/cube runs/bc_train/cube_*
