@@ -15,6 +15,6 @@ for m in $MODELS; do
   python -m policies.bc.train --model $m --data runs/demos/cube3000 --out runs/bc_train/cube_${m}_b$NLL_BETA --steps $STEPS \
       --head-hidden 64 --toggle-weight 1 --no-residual --encoder conv --nll-beta $NLL_BETA --select-by rollouts --auto-resume
   python -m policies.evaluate --policy $m --env HLCubeToGoal-v1 --episodes 200 --seed 1000 --no-videos --no-strips \
-      --opt ckpt=runs/bc_train/cube_${m}_b$NLL_BETA/best.pt --out runs/eval/cube/${m}_b$NLL_BETA --resume
+      --opt ckpt=runs/bc_train/cube_${m}_b$NLL_BETA/best.pt --out runs/eval/cube/cube_${m}_b$NLL_BETA --resume
 done
 python -m policies.report bc --eval-root runs/eval/cube runs/bc_train/cube_*

@@ -19,7 +19,8 @@ the only writer: every finished episode is written atomically to ``DIR/episodes/
 failure reasons. Shards (``--shard K/N``: the episodes with ``i % N == K``) are joined, indices kept, by
 ``python -m demos.merge --out ALL DIR_0 ... DIR_N-1``. A control task (``HLCubeToGoal-v1``) writes control
 episodes instead (``demos.control_episode``: the state, the 96x96 frame, the expert's action and the env state
-at every step), one file each, with the same resume, scale-out and manifest.
+at every step), one file each, with the same resume, workers and manifest; its shards are joined by
+``python -m policies.bc.merge`` (the behaviour-cloning data's join, by episode index).
 """
 
 from __future__ import annotations
@@ -87,6 +88,14 @@ def check_args(args: Args) -> str:
         raise CollectError(f"unknown env id {args.env!r}{hint}; choose one of: {known}")
     if is_control(args) and args.policy == "oracle":
         args.policy = "expert"  # a control task's one policy
+    if is_control(args):
+        pick_place = ("image_size", "T", "pick_object_prob", "pick_jitter", "place_in_bowl_prob")
+        changed = [k for k in pick_place if getattr(args, k) != Args.__dataclass_fields__[k].default]
+        if changed:
+            raise CollectError(
+                f"{', '.join('--' + k.replace('_', '-') for k in changed)} do(es) not apply to the control task {args.env} "
+                "(its camera is 96x96 and it has no pick-and-place)"
+            )
     if is_control(args) != (args.policy == "expert"):
         raise CollectError(
             f"--policy {args.policy} does not apply to {args.env}: "

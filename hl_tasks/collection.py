@@ -59,6 +59,9 @@ def make_collection_env(cfg: CollectConfig):
     return gym.make(cfg.env_id, **cfg.env_kwargs())
 
 
+_HEAP_FROZEN = False
+
+
 def freeze_startup_heap() -> None:
     """Move every object alive now (the imported modules: torch, SAPIEN, mplib) out of the garbage collector's
     reach, so that the full ``gc.collect()`` ManiSkill runs at every scene rebuild (each reset here) walks only
@@ -66,6 +69,10 @@ def freeze_startup_heap() -> None:
     collection afterwards, so call it in a worker after its imports and before its env exists."""
     import gc
 
+    global _HEAP_FROZEN
+    if _HEAP_FROZEN:  # once a process: a later freeze would also pin what the first env and its episodes made
+        return
+    _HEAP_FROZEN = True
     gc.collect()
     gc.freeze()
 

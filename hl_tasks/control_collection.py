@@ -15,8 +15,6 @@ import numpy as np
 from demos.control_episode import ControlEpisode
 from hl_tasks.sim_state import StateLog
 
-CONTROL_POLICIES = ("expert",)
-
 
 def control_env_kwargs() -> dict:
     """``gym.make`` kwargs of a control task as collected (also stored in every episode file)."""
@@ -27,11 +25,11 @@ class ControlCollector:
     """One env of a control task (``HLCubeToGoal-v1``); ``collect(index, seed)`` returns a ``ControlEpisode``."""
 
     def __init__(self, env_id: str = "HLCubeToGoal-v1", images: bool = True):
-        import hl_tasks  # noqa: F401
+        import hl_tasks
         from hl_tasks.collection import freeze_startup_heap
 
-        if env_id != "HLCubeToGoal-v1":
-            raise ValueError(f"no reactive expert for {env_id!r}; the control tasks are ('HLCubeToGoal-v1',)")
+        if env_id not in hl_tasks.CONTROL_TASK_IDS:
+            raise ValueError(f"no reactive expert for {env_id!r}; the control tasks are {hl_tasks.CONTROL_TASK_IDS}")
         freeze_startup_heap()
         self.env_id, self.images = env_id, images
         self.env = gym.make(env_id, **control_env_kwargs())

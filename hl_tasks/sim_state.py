@@ -58,8 +58,8 @@ class StateLog:
     """The env states of one episode, ``append()``-ed once per control step (and once at the start).
 
     Falls back to ``get_state_dict()`` when the fast path does not apply (GPU simulation, several
-    sub-environments, or a controller with its own state); ``dicts()`` / ``stacked()`` give the
-    states in the form the episode writer takes either way.
+    sub-environments, or a controller with its own state); ``stacked()`` gives the states in the
+    form the episode writer takes either way.
     """
 
     def __init__(self, env, capacity: int = 1024):
@@ -118,13 +118,6 @@ class StateLog:
     def freeze(self) -> "StackedStates":
         """The states as plain arrays, without the env (what an episode record carries, and pickles)."""
         return StackedStates(self.stacked())
-
-    def dicts(self) -> list[dict]:
-        """One ``{group: {name: (D,)}}`` per appended state (as ``state_numpy`` gives)."""
-        if not self.fast:
-            return list(self._dicts)
-        st = self.stacked()
-        return [{g: {k: v[i] for k, v in d.items()} for g, d in st.items()} for i in range(self._n)]
 
 
 class StackedStates:

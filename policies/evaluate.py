@@ -418,11 +418,17 @@ class EpisodeWorker:
         freeze_startup_heap()  # after the policy's imports and weights, before its env
         env_kwargs = parse_env_kwargs(args.env_kwarg)
         if self.policy.kind == "control":
-            from policies.bc.cube_env import CUBE_ENV_ID, CubeControlWrapper
+            from policies.bc.cube_env import CUBE_ENV_ID, CubeControlWrapper, setting_of
             from policies.bc.env import ControlWrapper
 
             if env_kwargs:
                 raise ValueError(f"--env-kwarg is not supported for control policies ({args.policy})")
+            setting = getattr(self.policy, "setting", None)
+            if setting is not None and setting != setting_of(args.env):
+                raise ValueError(
+                    f"{args.policy} acts in the BC {setting!r} setting, but {args.env} is a {setting_of(args.env)!r} task "
+                    f"(HLCubeToGoal-v1 is 'cube', the relocation tasks 'relocate'); pass a checkpoint of this task's setting"
+                )
             if args.env == CUBE_ENV_ID:
                 self.wenv = CubeControlWrapper(_max_steps(args, self.policy), images=getattr(self.policy, "needs_images", True))
             else:

@@ -95,6 +95,8 @@ def test_collect_demos_records_the_expert_state_and_image_at_every_step(tmp_path
     assert m["complete"] and m["collected_now"] == 1 and m["episodes_found"] == 3
     with pytest.raises(CollectError, match="--policy random does not apply to HLCubeToGoal-v1"):
         run_collection(Args(env="HLCubeToGoal-v1", policy="random", out=str(tmp_path / "x")), log=lambda *_: None)
+    with pytest.raises(CollectError, match="--image-size do.es. not apply to the control task HLCubeToGoal-v1"):
+        run_collection(Args(env="HLCubeToGoal-v1", image_size=128, out=str(tmp_path / "x")), log=lambda *_: None)
 
 
 @pytest.fixture(scope="module")
@@ -143,3 +145,7 @@ def test_the_expert_row_runs_in_the_harness(tmp_path):
         EvalArgs(policy="cube_expert", env="HLCubeToGoal-v1", out=str(tmp_path / "ev"), episodes=3, seed=1000, quiet=True)
     )
     assert s["success_rate"] == 1.0 and s["avg_score"] > 30
+    with pytest.raises(ValueError, match="acts in the BC 'cube' setting, but HLRelocate-v1 is a 'relocate' task"):
+        evaluate(
+            EvalArgs(policy="cube_expert", env="HLRelocate-v1", out=str(tmp_path / "ev2"), episodes=1, seed=1000, quiet=True)
+        )

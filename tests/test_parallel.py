@@ -142,14 +142,14 @@ def test_two_shards_merged_equal_the_unsharded_run_and_a_collision_is_refused(re
     assert not (tmp_path / "bad").exists()
 
 
-def _kill_when_first_episode_lands(out, match, killed: list, timeout: float = 300.0) -> threading.Thread:
+def _kill_when_first_episode_lands(out, match, killed: list, stop: threading.Event, timeout: float = 300.0) -> threading.Thread:
     """A thread that SIGKILLs one of this process's worker processes (``match(command line)``) once ``out`` holds an
     episode, so the worker dies in the middle of its next one."""
     import psutil
 
     def run():
         deadline = time.time() + timeout
-        while time.time() < deadline:
+        while time.time() < deadline and not stop.is_set():
             if list((out / "episodes").glob("ep_*.h5")):
                 for p in psutil.Process().children(recursive=True):  # this test's own workers only
                     try:
@@ -170,9 +170,10 @@ def _kill_when_first_episode_lands(out, match, killed: list, timeout: float = 30
 def test_a_killed_worker_process_loses_nothing_and_resume_finishes_a_cut_collection(reference, tmp_path):
     """collect_demos on 2 local processes, one SIGKILLed mid-episode: every episode written once and equal to the
     serial run's; then an episode file lost from the folder is collected again by --resume."""
-    out, killed = tmp_path / "p2", []
-    t = _kill_when_first_episode_lands(out, lambda cmd: "spawn_main" in cmd and "resource_tracker" not in cmd, killed)
+    out, killed, stop = tmp_path / "p2", [], threading.Event()
+    t = _kill_when_first_episode_lands(out, lambda cmd: "spawn_main" in cmd and "resource_tracker" not in cmd, killed, stop)
     m = _collect(out, num_procs=2)
+    stop.set()
     t.join(5)
     assert killed, "no worker process was found to kill"
     assert m["backend"] == "2 local processes" and m["workers_lost"] >= 1 and m["collected_now"] == N, m
@@ -212,9 +213,10 @@ def ray_cluster():
 @needs_ray
 def test_collect_demos_on_ray_loses_nothing_to_a_killed_actor(reference, ray_cluster, tmp_path):
     """--backend ray with an actor SIGKILLed mid-episode: replaced, its episode collected again, the serial episodes."""
-    out, killed = tmp_path / "ray", []
-    t = _kill_when_first_episode_lands(out, lambda cmd: "ray::_RayWorker" in cmd, killed)
+    out, killed, stop = tmp_path / "ray", [], threading.Event()
+    t = _kill_when_first_episode_lands(out, lambda cmd: "ray::_RayWorker" in cmd, killed, stop)
     m = _collect(out, backend="ray", num_procs=2)
+    stop.set()
     t.join(5)
     assert killed, "no Ray actor process was found to kill"
     assert m["backend"].startswith("ray (2 actor(s)") and m["workers_lost"] >= 1 and m["collected_now"] == N

@@ -49,6 +49,8 @@ class BCPolicy(Policy):
         self.checkpoints = [ckpt]
         if self.model.cfg.model != self.name:
             raise SystemExit(f"error: {ckpt} holds a {self.model.cfg.model} model, not {self.name}")
+        self.setting = self.model.cfg.setting
+        """the BC setting the model was trained in (``policies.bc.cube_env.SETTINGS``); the harness checks the task"""
         self.needs_images = self.model.cfg.images
         self.needs_views = ()
         """the views beside the scene camera that its env must render (``policies.bc.env.ControlWrapper(views=...)``): none"""

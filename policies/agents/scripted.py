@@ -46,6 +46,7 @@ class CubeExpertPolicy(Policy):
     row of the behaviour-cloning study's Table 1."""
 
     kind = "control"
+    setting = "cube"
     needs_images = False
     needs_views = ()
 

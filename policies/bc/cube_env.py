@@ -23,7 +23,9 @@ def setting_of(env_id: str) -> str:
 
 def cube_image_input(rgb) -> torch.Tensor:
     """(..., H, W, 3) uint8 -> (..., 3, H, W) float32 in [0, 1]: the study's image input (RGB, no depth)."""
-    return torch.as_tensor(np.asarray(rgb)).float().div_(255.0).movedim(-1, -3)
+    from policies.bc.data import rgb_tensor
+
+    return rgb_tensor(rgb)
 
 
 class CubeControlWrapper:
@@ -34,15 +36,16 @@ class CubeControlWrapper:
 
     picks = False
 
-    def __init__(self, max_steps: int = 50, images: bool = True):
+    def __init__(self, max_steps: int | None = None, images: bool = True):
         import gymnasium as gym
 
         import hl_tasks  # noqa: F401
         from hl_tasks.control_collection import control_env_kwargs
+        from hl_tasks.tasks.cube_to_goal import EPISODE_STEPS
 
         self.env = gym.make(CUBE_ENV_ID, **control_env_kwargs())
         self.u = self.env.unwrapped
-        self.max_steps, self.images = max_steps, images
+        self.max_steps, self.images = max_steps or EPISODE_STEPS, images
         self.t = 0
 
     def _obs(self) -> dict:

@@ -123,9 +123,14 @@ def link_episodes(src: str, out: str) -> int:
     return n
 
 
+def rgb_tensor(rgb) -> torch.Tensor:
+    """(..., H, W, 3) uint8 -> (..., 3, H, W) float32 in [0, 1]."""
+    return torch.as_tensor(np.asarray(rgb)).float().div_(255.0).movedim(-1, -3)
+
+
 def image_tensor(rgb: np.ndarray, depth_mm: np.ndarray) -> torch.Tensor:
     """(..., H, W, 3) uint8 and (..., H, W) int16 mm -> (..., 4, H, W) float32 (RGB in [0, 1], depth in m)."""
-    x = torch.as_tensor(rgb).float().div_(255.0).movedim(-1, -3)
+    x = rgb_tensor(rgb)
     d = torch.as_tensor(depth_mm.astype(np.float32) / 1000.0).unsqueeze(-3)
     return torch.cat([x, d], dim=-3)
 
@@ -147,6 +152,8 @@ class BCDataset(torch.utils.data.Dataset):
         window: int = 1,
         max_episodes: int | None = None,
     ):
+        from policies.bc.cube_env import setting_of
+
         paths = bc_episode_paths(folder)
         eps = []
         for p in paths:
@@ -157,13 +164,13 @@ class BCDataset(torch.utils.data.Dataset):
                 continue
             if images:
                 e.update(read_bc_images(p))
+                if setting_of(str(e["attrs"]["env_id"])) == "cube":
+                    e.pop("depth")  # RGB only in this setting: its depth is never held (2.2 GB for 2,400 demos)
             eps.append(e)
             if max_episodes is not None and len(eps) >= max_episodes:
                 break
         if not eps:
             raise BCDataError(f"{folder}: no successful converted episodes in the selection")
-        from policies.bc.cube_env import setting_of
-
         settings = {setting_of(str(e["attrs"]["env_id"])) for e in eps}
         if len(settings) > 1:
             raise BCDataError(f"{folder}: episodes of both BC settings ({sorted(settings)}); keep one task's demos a folder")
@@ -183,7 +190,7 @@ class BCDataset(torch.utils.data.Dataset):
             self.states = policy_state(obs, kinds)
         if images:
             self.rgb = torch.as_tensor(np.concatenate([e["rgb"][:-1] for e in eps]))
-            self.depth = torch.as_tensor(np.concatenate([e["depth"][:-1] for e in eps]))
+            self.depth = None if self.setting == "cube" else torch.as_tensor(np.concatenate([e["depth"][:-1] for e in eps]))
         starts = np.cumsum([0] + [len(e["actions"]) for e in eps])
         self.step_in_episode = torch.as_tensor(np.concatenate([np.arange(len(e["actions"])) for e in eps]))
         g = self.actions[:, -1]
