@@ -145,13 +145,18 @@ def is_control(args: Args) -> bool:
     return args.env in hl_tasks.CONTROL_TASK_IDS
 
 
+def control_status(success: bool) -> str:
+    """A control episode's outcome in the manifest's ``status_counts`` (it runs its 50 steps whatever happens)."""
+    return "ok" if success else "not_at_goal"
+
+
 def episode_summary(path: str, control: bool) -> tuple[str, int, bool, str]:
     """(env id, seed, success, status) of a finished episode file; ``DatasetError`` if it cannot be read."""
     if control:
         from demos.control_episode import read_control_attrs
 
         a = read_control_attrs(path)
-        return str(a["env_id"]), int(a["seed"]), bool(a["success"]), "ok" if a["success"] else "not_at_goal"
+        return str(a["env_id"]), int(a["seed"]), bool(a["success"]), control_status(bool(a["success"]))
     ep = read_episode(path, load_images=False)
     return ep.env_id, ep.seed, ep.success, ep.status
 
@@ -272,7 +277,7 @@ def run_collection(args: Args, log=print) -> dict:
             from demos.control_episode import write_control_episode
 
             write_control_episode(out, rec)
-            results[d.index] = (rec.success, "ok" if rec.success else "not_at_goal")
+            results[d.index] = (rec.success, control_status(rec.success))
         else:
             write_episode(out, rec)
             results[d.index] = (rec.success, rec.status)

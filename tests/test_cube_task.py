@@ -55,6 +55,8 @@ def test_the_task_registers_renders_its_oblique_view_and_succeeds_at_5_cm():
             zs.append(float(u.goal_position()[0, 2]))
         zs = np.array(zs) - C.CUBE_HALF
         assert 0.1 <= np.mean(zs < 1e-6) <= 0.5 and zs.max() <= C.GOAL_Z_RANGE + 1e-6
+        with pytest.raises(RuntimeError, match="has no goal image"):
+            u.get_goal_images()
     finally:
         env.close()
 

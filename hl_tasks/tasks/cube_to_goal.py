@@ -29,6 +29,7 @@ IMAGE_SIZE = 96
 CAMERA_EYE = np.array([0.45, 0.5, 0.6])
 CAMERA_TARGET = np.array([-0.18, -0.05, 0.16])
 CAMERA_FOV = 1.05
+NO_GOAL_IMAGE = "HLCubeToGoal-v1 has no goal image (render_goal_at_reset, get_goal_images): its goal is the visible yellow cube"
 STATE_DIM = 25
 """the study's (panda-gym's) state vector, see ``HLCubeToGoalEnv.study_state``"""
 
@@ -66,6 +67,8 @@ class HLCubeToGoalEnv(HLTaskEnv):
     object_kinds = ("cube",)
 
     def __init__(self, *args, goal_marker_visible: bool = True, render_goal_at_reset: bool = False, **kwargs):
+        if render_goal_at_reset:
+            raise ValueError(NO_GOAL_IMAGE)
         kwargs.setdefault("control_mode", "pd_ee_delta_pos")
         super().__init__(*args, goal_marker_visible=goal_marker_visible, render_goal_at_reset=render_goal_at_reset, **kwargs)
 
@@ -167,5 +170,8 @@ class HLCubeToGoalEnv(HLTaskEnv):
     def _get_obs_extra(self, info: dict):
         return dict(study_state=self.study_state())
 
-    def _goal_target_pose(self, env: int) -> np.ndarray:
-        raise NotImplementedError("HLCubeToGoal-v1 has no goal image: its goal is the visible yellow cube")
+    def get_goal_images(self) -> dict[str, torch.Tensor]:
+        raise RuntimeError(NO_GOAL_IMAGE)
+
+    def render_goal_view(self, camera_uid: str = G.VIEW_CAMERA_UID) -> dict[str, torch.Tensor]:
+        raise RuntimeError(NO_GOAL_IMAGE)
