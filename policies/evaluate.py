@@ -223,7 +223,7 @@ def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
     steps = iterations = 0
     plan_s = []
     picks = []
-    actions, costs = [], []
+    actions, costs, infos = [], [], []
     reason, success, info = "max_steps", False, {}
     while True:
         obs["camera"] = wenv.camera()
@@ -236,6 +236,7 @@ def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
         iterations += d.iterations
         actions.append([round(float(v), 5) for v in np.asarray(d.action).ravel()])
         costs.append(None if d.info.get("cost") is None else float(d.info["cost"]))
+        infos.append({k: v for k, v in d.info.items() if v is None or isinstance(v, (bool, int, float, str))})
         before = obs["rgb"]
         obs, _, terminated, truncated, info = wenv.step(d.action) if d.pick_z is None else wenv.step(d.action, pick_z=d.pick_z)
         steps += 1
@@ -275,6 +276,7 @@ def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
         last_status=getattr(info.get("execution"), "status", None),
         actions=actions,
         costs=costs,
+        decision_info=infos,
     )
     return rec, rows, frames
 

@@ -16,6 +16,8 @@ import json
 import os
 import sys
 
+import numpy as np
+
 
 def _ms(d, scale=1.0, digits=2):
     if not d or d.get("mean") is None:
@@ -124,6 +126,21 @@ def bc(train_dirs: list[str], eval_root: str = "runs/eval/bc") -> str:
     return "\n".join(out)
 
 
+def _first_decision_scores(summary_path: str) -> tuple[list[float], list[float]]:
+    """The first decision's best grasp quality on the target's mask and off it, per episode (``episodes.jsonl``
+    beside the summary; policies that record ``quality_on_target`` / ``quality_off_target``)."""
+    on, off = [], []
+    p = os.path.join(os.path.dirname(summary_path), "episodes.jsonl")
+    if os.path.exists(p):
+        for line in open(p):
+            info = (json.loads(line).get("decision_info") or [{}])[0] if line.strip() else {}
+            if info.get("quality_on_target") is not None:
+                on.append(info["quality_on_target"])
+            if info.get("quality_off_target") is not None:
+                off.append(info["quality_off_target"])
+    return on, off
+
+
 def picks(paths: list[str]) -> str:
     out = _head(
         "policy",
@@ -135,16 +152,21 @@ def picks(paths: list[str]) -> str:
         "dropped",
         "bowl",
         "distractor",
+        "best quality on / off the target (median, first decision)",
         "plan s / decision",
     )
     for p in paths:
         s = json.load(open(p))
         o = s["pick_outcomes"]
         fp = "n/a" if s.get("first_pick_success_rate") is None else f"{100 * s['first_pick_success_rate']:.0f}%"
+        given = s.get("options_given") or {}
+        name = s["policy"] + (" (" + ", ".join(f"{k}={v}" for k, v in sorted(given.items())) + ")" if given else "")
+        on, off = _first_decision_scores(p)
+        q = f"{np.median(on):.4f} / {np.median(off):.4f}" if on and off else "n/a"
         out.append(
-            f"| {s['policy']} | {s['env_id']} | {_episodes(s)} | {fp} | "
+            f"| {name} | {s['env_id']} | {_episodes(s)} | {fp} | "
             + " | ".join(str(o[k]) for k in ("target", "missed", "dropped", "bowl", "distractor"))
-            + f" | {s['avg_plan_seconds']:.2f} |"
+            + f" | {q} | {s['avg_plan_seconds']:.2f} |"
         )
     return "\n".join(out)
 

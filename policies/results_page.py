@@ -271,29 +271,31 @@ def figure_prediction(root: str, path: str) -> str | None:
 
 
 def figure_dataset_size(tables: list[dict], path: str) -> str | None:
-    """Success against the number of training demos (rows of a table whose columns are demo counts)."""
-    t = next((t for t in tables if t.get("kind") == "dataset_size"), None)
-    if t is None:
+    """Success against the number of training demos: one panel per table of ``kind`` ``dataset_size`` (its columns
+    are demo counts, its rows the curves)."""
+    ts = [t for t in tables if t.get("kind") == "dataset_size"]
+    if not ts:
         return None
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(4.6, 3.2))
-    for r in t["rows"]:
-        xs, ys, lo, hi = [], [], [], []
-        for col, c in zip(t["columns"], r["cells"]):
-            if "successes" in c:
-                p = c["successes"] / c["episodes"]
-                a, b = wilson(c["successes"], c["episodes"])
-                xs.append(int(col.split()[0].replace(",", "")))
-                ys.append(100 * p)
-                lo.append(max(0.0, 100 * (p - a)))
-                hi.append(max(0.0, 100 * (b - p)))
-        ax.errorbar(xs, ys, yerr=[lo, hi], marker="o", capsize=3, label=r["method"][:40])
-    ax.set_xscale("log")
-    ax.set_xlabel("training demos", fontsize=8)
-    ax.set_ylabel("success (%)", fontsize=8)
-    ax.set_ylim(-2, 102)
-    ax.legend(fontsize=6)
-    ax.set_title(t["title"].split(":")[0], fontsize=9)
+    fig, axes = plt.subplots(1, len(ts), figsize=(4.6 * len(ts), 3.2), squeeze=False)
+    for ax, t in zip(axes[0], ts):
+        for r in t["rows"]:
+            xs, ys, lo, hi = [], [], [], []
+            for col, c in zip(t["columns"], r["cells"]):
+                if "successes" in c:
+                    p = c["successes"] / c["episodes"]
+                    a, b = wilson(c["successes"], c["episodes"])
+                    xs.append(int(col.split()[0].replace(",", "")))
+                    ys.append(100 * p)
+                    lo.append(max(0.0, 100 * (p - a)))
+                    hi.append(max(0.0, 100 * (b - p)))
+            ax.errorbar(xs, ys, yerr=[lo, hi], marker="o", capsize=3, label=r["method"][:40])
+        ax.set_xscale("log")
+        ax.set_xlabel("training demos", fontsize=8)
+        ax.set_ylabel("success (%)", fontsize=8)
+        ax.set_ylim(-2, 102)
+        ax.legend(fontsize=6)
+        ax.set_title(t.get("short_title", t["title"].split(":")[0]), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

@@ -65,6 +65,47 @@ def test_antipodal_sampler_grasps_a_box_across_its_narrow_side():
     assert np.all((g[:, 3] > 0.95) & (g[:, 3] <= table_depth(cam) - 0.008 + 1e-9))
 
 
+def test_target_mask_marks_what_the_goal_moves_away_and_nothing_that_stays():
+    from policies.gqcnn.target_mask import in_mask, target_mask
+
+    scene, grasp = G.CameraGeometry.scene_camera(64), G.CameraGeometry.scene_camera(G.GRASP_IMAGE_SIZE)
+    now = np.full((64, 64), 1.0, np.float32)
+    now[30:40, 5:15] = 0.93  # a bowl that stays where it is
+    goal = now.copy()
+    now[10:14, 40:44] = 0.96  # the object now ...
+    goal[50:54, 20:24] = 0.96  # ... and where the goal has it
+    m = target_mask(now, goal, scene, grasp, dilate=0)
+    assert m.shape == (128, 128) and m[20:28, 80:88].all() and m.sum() == 64
+    assert not m[100:108, 40:48].any() and not m[60:80, 10:30].any()
+    assert in_mask(m, np.array([[84.0, 24.0, 0.0, 0.97], [44.0, 104.0, 0.0, 0.97]])).tolist() == [True, False]
+    assert target_mask(now, goal, scene, grasp, dilate=2).sum() > 64
+    with pytest.raises(ValueError, match="differ in shape"):
+        target_mask(now, goal[:32], scene, grasp)
+
+
+def test_a_masked_grasp_planner_grasps_the_masked_object_only():
+    """Two identical bars; the mask covers one: every masked plan grasps it, the unmasked ones either."""
+    from policies.gqcnn.network import PRESETS, GQCNN
+    from policies.gqcnn.target_mask import in_mask
+    from policies.planning.cem import CEMConfig
+    from policies.planning.grasp_planner import GraspPlanner, GraspPlannerConfig
+
+    cam = G.CameraGeometry.scene_camera(G.GRASP_IMAGE_SIZE)
+    img = np.minimum(
+        _bar_image(0.3, centre=(40.0, 40.0), half_len=12, half_width=6),
+        _bar_image(0.3, centre=(90.0, 90.0), half_len=12, half_width=6),
+    )
+    mask = np.zeros((128, 128), bool)
+    mask[70:110, 70:110] = True
+    torch.manual_seed(0)
+    planner = GraspPlanner(GQCNN(PRESETS["tiny"]).eval(), GraspPlannerConfig(cem=CEMConfig(samples=30, elites=5, max_iters=2)))
+    for seed in range(3):
+        plan = planner.plan(img, cam, np.random.default_rng(seed), mask=mask)
+        assert in_mask(mask, plan.grasp.to_array()[None])[0], plan.grasp
+    unmasked = [planner.plan(img, cam, np.random.default_rng(s)).grasp.to_array()[None] for s in range(6)]
+    assert not all(in_mask(mask, g)[0] for g in unmasked), "the unmasked planner should grasp either bar"
+
+
 @pytest.fixture(scope="module")
 def grasp_data(tmp_path_factory):
     from policies.gqcnn.generate import Args, generate
