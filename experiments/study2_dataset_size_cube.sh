@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # Study 2, Figure 8 in the study's own setting (HLCubeToGoal-v1): bc_state (beta-NLL, the recipe of
-# study2_table1_cube.sh) trained on the first N training demos of runs/demos/cube3000 (--max-episodes N; N = 2400 is
+# study2_table1_cube.sh) trained on the first N training demos (N = 24, 75, 240, 750, 2400) of runs/demos/cube3000 (--max-episodes N; N = 2400 is
 # the whole training split), checkpoints chosen by rollouts on seeds 2000+, 200 test episodes each (seeds 1000-1199).
 # MODELS= and SIZES= pick a subset.
 set -euo pipefail
 MODELS=${MODELS:-"bc_state"}
-SIZES=${SIZES:-"240 750 2400"}
+SIZES=${SIZES:-"24 75 240 750 2400"}
 python -m hl_tasks.collect_demos --env HLCubeToGoal-v1 --num-episodes 3000 --seed 10000 --num-procs 2 \
     --out runs/demos/cube3000 --resume
 for m in $MODELS; do

@@ -12,7 +12,8 @@ Summaries (``docs/results/tables/*.json``), one per table of a study::
      "deviations": ["..."], "notes": ["..."]}
 
 A cell may also name a committed result file instead of holding numbers: ``{"file": "bc/x.json", "key": "success"}``
-takes ``successes`` and ``episodes`` from a ``policies.evaluate`` summary, ``{"file": "prediction/x.json", "key":
+takes ``successes`` and ``episodes`` from a ``policies.evaluate`` summary (``"key": "first_pick"``: the episodes whose
+first pick held the task's object), ``{"file": "prediction/x.json", "key":
 "psnr_last"}`` (or ``"per_stage.move.ssim"``) the mean, standard error and interval of a ``policies.eval_prediction``
 output. A rate cell (``successes`` of ``episodes``) is printed with its Wilson 95% interval, computed here; a measured
 mean with its standard error (and ``ci95`` when the summary holds one). ``docs/results/studies.json`` cites the
@@ -82,6 +83,11 @@ def _resolve(c: dict, root: str, where: str) -> dict:
         if "successes" not in d or "episodes" not in d:
             raise SummaryError(f"{path}: missing successes/episodes (not a policies.evaluate summary)")
         out.update(successes=d["successes"], episodes=d["episodes"])
+        return out
+    if key == "first_pick":  # the episodes whose first pick held the task's object to the place
+        if d.get("first_pick_success_rate") is None or "episodes" not in d:
+            raise SummaryError(f"{path}: no first_pick_success_rate (not a policies.evaluate summary of a picking policy)")
+        out.update(successes=round(d["first_pick_success_rate"] * d["episodes"]), episodes=d["episodes"])
         return out
     v = d
     for part in key.split("."):
