@@ -470,3 +470,19 @@ def test_checkpoints_chosen_by_rollouts_on_the_selection_seeds_and_a_chunking_po
     assert res["best_step"] == sel["chosen_step"] and res["selected_by"] == "rollouts"
     recs = [json.loads(line) for line in open(run / "selection" / "bc_state_HLRelocate-v1" / "step_0000010" / "episodes.jsonl")]
     assert [r["seed"] for r in recs] == [2000]
+
+
+def test_random_shift_moves_each_sample_by_at_most_the_pad_and_shares_it_across_a_window():
+    from policies.bc.data import random_shift
+
+    g = torch.Generator().manual_seed(0)
+    img = torch.zeros(64, 3, 16, 16)
+    img[:, :, 8, 8] = 1.0  # one bright pixel per sample
+    out = random_shift(img, 2, g)
+    ys, xs = (out[:, 0] == 1).nonzero()[:, 1:].T
+    assert out.shape == img.shape and len(ys) == 64  # exactly one bright pixel each, none lost at this pad
+    assert (ys - 8).abs().max() <= 2 and (xs - 8).abs().max() <= 2 and len({(int(a), int(b)) for a, b in zip(ys, xs)}) > 5
+    win = img[:8, None].expand(8, 5, 3, 16, 16).contiguous()
+    w = random_shift(win, 3, g)
+    assert torch.equal(w, w[:, :1].expand_as(w))  # the frames of one window share their shift
+    assert torch.equal(random_shift(img, 0, g), img)

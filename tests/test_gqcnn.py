@@ -85,7 +85,7 @@ def test_target_mask_marks_what_the_goal_moves_away_and_nothing_that_stays():
 
 def test_a_masked_grasp_planner_grasps_the_masked_object_only():
     """Two identical bars; the mask covers one: every masked plan grasps it, the unmasked ones either."""
-    from policies.gqcnn.network import PRESETS, GQCNN
+    from policies.gqcnn.network import GQCNN, PRESETS
     from policies.gqcnn.target_mask import in_mask
     from policies.planning.cem import CEMConfig
     from policies.planning.grasp_planner import GraspPlanner, GraspPlannerConfig

@@ -140,6 +140,23 @@ def camera_input(rgb, depth) -> torch.Tensor:
     return image_tensor(rgb, depth)
 
 
+def random_shift(x: torch.Tensor, pad: int, gen: torch.Generator) -> torch.Tensor:
+    """Each sample's image(s) shifted by up to ``pad`` pixels in x and y, the border replicated (the random-crop
+    augmentation of robomimic's and Diffusion Policy's image policies, as in DrQ). ``x`` is (n, C, H, W) or
+    (n, window, C, H, W); the frames of one window share their shift. ``pad`` 0 returns ``x`` unchanged."""
+    if pad <= 0:
+        return x
+    n, (h, w) = x.shape[0], x.shape[-2:]
+    d = torch.randint(-pad, pad + 1, (n, 2), generator=gen)
+    rows = (torch.arange(h)[None] + d[:, :1]).clamp(0, h - 1)  # (n, H)
+    cols = (torch.arange(w)[None] + d[:, 1:]).clamp(0, w - 1)  # (n, W)
+    lead = [1] * (x.dim() - 4)  # the window axis, if any
+    r = rows.view(n, *lead, 1, h, 1).expand(*x.shape[:-2], h, w)
+    x = torch.gather(x, -2, r)
+    c = cols.view(n, *lead, 1, 1, w).expand(*x.shape[:-2], h, w)
+    return torch.gather(x, -1, c)
+
+
 class BCDataset(torch.utils.data.Dataset):
     """Every step of the given successful episodes: ``(x, action)``; ``x`` is (window, D) states or
     (window, 4, H, W) images (``window`` 1 for single-step models, without the window axis)."""

@@ -23,6 +23,7 @@ import torch
 import tyro
 
 from policies.bc import env as E
+from policies.bc.data import random_shift
 from policies.bc.models import MODELS, BCConfig, BCModel
 from policies.train import TrainArgs
 from policies.train.seeds import data_entry, merge_entries, split_of
@@ -72,6 +73,9 @@ class Args(TrainArgs):
     """sequence models add their window encoding to the current step's feature (False: the study's form)"""
     chunk: int = 1
     """actions predicted per step (action chunking; the policy executes their temporal ensemble); 1: single actions"""
+    random_shift: int = 0
+    """image models: shift each training image by up to this many pixels (border replicated), the random-crop
+    augmentation of robomimic's and Diffusion Policy's image policies; 0: off"""
     max_episodes: int | None = None
     """train on the first N successful demos of the training split only (the dataset-size study)"""
     val_batches: int = 20
@@ -93,6 +97,10 @@ class BCFamily:
                 f"error: --data takes one converted folder (got {len(args.data)}); join several with python -m policies.bc.merge"
             )
         probe = BCConfig(model=args.model)
+        if args.random_shift < 0:
+            raise SystemExit(f"error: --random-shift must be >= 0 pixels, got {args.random_shift}")
+        if args.random_shift and not probe.images:
+            raise SystemExit(f"error: --random-shift augments images; {args.model} sees the state itself")
         if args.bottleneck and not probe.images:
             raise SystemExit(f"error: --bottleneck is for image models; {args.model} sees the state itself")
         if args.bottleneck and args.aux_weight <= 0:
@@ -178,7 +186,10 @@ class BCFamily:
             rows = torch.randint(len(self.ds), (n,), generator=gen)
         else:
             rows = torch.multinomial(self.weights, n, replacement=True, generator=gen)
-        return self._rows_batch(self.ds, rows)
+        b = self._rows_batch(self.ds, rows)
+        if self.args.random_shift:
+            b["x"] = random_shift(b["x"], self.args.random_shift, gen)
+        return b
 
     def loss(self, model: BCModel, b: dict):
         return model.loss(b["x"], b["a"], b["proprio"], b["state"], b["first"], b["mask"])
