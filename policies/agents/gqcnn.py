@@ -30,7 +30,7 @@ class GQCNNOptions(CEMOptions):
 class GQCNNPolicy(Policy):
     """Dex-Net 2.0-style grasping: CEM over antipodal grasps of the depth image scored by the GQ-CNN.
 
-    The grasp comes from the depth image alone (the view camera at ``GRASP_IMAGE_SIZE``), with ``mask`` from the
+    The grasp comes from the depth image alone (the view camera at ``GRASP_IMAGE_SIZE``), with ``mask`` only from
     candidates on the target's mask (built from the current and goal depth images); the place is the oracle's,
     shifted by the grasp's offset from the target's centre so that the target lands where the oracle would put it
     had the grasp been on the target. Each decision records the best GQ-CNN quality of a first antipodal draw on the
