@@ -341,3 +341,12 @@ def tcp_down_matrix(xyz_world, yaw: float) -> np.ndarray:
 def wrap_half_pi(a):
     """Wrap angles to [-pi/2, pi/2): a parallel-jaw gripper is symmetric under a half turn."""
     return (np.asarray(a, dtype=np.float64) + np.pi / 2) % np.pi - np.pi / 2
+
+
+def height_changes(
+    cam: CameraGeometry, depth_m: np.ndarray, goal_depth_m: np.ndarray, threshold: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where something leaves (the scene stands more than ``threshold`` m above the goal's) and where something
+    arrives (the goal stands that much above the scene), from the current and goal depth images of ``cam``."""
+    hm, ghm = cam.depth_to_heightmap(depth_m), cam.depth_to_heightmap(goal_depth_m)
+    return hm > ghm + threshold, ghm > hm + threshold

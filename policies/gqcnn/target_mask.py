@@ -2,7 +2,7 @@
 segmentation-mask interface, built the way a goal-image task can build it.
 
 A pixel is the target's where the current surface stands above the goal image's surface by more than ``rise``:
-something is there now that the goal has moved away (``policies.planning.samplers.height_changes``, the rule the
+something is there now that the goal has moved away (``hl_tasks.geometry.height_changes``, the rule the
 visual planner's pick proposal uses). The goal location itself (the object is there in the goal,
 not now) and everything that stays put (the bowl, the distractors, the table) are not in the mask. The mask is
 taken from the scene camera and carried to the grasp camera (same pose, another resolution) by scaling the pixel
@@ -14,7 +14,6 @@ from __future__ import annotations
 import numpy as np
 
 from hl_tasks import geometry as G
-from policies.planning.samplers import height_changes
 
 
 def target_mask(
@@ -31,7 +30,7 @@ def target_mask(
         raise ValueError(f"current and goal depth images differ in shape: {now.shape} and {goal.shape}")
     if not np.allclose(scene_cam.extrinsic, grasp_cam.extrinsic, atol=1e-6):
         raise ValueError("the target mask needs the grasp camera at the scene camera's pose (only the resolution may differ)")
-    small = height_changes(scene_cam, now, goal, rise)[0] & (now > 0) & (goal > 0)
+    small = G.height_changes(scene_cam, now, goal, rise)[0] & (now > 0) & (goal > 0)
     h, w = grasp_cam.height, grasp_cam.width
     # the scene pixel under each grasp pixel's centre (pinhole cameras at one pose: the pixel grid scales)
     sx, sy = scene_cam.K[0, 0] / grasp_cam.K[0, 0], scene_cam.K[1, 1] / grasp_cam.K[1, 1]

@@ -71,15 +71,6 @@ class ProposalConfig:
     """picks up to this far (m) outside a graspable object's pixels snap to it too (0: only picks on it)"""
 
 
-def height_changes(
-    cam: G.CameraGeometry, depth_m: np.ndarray, goal_depth_m: np.ndarray, threshold: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Where something leaves (the scene stands more than ``threshold`` m above the goal's) and where something
-    arrives (the goal stands that much above the scene), from the current and goal depth images of ``cam``."""
-    hm, ghm = cam.depth_to_heightmap(depth_m), cam.depth_to_heightmap(goal_depth_m)
-    return hm > ghm + threshold, ghm > hm + threshold
-
-
 def _pixels_to_base(cam: G.CameraGeometry, ij: np.ndarray) -> np.ndarray:
     uv = np.stack([ij[:, 1] + 0.5, ij[:, 0] + 0.5], -1).astype(np.float64)
     return G.world_to_base(cam.pixel_to_table(uv))[:, :2]
@@ -108,7 +99,7 @@ class PickPlaceSampler(GaussianSampler):
         if goal_rgb is not None:
             diff = np.abs(rgb.astype(np.float32) - goal_rgb.astype(np.float32)).mean(-1) / 255.0 > cfg.diff_threshold
         if goal_depth_m is not None:
-            leaves, arrives = height_changes(cam, depth_m, goal_depth_m, cfg.appear_threshold)
+            leaves, arrives = G.height_changes(cam, depth_m, goal_depth_m, cfg.appear_threshold)
         else:
             leaves, arrives = diff, diff
         w = obj.astype(np.float64) * (1.0 + cfg.diff_weight * (diff | leaves))
