@@ -30,6 +30,7 @@ import torch.nn.functional as F
 
 from hl_tasks import geometry as G
 from policies.bc import env as E
+from policies.bc import readout as R
 
 MODELS = ("bc_state", "bc_lstm", "bc_transformer", "bc_cnn", "bc_cnn_lstm", "bc_cnn_transformer")
 IMAGE_MODELS = ("bc_cnn", "bc_cnn_lstm", "bc_cnn_transformer")
@@ -104,6 +105,13 @@ class BCConfig:
     """actions predicted per step (action chunking, Zhao et al. 2023): the head's Gaussian is over the next ``chunk``
     actions of the demo; steps past the demo's end are masked out of the loss. The policy executes the temporal
     ensemble of the overlapping chunks (``policies.bc.chunking``); 1 is the study's single action"""
+    readout: str = "relative"
+    """image models of the relocation setting, what the auxiliary read-out asks of the image
+    (``policies.bc.readout``): ``relative``, the scene part of the policy state whole (hand-relative vectors and
+    the yaw relative to the hand included), or ``absolute``, what the image shows by itself (goal, object
+    position, the object's absolute yaw as sin / cos 2θ with no yaw loss for footballs, kind); with ``bottleneck``
+    the hand-relative features are then computed from that read-out and the robot's own state (needs ``proprio``),
+    and the action's loss stops at the read-out: the encoder learns to see the scene, the head to act on what it sees"""
     setting: str = "relocate"
     """``relocate`` (HLRelocate-v1's converted demos: the policy state of ``policies.bc.env``, RGB-D images) or
     ``cube`` (HLCubeToGoal-v1, the study's own setting: its 25-number state, 96x96 RGB; ``policies.bc.cube_env``)"""
@@ -128,6 +136,15 @@ class BCConfig:
                 "the cube setting's image models see the image only, as the study's: proprio, aux_weight, first_frame and "
                 "bottleneck are the relocation setting's (its robot state and scene read-out indices)"
             )
+        from policies.bc.readout import READOUTS
+
+        if self.readout not in READOUTS:
+            raise ValueError(f"unknown read-out {self.readout!r}; choose from {READOUTS}")
+        if self.uses_absolute_readout and self.bottleneck and not self.proprio:
+            raise ValueError(
+                "readout='absolute' with bottleneck=True computes the hand-relative features from the read-out and the "
+                "robot's own state: it needs proprio=True"
+            )
         if self.bottleneck and self.images and self.aux_weight <= 0:
             raise ValueError("bottleneck=True feeds the head the auxiliary read-out of the scene state: it needs aux_weight > 0")
 
@@ -150,6 +167,10 @@ class BCConfig:
     @property
     def uses_bottleneck(self) -> bool:
         return self.images and self.bottleneck
+
+    @property
+    def uses_absolute_readout(self) -> bool:
+        return self.images and self.readout == "absolute"
 
     @property
     def input_window(self) -> int:
@@ -178,6 +199,7 @@ class BCConfig:
         d.setdefault("bottleneck", False)
         d.setdefault("chunk", 1)
         d.setdefault("setting", "relocate")
+        d.setdefault("readout", "relative")
         return cls(**d)
 
 
@@ -293,16 +315,17 @@ class BCModel(nn.Module):
         feat = cfg.feature if cfg.images else cfg.state_dim
         # the read-out of the scene state from the image feature (``aux``): modules draw their initial weights from
         # the seed in the order they are made, and each architecture keeps the order it was measured with
-        aux_in = feat
+        aux_in, aux_out = feat, (R.ABSOLUTE_DIM if cfg.uses_absolute_readout else len(E.AUX_INDEX))
+        step = feat  # the per-step encoding a sequence model's window encoder sees
         if cfg.uses_bottleneck:
-            self.aux, feat = nn.Linear(aux_in, len(E.AUX_INDEX)), len(E.AUX_INDEX)
+            self.aux, step, feat = nn.Linear(aux_in, aux_out), aux_out, len(E.AUX_INDEX)
         if cfg.images:
             cnn = KeypointCNN if cfg.encoder == "keypoints" else ImageCNN
             self.cnn = cnn(cfg.image_channels * (2 if cfg.first_frame else 1), cfg.image_size, cfg.feature)
         if cfg.model in ("bc_lstm", "bc_cnn_lstm"):
-            self.seq = LSTMEncoder(feat, cfg.lstm_hidden, cfg.lstm_layers, feat)
+            self.seq = LSTMEncoder(step, cfg.lstm_hidden, cfg.lstm_layers, feat)
         elif cfg.model in ("bc_transformer", "bc_cnn_transformer"):
-            self.seq = CausalTransformer(feat, cfg.d_model, cfg.heads, feat, cfg.window)
+            self.seq = CausalTransformer(step, cfg.d_model, cfg.heads, feat, cfg.window)
         if cfg.sequence and cfg.residual:
             nn.init.zeros_(self.seq.out.weight)
             nn.init.zeros_(self.seq.out.bias)
@@ -311,7 +334,7 @@ class BCModel(nn.Module):
             nn.Linear(head_in, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, cfg.latent), nn.ReLU()
         )
         if cfg.images and cfg.aux_weight > 0 and not cfg.uses_bottleneck:
-            self.aux = nn.Linear(aux_in, len(E.AUX_INDEX))
+            self.aux = nn.Linear(aux_in, aux_out)
         self.mu = nn.Linear(cfg.latent, cfg.action_dim * cfg.chunk)
         self.log_std = nn.Linear(cfg.latent, cfg.action_dim * cfg.chunk)
 
@@ -366,9 +389,11 @@ class BCModel(nn.Module):
                 fw = first[:, None].expand(n, w, *first.shape[1:]).reshape(n * w, *first.shape[1:])
             f = self._features(x.reshape(n * w, *x.shape[2:]), fw).reshape(n, w, -1)
             now = f[:, -1]
-            f = self.seq(f) + (now if self.cfg.residual else 0.0)
+            stop = self.cfg.uses_bottleneck and self.cfg.uses_absolute_readout  # the read-outs, not the encoder, train on
+            f = self.seq(f.detach() if stop else f) + (self._scene(now, proprio) if self.cfg.residual else 0.0)
         else:
-            f = now = self._features(x, first)
+            now = self._features(x, first)
+            f = self._scene(now, proprio)
         if self.cfg.uses_proprio:
             if proprio is None:
                 raise ValueError(f"{self.cfg.model} with proprio=True needs the robot state (proprio) beside the images")
@@ -377,6 +402,23 @@ class BCModel(nn.Module):
         h = self.head(f)
         lo, hi = self.cfg.log_std_range
         return self.mu(h), self.log_std(h).clamp(lo, hi), now
+
+    def _scene(self, now: torch.Tensor, proprio: torch.Tensor | None) -> torch.Tensor:
+        """The head's view of the current step's encoding: with the absolute read-out as the bottleneck, the scene
+        part of the policy state computed from it and the robot's own state (``policies.bc.readout.scene_features``);
+        otherwise the encoding itself."""
+        if self.cfg.uses_bottleneck and self.cfg.uses_absolute_readout:  # the encoder learns from the read-out's loss
+            return R.scene_features(now.detach(), proprio, self.state_mean, self.state_std)
+        return now
+
+    @torch.no_grad()
+    def read_scene(self, x: torch.Tensor, first: torch.Tensor | None = None) -> torch.Tensor:
+        """The auxiliary read-out (n, R) of the current images ``x`` (n, C, H, W): normalised numbers in the order of
+        ``policies.bc.env.AUX_INDEX`` (``relative``) or ``policies.bc.readout.ABSOLUTE_NAMES`` (``absolute``)."""
+        if not hasattr(self, "aux"):
+            raise ValueError(f"{self.cfg.model} has no scene read-out (an image model with aux_weight > 0 has one)")
+        f = self._features(x, first)
+        return f if self.cfg.uses_bottleneck else self.aux(f)
 
     def loss(
         self,
@@ -431,9 +473,12 @@ class BCModel(nn.Module):
         if hasattr(self, "aux"):
             if state is None:
                 raise ValueError(f"{self.cfg.model} with aux_weight > 0 needs the policy state as its training target")
-            idx = E.AUX_INDEX
-            target = (state[:, idx] - self.state_mean[idx]) / self.state_std[idx]
-            aux = F.mse_loss(now if self.cfg.uses_bottleneck else self.aux(now), target)
+            pred = now if self.cfg.uses_bottleneck else self.aux(now)
+            if self.cfg.uses_absolute_readout:
+                aux = R.absolute_loss(pred, state, self.state_mean, self.state_std)
+            else:
+                idx = E.AUX_INDEX
+                aux = F.mse_loss(pred, (state[:, idx] - self.state_mean[idx]) / self.state_std[idx])
             loss = loss + self.cfg.aux_weight * aux
             parts["aux_mse"] = float(aux.detach())
         return loss, parts

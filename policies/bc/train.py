@@ -69,6 +69,11 @@ class Args(TrainArgs):
     bottleneck: bool = BCConfig.bottleneck
     """image models: the head sees the auxiliary read-out of the scene state (goal, object, relative vectors, yaw,
     kind) instead of the image feature, beside the robot state (needs --aux-weight > 0)"""
+    readout: str = BCConfig.readout
+    """image models: what the auxiliary read-out asks of the image: relative (the policy state's scene part, the
+    hand-relative vectors and yaw included) or absolute (goal, object position, the object's own yaw as sin / cos 2θ,
+    no yaw loss for footballs, kind; with --bottleneck the hand-relative features are computed from it and the
+    robot's state)"""
     residual: bool = BCConfig.residual
     """sequence models add their window encoding to the current step's feature (False: the study's form)"""
     chunk: int = 1
@@ -107,6 +112,12 @@ class BCFamily:
             raise SystemExit(
                 "error: --bottleneck feeds the head the auxiliary read-out of the scene state; it needs --aux-weight > 0"
             )
+        from policies.bc.readout import READOUTS
+
+        if args.readout not in READOUTS:
+            raise SystemExit(f"error: unknown --readout {args.readout!r}; choose from {', '.join(READOUTS)}")
+        if args.readout != "relative" and not probe.images:
+            raise SystemExit(f"error: --readout is what an image model reads from its image; {args.model} sees the state itself")
         self.args = args
         folder = args.data[0]
         eps = [read_bc_episode(p, load_images=False) for p in bc_episode_paths(folder)]
@@ -118,9 +129,9 @@ class BCFamily:
         self.ds = BCDataset(folder, train_idx, images=probe.images, window=probe.input_window, max_episodes=args.max_episodes)
         self.val = BCDataset(folder, val_idx, images=probe.images, window=probe.input_window) if val_idx else None
         cube = self.ds.setting == "cube"
-        if cube and (args.first_frame or args.bottleneck):
+        if cube and (args.first_frame or args.bottleneck or args.readout != "relative"):
             raise SystemExit(
-                "error: --first-frame and --bottleneck are options of the relocation setting, not of HLCubeToGoal-v1"
+                "error: --first-frame, --bottleneck and --readout are options of the relocation setting, not of HLCubeToGoal-v1"
             )
         image_size = self.ds.rgb.shape[1] if probe.images else BCConfig.image_size
         self.cfg = BCConfig(
@@ -139,6 +150,7 @@ class BCFamily:
             first_frame=args.first_frame,
             nll_beta=args.nll_beta,
             bottleneck=args.bottleneck,
+            readout=args.readout,
             chunk=args.chunk,
         )
         self.weights = self.ds.sampling_weights(args.toggle_weight) if args.toggle_weight != 1.0 else None
