@@ -83,7 +83,8 @@ def test_an_absolute_bottleneck_decides_from_its_read_out_and_the_robot_state_an
     p = E.proprio(st)
     assert m.aux.out_features == R.ABSOLUTE_DIM
     assert m.head[0].in_features == len(E.AUX_INDEX) + len(E.PROPRIO_INDEX)
-    assert m.read_scene(x[:, -1] if cfg.sequence else x).shape == (n, R.ABSOLUTE_DIM)
+    with torch.no_grad():
+        assert m.read_scene(x[:, -1] if cfg.sequence else x).shape == (n, R.ABSOLUTE_DIM)
     with torch.no_grad():
         m.aux.weight.zero_()  # a read-out that ignores the image: the action no longer depends on it
     torch.testing.assert_close(m(x, p)[0], m(torch.rand_like(x), p)[0])

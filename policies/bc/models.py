@@ -411,10 +411,10 @@ class BCModel(nn.Module):
             return R.scene_features(now.detach(), proprio, self.state_mean, self.state_std)
         return now
 
-    @torch.no_grad()
     def read_scene(self, x: torch.Tensor, first: torch.Tensor | None = None) -> torch.Tensor:
         """The auxiliary read-out (n, R) of the current images ``x`` (n, C, H, W): normalised numbers in the order of
-        ``policies.bc.env.AUX_INDEX`` (``relative``) or ``policies.bc.readout.ABSOLUTE_NAMES`` (``absolute``)."""
+        ``policies.bc.env.AUX_INDEX`` (``relative``) or ``policies.bc.readout.ABSOLUTE_NAMES`` (``absolute``);
+        differentiable (wrap it in ``torch.no_grad`` to read only)."""
         if not hasattr(self, "aux"):
             raise ValueError(f"{self.cfg.model} has no scene read-out (an image model with aux_weight > 0 has one)")
         f = self._features(x, first)
