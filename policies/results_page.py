@@ -78,7 +78,12 @@ def _resolve(c: dict, root: str, where: str) -> dict:
         raise SummaryError(f"{where}: no file {path}")
     d = json.load(open(path))
     key = c.get("key", "success")
-    out = {k: v for k, v in c.items() if k not in ("file", "key")}
+    out = {k: v for k, v in c.items() if k not in ("file", "key", "note_from")}
+    if "note_from" in c:  # a number of the same summary printed beside the cell, e.g. the planner's CEM iterations
+        field, fmt = c["note_from"]
+        if d.get(field) is None:
+            raise SummaryError(f"{path}: no field {field!r} for the cell's note ({where})")
+        out["note"] = fmt.format(d[field])
     if key == "success":
         if "successes" not in d or "episodes" not in d:
             raise SummaryError(f"{path}: missing successes/episodes (not a policies.evaluate summary)")
@@ -319,11 +324,14 @@ def figure_training(root: str, path: str) -> str | None:
         rows = [json.loads(line) for line in open(f) if line.strip()]
         key = next((k for k in ("val_mse", "val_psnr_last", "val_accuracy", "val_px_err") if k in rows[-1]), None)
         if key:
-            ax.plot([r["step"] for r in rows], [r[key] for r in rows], marker=".", label=f"{os.path.basename(f)[:-6]} ({key})")
+            (line,) = ax.plot([r["step"] for r in rows], [r[key] for r in rows], marker=".", label=f"{os.path.basename(f)[:-6]} ({key})")
+            train = "train_" + key[len("val_") :]
+            if all(train in r for r in rows):  # the training split's running mean beside it, dashed: the gap is the overfit
+                ax.plot([r["step"] for r in rows], [r[train] for r in rows], ls="--", lw=0.8, color=line.get_color())
     ax.set_yscale("log")
     ax.set_xlabel("step", fontsize=8)
     ax.legend(fontsize=6)
-    ax.set_title("validation during training (EMA weights)", fontsize=9)
+    ax.set_title("validation (EMA weights, solid) and training (dashed)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

@@ -59,7 +59,7 @@ def _fixture(root):
     (root / "prediction" / "m.json").write_text(
         json.dumps(dict(psnr_last=dict(mean=30.0, se=0.5, ci95=[29.0, 31.0]), per_frame=dict(psnr=[30.0, 29.0], ssim=[0.9, 0.8])))
     )
-    (root / "ev.json").write_text(json.dumps(dict(successes=17, episodes=20)))
+    (root / "ev.json").write_text(json.dumps(dict(successes=17, episodes=20, avg_cem_iterations=3.25)))
     (root / "training" / "run.jsonl").write_text(
         json.dumps(dict(step=10, val_mse=0.1)) + "\n" + json.dumps(dict(step=20, val_mse=0.05)) + "\n"
     )
@@ -76,7 +76,10 @@ def _fixture(root):
                 command="python -m x",
                 source="notebook",
                 seeds="1000-1019",
-                cells=[dict(successes=19, episodes=20, note="3 it"), dict(file="ev.json", key="success")],
+                cells=[
+                    dict(successes=19, episodes=20, note="3 it"),
+                    dict(file="ev.json", key="success", note_from=["avg_cem_iterations", "{:.1f} it"]),
+                ],
             ),
             dict(
                 method="model",
@@ -108,7 +111,7 @@ def test_the_results_page_renders_every_table_and_figure_from_summaries(tmp_path
     root = tmp_path / "results"
     _fixture(root)
     page = build(root=str(root), page=str(tmp_path / "results.md"))
-    assert "95% [76, 99] (19/20), 3 it" in page and "85% [64, 95] (17/20)" in page  # Wilson intervals computed here
+    assert "95% [76, 99] (19/20), 3 it" in page and "85% [64, 95] (17/20), 3.2 it" in page  # Wilson intervals computed here
     assert "30.00 ± 0.50 [29.00, 31.00]" in page and "| study: theirs | 70% | 10% |" in page
     assert "`python -m x` (notebook; seeds 1000-1019)" in page
     for f in ("success.png", "prediction_per_frame.png", "bc_dataset_size.png", "training_curves.png"):
