@@ -101,6 +101,11 @@ class BCConfig:
     head is most certain of and the auxiliary read-out's gradient is ~1,000 times weaker than the action's"""
     l2: float = 1e-6
     """weight of the squared L2 norm of the weights"""
+    gmm_modes: int = 0
+    """the head's distribution: 0, one diagonal Gaussian (the study's); K > 0, a mixture of K diagonal Gaussians with
+    learned weights (robomimic's GMM policy, its default K = 5), trained by the mixture's negative log-likelihood
+    alone (no entropy term, no beta weighting); the policy acts with the most probable mode's mean, so two modes of
+    the demos (turn on or stop, close or wait) are not averaged into an action neither takes. Single actions only"""
     chunk: int = 1
     """actions predicted per step (action chunking, Zhao et al. 2023): the head's Gaussian is over the next ``chunk``
     actions of the demo; steps past the demo's end are masked out of the loss. The policy executes the temporal
@@ -123,6 +128,13 @@ class BCConfig:
             raise ValueError(f"unknown image encoder {self.encoder!r}; choose from {ENCODERS}")
         if self.chunk < 1:
             raise ValueError(f"chunk must be at least 1, got {self.chunk}")
+        if self.gmm_modes < 0:
+            raise ValueError(f"gmm_modes must be 0 (one Gaussian) or a number of modes, got {self.gmm_modes}")
+        if self.gmm_modes and (self.chunk > 1 or self.nll_beta > 0):
+            raise ValueError(
+                "gmm_modes > 0 is a mixture over single actions trained by its plain likelihood: "
+                f"it takes chunk=1 and nll_beta=0 (got chunk={self.chunk}, nll_beta={self.nll_beta})"
+            )
         from policies.bc.cube_env import SETTINGS
 
         if self.setting not in SETTINGS:
@@ -200,6 +212,7 @@ class BCConfig:
         d.setdefault("chunk", 1)
         d.setdefault("setting", "relocate")
         d.setdefault("readout", "relative")
+        d.setdefault("gmm_modes", 0)
         return cls(**d)
 
 
@@ -335,8 +348,11 @@ class BCModel(nn.Module):
         )
         if cfg.images and cfg.aux_weight > 0 and not cfg.uses_bottleneck:
             self.aux = nn.Linear(aux_in, aux_out)
-        self.mu = nn.Linear(cfg.latent, cfg.action_dim * cfg.chunk)
-        self.log_std = nn.Linear(cfg.latent, cfg.action_dim * cfg.chunk)
+        out = cfg.action_dim * cfg.chunk * max(1, cfg.gmm_modes)
+        self.mu = nn.Linear(cfg.latent, out)
+        self.log_std = nn.Linear(cfg.latent, out)
+        if cfg.gmm_modes:
+            self.mode_logits = nn.Linear(cfg.latent, cfg.gmm_modes)
 
     def set_normalization(self, state_mean, state_std, image_mean=None, image_std=None) -> None:
         self.state_mean.copy_(torch.as_tensor(state_mean, dtype=torch.float32))
@@ -369,17 +385,23 @@ class BCModel(nn.Module):
     def forward(
         self, x: torch.Tensor, proprio: torch.Tensor | None = None, first: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Mean and log standard deviation (n, A) of the action; ``x`` is (n, window, ...) for sequence
-        models and (n, ...) for the others; ``proprio`` (n, P), the robot's state now (``policies.bc.env.proprio``),
+        """Mean and log standard deviation (n, A) of the action (of a mixture's most probable mode); ``x`` is
+        (n, window, ...) for sequence models and (n, ...) for the others; ``proprio`` (n, P), the robot's state now (``policies.bc.env.proprio``),
         is required by image models with ``cfg.proprio``, and ``first`` (n, C, H, W), the episode's first
         image, by image models with ``cfg.first_frame``."""
-        return self._forward(x, proprio, first)[:2]
+        mu, log_std, _, logits = self._forward(x, proprio, first)
+        if logits is None:
+            return mu, log_std
+        k = logits.argmax(-1)[:, None, None].expand(-1, 1, self.cfg.action_dim)
+        A = self.cfg.action_dim
+        return mu.view(len(mu), -1, A).gather(1, k)[:, 0], log_std.view(len(mu), -1, A).gather(1, k)[:, 0]
 
     def _forward(
         self, x: torch.Tensor, proprio: torch.Tensor | None, first: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Mean, log standard deviation, and the current step's encoded input (n, F; with ``cfg.bottleneck`` the
-        read-out of the scene state)."""
+        """Mean, log standard deviation (n, A * chunk, or n, K * A for a mixture of K modes), the current step's
+        encoded input (n, F; with ``cfg.bottleneck`` the read-out of the scene state), and the mixture's mode
+        logits (n, K; None for one Gaussian)."""
         if self.cfg.uses_first_frame and first is None:
             raise ValueError(f"{self.cfg.model} with first_frame=True needs the episode's first image (first)")
         if self.cfg.sequence:
@@ -401,7 +423,8 @@ class BCModel(nn.Module):
             f = torch.cat([f, (proprio - self.state_mean[idx]) / self.state_std[idx]], dim=-1)
         h = self.head(f)
         lo, hi = self.cfg.log_std_range
-        return self.mu(h), self.log_std(h).clamp(lo, hi), now
+        logits = self.mode_logits(h) if self.cfg.gmm_modes else None
+        return self.mu(h), self.log_std(h).clamp(lo, hi), now, logits
 
     def _scene(self, now: torch.Tensor, proprio: torch.Tensor | None) -> torch.Tensor:
         """The head's view of the current step's encoding: with the absolute read-out as the bottleneck, the scene
@@ -433,8 +456,10 @@ class BCModel(nn.Module):
         inside the demo for chunking models; ``state`` (n, D), the current policy state, is the auxiliary target of
         image models with ``aux_weight`` > 0 (required by them, unused by the others). ``mse`` is the error of the
         first (executed) action's mean."""
-        mu, log_std, now = self._forward(x, proprio, first)
-        if self.cfg.chunk == 1:  # single actions: the study's loss as it was written, without the chunk's weights
+        mu, log_std, now, logits = self._forward(x, proprio, first)
+        if logits is not None:
+            fit, nll, ent, parts = self._mixture_terms(mu, log_std, logits, a)
+        elif self.cfg.chunk == 1:  # single actions: the study's loss as it was written, without the chunk's weights
             dist = torch.distributions.Normal(mu, log_std.exp())
             nll = -dist.log_prob(a).sum(-1).mean()
             fit = nll if self.cfg.nll_beta == 0 else beta_nll(mu, log_std, a, self.cfg.nll_beta)
@@ -446,6 +471,18 @@ class BCModel(nn.Module):
         loss = fit - self.cfg.alpha * ent + self.cfg.l2 * l2
         parts.update(nll=float(nll.detach()), entropy=float(ent.detach()))
         return self._with_aux(loss, parts, now, state)
+
+    def _mixture_terms(self, mu, log_std, logits, a):
+        """A mixture's NLL (its fit: no beta weighting), a zero entropy (none in closed form; robomimic's GMM has no
+        entropy term either) and the most probable mode's squared error."""
+        A = self.cfg.action_dim
+        mu, log_std = mu.view(len(mu), -1, A), log_std.view(len(mu), -1, A)
+        comp = torch.distributions.Independent(torch.distributions.Normal(mu, log_std.exp()), 1)
+        mix = torch.distributions.MixtureSameFamily(torch.distributions.Categorical(logits=logits), comp)
+        nll = -mix.log_prob(a).mean()
+        k = logits.argmax(-1)[:, None, None].expand(-1, 1, A)
+        parts = dict(mse=float(F.mse_loss(mu.gather(1, k)[:, 0].detach(), a)))
+        return nll, nll, torch.zeros((), dtype=mu.dtype, device=mu.device), parts
 
     def _chunk_terms(self, mu, log_std, a, mask):
         """The chunk's NLL (each row's valid steps sharing one sample's weight), entropy and errors."""

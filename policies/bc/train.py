@@ -76,6 +76,11 @@ class Args(TrainArgs):
     robot's state)"""
     residual: bool = BCConfig.residual
     """sequence models add their window encoding to the current step's feature (False: the study's form)"""
+    gmm_modes: int = 0
+    """the head's distribution: 0, one Gaussian; K > 0, a mixture of K Gaussians (robomimic's GMM policy, K = 5 there),
+    acting with the most probable mode's mean"""
+    latent: int | None = None
+    """width of the head's second layer (default: half of --head-hidden; robomimic's MLP is 1024 x 1024)"""
     chunk: int = 1
     """actions predicted per step (action chunking; the policy executes their temporal ensemble); 1: single actions"""
     random_shift: int = 0
@@ -101,7 +106,20 @@ class BCFamily:
             raise SystemExit(
                 f"error: --data takes one converted folder (got {len(args.data)}); join several with python -m policies.bc.merge"
             )
-        probe = BCConfig(model=args.model)
+        try:  # the options' combinations, checked before the data is read
+            probe = BCConfig(
+                model=args.model,
+                chunk=args.chunk,
+                nll_beta=args.nll_beta,
+                gmm_modes=args.gmm_modes,
+                readout=args.readout,
+                encoder=args.encoder,
+                proprio=args.proprio,
+                aux_weight=args.aux_weight,
+                bottleneck=args.bottleneck,
+            )
+        except ValueError as e:
+            raise SystemExit(f"error: {e}") from None
         if args.random_shift < 0:
             raise SystemExit(f"error: --random-shift must be >= 0 pixels, got {args.random_shift}")
         if args.random_shift and not probe.images:
@@ -142,7 +160,7 @@ class BCFamily:
             image_size=image_size,
             image_channels=3 if cube else BCConfig.image_channels,
             head_hidden=args.head_hidden,
-            latent=args.head_hidden // 2,
+            latent=args.latent or args.head_hidden // 2,
             encoder=args.encoder,
             proprio=args.proprio and not cube,
             residual=args.residual,
@@ -152,6 +170,7 @@ class BCFamily:
             bottleneck=args.bottleneck,
             readout=args.readout,
             chunk=args.chunk,
+            gmm_modes=args.gmm_modes,
         )
         self.weights = self.ds.sampling_weights(args.toggle_weight) if args.toggle_weight != 1.0 else None
 
