@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Study 2 in HLRelocate-v1 from images (the behaviour-cloning issue, part 4): the three read-out probes, then the image
+# CNN with the absolute read-out as its bottleneck (hand-relative features computed from the read-out and the robot's
+# state), single actions and action chunks with temporal ensembling, each chosen by rollouts on seeds 2000+ and tested
+# on 100 test episodes. RUNS="single chunk8" picks the variants; every step resumes.
+set -euo pipefail
+RUNS=${RUNS:-"single chunk8"}; SHIFT=${SHIFT:-4}
+python -m policies.bc.probes first-frame --out runs/probes/first_frame
+python -m policies.bc.probes closed-loop --ckpt bc_image --episodes 20 --seed 2000 --out runs/probes/closed_loop_bc_image
+python -m hl_tasks.collect_demos --env HLRelocate-v1 --num-episodes 600 --num-procs 2 --out runs/demos/relocate600 --resume
+python -m policies.bc.convert --src runs/demos/relocate600 --out runs/bc/relocate_images --num-procs 2 --resume
+common="--model bc_cnn --data runs/bc/relocate_images --readout absolute --bottleneck --first-frame --nll-beta 1 \
+  --random-shift $SHIFT --select-by rollouts --auto-resume"
+for r in $RUNS; do
+  extra=""; [ "$r" = chunk8 ] && extra="--chunk 8"
+  python -m policies.bc.train $common $extra --out runs/bc_train/relocate_cnn_abs_$r
+  python -m policies.evaluate --policy bc_cnn --env HLRelocate-v1 --episodes 100 --seed 1000 --no-videos --no-strips \
+      --opt ckpt=runs/bc_train/relocate_cnn_abs_$r/best.pt --out runs/eval/relocate_image/relocate_cnn_abs_$r --resume
+  python -m policies.bc.probes closed-loop --ckpt runs/bc_train/relocate_cnn_abs_$r/best.pt --episodes 20 --seed 2000 \
+      --out runs/probes/closed_loop_relocate_cnn_abs_$r
+done
+python -m policies.report bc --eval-root runs/eval/relocate_image runs/bc_train/relocate_cnn_abs_*
