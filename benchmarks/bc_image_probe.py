@@ -3,17 +3,13 @@
     python benchmarks/bc_image_probe.py readout --ckpt bc_image [--data runs/bc/relocate_v3]
     python benchmarks/bc_image_probe.py actions --ckpt bc_image
     python benchmarks/bc_image_probe.py localize [--first-frame] [--steps 2000]
-    python benchmarks/bc_image_probe.py closed_loop --ckpt CKPT [--episodes 10] [--seed 1000]
 
 ``readout``: the trained model's auxiliary read-out of the scene (goal, object position, relative vectors,
 folded yaw, kind) on the validation demos (index % 10 == 5), root-mean-square error per quantity beside the
-quantity's spread, in the state's units (m, rad).
+quantity's spread, in the state's units (m, rad). (The closed-loop read-out: ``python -m policies.bc.probes closed-loop``.)
 ``actions``: the mean action's squared error per dimension on the first 40 training demos and on the
 held-out demos, and by episode phase (steps 0-5, 5-15, ... : the moves to the object and to the goal are
 5-15 and 30-45).
-``closed_loop``: runs a single-step image model (``bc_cnn``) as the policy on ``--episodes`` test seeds and
-compares its read-out of the scene with the true state at every step it visits, before and after its first
-grasp, beside the same on the held-out demos: whether its perception holds in the states its own actions lead to.
 ``localize``: trains a keypoint encoder (``KeypointCNN``) and a linear read-out of the goal and object
 positions only (no actions), 120 training demos, and reports the held-out error in cm; ``--first-frame``
 gives it the episode's first image too. Seed 0, one thread.
@@ -87,60 +83,10 @@ def readout(args) -> None:
 
 
 def _readout(m, x, p, first):
-    """The model's read-out of the scene (n, 16) in the state's units (m, rad, one-hot)."""
-    from policies.bc import env as E
+    """The model's read-out of the scene (n, 16) in the state's units (m, rad, one-hot), whichever its read-out."""
+    from policies.bc.probes import estimated_scene
 
-    _, _, now = m._forward(x, p, first)
-    r = now if m.cfg.uses_bottleneck else m.aux(now)
-    return r * m.state_std[E.AUX_INDEX] + m.state_mean[E.AUX_INDEX]
-
-
-def closed_loop(args) -> None:
-    import numpy as np
-
-    from policies.bc import env as E
-    from policies.registry import make_policy
-
-    pol = make_policy("bc_cnn", ckpt=args.ckpt)
-    m = pol.model
-    if not hasattr(m, "aux") or m.cfg.sequence:
-        raise SystemExit(
-            f"error: {args.ckpt}: closed_loop probes a single-step image model with a read-out (bc_cnn, aux_weight > 0)"
-        )
-    w = E.ControlWrapper("HLRelocate-v1", images=True)
-    errs = {"before the grasp": [], "after the grasp": []}
-    successes = 0
-    try:
-        for ep in range(args.episodes):
-            seed = args.seed + ep
-            obs = w.reset(seed)
-            pol.reset(w.env, seed)
-            held, ok = False, False
-            for _ in range(E.EPISODE_STEPS):
-                d = pol.act(obs, w.env)
-                with torch.no_grad():
-                    pred = _readout(
-                        m,
-                        pol.window[-1][None],
-                        E.proprio(obs["state"])[None],
-                        pol.first[None] if m.cfg.uses_first_frame else None,
-                    )[0]
-                true = E.policy_state(obs["state"], E.kind_index(obs["target_kind"]))[E.AUX_INDEX]
-                held = held or float(d.action[-1]) < 0
-                errs["after the grasp" if held else "before the grasp"].append((pred - true).numpy())
-                obs, info, done = w.step(d.action)
-                ok = ok or info["success"]
-                if done:
-                    break
-            successes += ok
-            print(f"seed {seed}: success {ok}", flush=True)
-    finally:
-        w.close()
-    print(f"{args.episodes} episodes ({successes} successes); closed-loop read-out rms per quantity (state units):")
-    for phase, e in errs.items():
-        if e:
-            r = np.sqrt((np.stack(e) ** 2).mean(0))
-            print(f"  {phase} ({len(e)} steps): " + ", ".join(f"{n} {v:.4f}" for n, v in zip(AUX_NAMES, r)))
+    return estimated_scene(m, x, p, first)
 
 
 PHASES = ((0, 5), (5, 15), (15, 30), (30, 45), (45, 60), (60, 80), (80, 1000))
@@ -221,17 +167,13 @@ def main(argv=None) -> int:
         p = sub.add_parser(name)
         p.add_argument("--ckpt", required=True, help="BC checkpoint path or shipped name")
         p.add_argument("--data", default="runs/bc/relocate_v3")
-    p = sub.add_parser("closed_loop")
-    p.add_argument("--ckpt", required=True, help="BC checkpoint path or shipped name (a bc_cnn)")
-    p.add_argument("--episodes", type=int, default=10)
-    p.add_argument("--seed", type=int, default=1000)
     p = sub.add_parser("localize")
     p.add_argument("--data", default="runs/bc/relocate_v3")
     p.add_argument("--first-frame", action="store_true")
     p.add_argument("--steps", type=int, default=2000)
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
-    dict(readout=readout, actions=actions, localize=localize, closed_loop=closed_loop)[args.cmd](args)
+    dict(readout=readout, actions=actions, localize=localize)[args.cmd](args)
     return 0
 
 

@@ -72,6 +72,8 @@ def load_tables(root: str) -> list[dict]:
 def _resolve(c: dict, root: str, where: str) -> dict:
     """A cell that names a result file, filled from it (the other cells unchanged)."""
     if "file" not in c:
+        if "note_from" in c:
+            raise SummaryError(f"{where}: note_from reads a result file, and the cell names none")
         return c
     path = os.path.join(root, c["file"])
     if not os.path.exists(path):
@@ -80,6 +82,8 @@ def _resolve(c: dict, root: str, where: str) -> dict:
     key = c.get("key", "success")
     out = {k: v for k, v in c.items() if k not in ("file", "key", "note_from")}
     if "note_from" in c:  # a number of the same summary printed beside the cell, e.g. the planner's CEM iterations
+        if "note" in c:
+            raise SummaryError(f"{where}: a cell takes a note or note_from, not both")
         field, fmt = c["note_from"]
         if d.get(field) is None:
             raise SummaryError(f"{path}: no field {field!r} for the cell's note ({where})")
@@ -324,14 +328,16 @@ def figure_training(root: str, path: str) -> str | None:
         rows = [json.loads(line) for line in open(f) if line.strip()]
         key = next((k for k in ("val_mse", "val_psnr_last", "val_accuracy", "val_px_err") if k in rows[-1]), None)
         if key:
-            (line,) = ax.plot([r["step"] for r in rows], [r[key] for r in rows], marker=".", label=f"{os.path.basename(f)[:-6]} ({key})")
+            (line,) = ax.plot(
+                [r["step"] for r in rows], [r[key] for r in rows], marker=".", label=f"{os.path.basename(f)[:-6]} ({key})"
+            )
             train = "train_" + key[len("val_") :]
             if all(train in r for r in rows):  # the training split's running mean beside it, dashed: the gap is the overfit
                 ax.plot([r["step"] for r in rows], [r[train] for r in rows], ls="--", lw=0.8, color=line.get_color())
     ax.set_yscale("log")
     ax.set_xlabel("step", fontsize=8)
     ax.legend(fontsize=6)
-    ax.set_title("validation (EMA weights, solid) and training (dashed)", fontsize=9)
+    ax.set_title("validation (EMA weights, solid); training batches (live weights, dashed)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

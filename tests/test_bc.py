@@ -348,7 +348,7 @@ def test_bottleneck_models_decide_from_the_scene_read_out_and_learn(name):
     x = torch.rand(n, *((cfg.window,) if cfg.sequence else ()), 4, 64, 64)
     p, first = torch.rand(n, len(E.PROPRIO_INDEX)), torch.rand(n, 4, 64, 64)
     assert m.head[0].in_features == len(E.AUX_INDEX) + len(E.PROPRIO_INDEX)  # the read-out and the robot state, no feature
-    _, _, now = m._forward(x, p, first)
+    _, _, now, _ = m._forward(x, p, first)
     assert now.shape == (n, len(E.AUX_INDEX))
     # the head depends on the image only through the read-out: a read-out layer that ignores the image fixes the action
     with torch.no_grad():

@@ -109,6 +109,8 @@ def test_an_absolute_bottleneck_decides_from_its_read_out_and_the_robot_state_an
 def test_read_out_options_are_checked_and_earlier_checkpoints_keep_the_relative_read_out():
     with pytest.raises(ValueError, match="unknown read-out"):
         BCConfig(model="bc_cnn", readout="hand")
+    with pytest.raises(ValueError, match="aux_weight > 0"):
+        BCConfig(model="bc_cnn", readout="absolute", aux_weight=0.0)
     with pytest.raises(ValueError, match="proprio"):
         BCConfig(model="bc_cnn", readout="absolute", bottleneck=True, proprio=False)
     cfg = BCConfig(model="bc_cnn", readout="absolute")

@@ -152,6 +152,10 @@ class BCConfig:
 
         if self.readout not in READOUTS:
             raise ValueError(f"unknown read-out {self.readout!r}; choose from {READOUTS}")
+        if self.readout != "relative" and self.images and self.aux_weight <= 0:
+            raise ValueError(
+                f"readout={self.readout!r} is what the auxiliary read-out asks of the image: it needs aux_weight > 0"
+            )
         if self.uses_absolute_readout and self.bottleneck and not self.proprio:
             raise ValueError(
                 "readout='absolute' with bottleneck=True computes the hand-relative features from the read-out and the "

@@ -201,10 +201,13 @@ class FirstFrameArgs(TrainArgs):
     batch_size: int = 64
     lr: float = 1e-3
     eval_every: int = 1000
+    """the held-out frames' read-out loss is logged every this many steps; it chooses nothing (last.pt is scored)"""
+    auto_resume: bool = True
     out: str = "runs/probes/first_frame"
 
 
 def first_frame_probe(args: FirstFrameArgs) -> dict:
+    from hl_tasks.objects import TARGET_KINDS
     from policies.train import fit
 
     os.makedirs(args.out, exist_ok=True)
@@ -235,10 +238,10 @@ def first_frame_probe(args: FirstFrameArgs) -> dict:
     fam = FirstFrameFamily(frames, train_rows, test_rows, cache, args.env, args.encoder)
     fam.batch_size, fam.shift = args.batch_size, args.random_shift
     args.data = [cache]
-    res = fit(fam, args)
+    fit(fam, args)
     from policies.bc.checkpoint import load_bc
 
-    model, _ = load_bc(os.path.join(args.out, "best.pt"))
+    model, _ = load_bc(os.path.join(args.out, "last.pt"))  # the run's end: nothing is chosen on the scored frames
     with torch.no_grad():
         pred = model.read_scene(fam.x[torch.as_tensor(test_rows)])
         dec = R.decode_absolute(pred, model.state_mean, model.state_std)
@@ -246,7 +249,7 @@ def first_frame_probe(args: FirstFrameArgs) -> dict:
         dec["goal"].numpy(),
         dec["object"][:, :2].numpy(),
         dec["yaw"].numpy(),
-        (dec["kind"].argmax(-1) == 0).numpy(),
+        (dec["kind"].argmax(-1) == TARGET_KINDS.index("sponge")).numpy(),
         st_test,
     )
     summary = dict(
@@ -258,7 +261,7 @@ def first_frame_probe(args: FirstFrameArgs) -> dict:
         image_size=int(frames["rgb"].shape[1]),
         metres_per_pixel_at_table=cam.meters_per_pixel_at_table,
         hand_made=hand,
-        learned=dict(encoder=args.encoder, steps=args.steps, best_step=res.get("best_step"), **learned),
+        learned=dict(encoder=args.encoder, steps=args.steps, scored="last.pt", **learned),
         chance=chance_errors(frames["state"][train_rows], st_test),
         command=" ".join(["python -m policies.bc.probes"] + sys.argv[1:]),
     )
@@ -286,6 +289,10 @@ class ClosedLoopArgs:
 
 QUANTITIES = {"goal": slice(0, 2), "object_xy": slice(2, 4), "object_z": slice(4, 5), "tcp_to_object": slice(5, 8)}
 """slices of the scene features (``policies.bc.env.AUX_INDEX`` order) scored in the closed loop (m)"""
+YAW_SIN, YAW_COS = 12, 13
+"""the double angle of the yaw relative to the hand in the scene features"""
+KIND_FEATURES = slice(14, None)
+"""the kind scores in the scene features"""
 
 
 def estimated_scene(model, x: torch.Tensor, proprio: torch.Tensor, first: torch.Tensor | None) -> torch.Tensor:
@@ -333,7 +340,8 @@ def closed_loop_probe(args: ClosedLoopArgs) -> dict:
             obs = env.reset(seed)
             pol.reset(env, seed)
             errs = {k: [] for k in (*QUANTITIES, "yaw")}
-            kind_ok, success = [], False
+            kind_ok, success, closed = [], False, False
+            phase = {"before the first close": [], "after it": []}
             for _ in range(env.max_steps):
                 truth = policy_state(obs["state"], kind_index(obs["target_kind"]))
                 dec = pol.act(obs, env)
@@ -344,9 +352,11 @@ def closed_loop_probe(args: ClosedLoopArgs) -> dict:
                 for k, sl in QUANTITIES.items():
                     errs[k].append((est[sl] - t[sl]).numpy())
                 if truth[sponge_col] > 0.5:  # the yaw relative to the hand, modulo a half-turn, from the double angle
-                    da = math.atan2(float(est[12]), float(est[13])) - math.atan2(float(t[12]), float(t[13]))
+                    da = math.atan2(float(est[YAW_SIN]), float(est[YAW_COS])) - math.atan2(float(t[YAW_SIN]), float(t[YAW_COS]))
                     errs["yaw"].append(np.array([0.5 * (np.remainder(da + np.pi, 2 * np.pi) - np.pi)]))
-                kind_ok.append(bool((est[14:16].argmax() == t[14:16].argmax()).item()))
+                kind_ok.append(bool((est[KIND_FEATURES].argmax() == t[KIND_FEATURES].argmax()).item()))
+                closed = closed or float(dec.action[-1]) < 0
+                phase["after it" if closed else "before the first close"].append(errs["object_xy"][-1])
                 obs, info, done = env.step(dec.action)
                 success = success or info["success"]
                 if done:
@@ -356,6 +366,7 @@ def closed_loop_probe(args: ClosedLoopArgs) -> dict:
                 if v:
                     rec[k] = bias_and_jitter(np.stack(v))
             rec["kind_accuracy"] = float(np.mean(kind_ok))
+            rec["object_xy_rms_by_phase"] = {k: float(np.sqrt((np.stack(v) ** 2).sum(-1).mean())) for k, v in phase.items() if v}
             per_ep.append(rec)
     finally:
         env.close()
@@ -375,6 +386,11 @@ def closed_loop_probe(args: ClosedLoopArgs) -> dict:
         metres={k: agg(k) for k in QUANTITIES},
         sponge_yaw_rad=agg("yaw"),
         kind_accuracy=float(np.mean([r["kind_accuracy"] for r in per_ep])),
+        object_xy_rms_by_phase={
+            k: float(np.mean([r["object_xy_rms_by_phase"][k] for r in per_ep if k in r["object_xy_rms_by_phase"]]))
+            for k in ("before the first close", "after it")
+            if any(k in r["object_xy_rms_by_phase"] for r in per_ep)
+        },
         per_episode=per_ep,
         command=" ".join(["python -m policies.bc.probes"] + sys.argv[1:]),
     )

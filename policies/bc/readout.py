@@ -67,7 +67,7 @@ def absolute_loss(pred: torch.Tensor, state: torch.Tensor, mean: torch.Tensor, s
 
 def decode_absolute(pred: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> dict[str, torch.Tensor]:
     """An ``absolute`` read-out in the scene's units: goal xy (n, 2) and object xyz (n, 3) in metres, the object's
-    yaw folded to [-pi/2, pi/2) (n,), and the kind scores (n, K)."""
+    yaw modulo a half-turn, in (-pi/2, pi/2] (n,), and the kind scores (n, K)."""
     pos = pred[:, :5] * std[POSITION_INDEX] + mean[POSITION_INDEX]
     yaw = 0.5 * torch.atan2(pred[:, 5], pred[:, 6])
     return dict(goal=pos[:, :2], object=pos[:, 2:5], yaw=yaw, kind=pred[:, KIND_COLUMNS])

@@ -120,6 +120,8 @@ class BCFamily:
             )
         except ValueError as e:
             raise SystemExit(f"error: {e}") from None
+        if args.latent is not None and args.latent < 1:
+            raise SystemExit(f"error: --latent must be a positive width, got {args.latent}")
         if args.random_shift < 0:
             raise SystemExit(f"error: --random-shift must be >= 0 pixels, got {args.random_shift}")
         if args.random_shift and not probe.images:
