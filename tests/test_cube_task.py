@@ -111,20 +111,26 @@ def cube_demos(tmp_path_factory):
     return str(out)
 
 
-@pytest.mark.parametrize("name", ["bc_state", "bc_cnn"])
-def test_bc_models_train_on_the_cube_demos_and_run_in_the_harness(cube_demos, tmp_path, name):
+@pytest.mark.parametrize("name,proprio", [("bc_state", "auto"), ("bc_cnn", "auto"), ("bc_cnn", "on")])
+def test_bc_models_train_on_the_cube_demos_and_run_in_the_harness(cube_demos, tmp_path, name, proprio):
     from policies.bc.checkpoint import load_bc
+    from policies.bc.cube_env import CUBE_PROPRIO_INDEX
     from policies.bc.train import Args, train
     from policies.evaluate import Args as EvalArgs
     from policies.evaluate import evaluate
 
-    res = train(Args(model=name, data=[cube_demos], out=str(tmp_path / "m"), steps=20, eval_every=10, warmup=0, quiet=True))
+    res = train(
+        Args(
+            model=name, data=[cube_demos], out=str(tmp_path / "m"), steps=20, eval_every=10, warmup=0, quiet=True, proprio=proprio
+        )
+    )
     assert res["steps"] == 20 and res["train_episodes"] == 3
     model, _ = load_bc(str(tmp_path / "m" / "last.pt"))
     cfg = model.cfg
     assert cfg.setting == "cube" and cfg.state_dim == C.STATE_DIM and cfg.action_dim == 4
-    if cfg.images:  # the study's image input: the 96x96 RGB frame alone
-        assert (cfg.image_size, cfg.image_channels, cfg.uses_proprio, cfg.aux_weight) == (96, 3, False, 0.0)
+    if cfg.images:  # the study's image input: the 96x96 RGB frame alone; with proprio on, the anchors' robot state too
+        assert (cfg.image_size, cfg.image_channels, cfg.uses_proprio, cfg.aux_weight) == (96, 3, proprio == "on", 0.0)
+        assert model.head[0].in_features == cfg.feature + (len(CUBE_PROPRIO_INDEX) if proprio == "on" else 0)
     s = evaluate(
         EvalArgs(
             policy=name,

@@ -96,9 +96,7 @@ class BCPolicy(Policy):
             x = self.window[-1][None]
         p = None
         if self.model.cfg.uses_proprio:
-            from policies.bc.env import proprio
-
-            p = proprio(obs["state"])[None]
+            p = torch.as_tensor(obs["state"], dtype=torch.float32)[self.model.cfg.proprio_index][None]
         first = self.first[None] if self.model.cfg.uses_first_frame else None
         a = self.model.act(x, p, first)[0].numpy()
         if self.model.cfg.chunk > 1:

@@ -16,6 +16,17 @@ SETTINGS = ("relocate", "cube")
 """``relocate``: HLRelocate-v1 etc. with converted motion-planned demos (``policies.bc.env``); ``cube``: this one"""
 
 
+CUBE_PROPRIO_INDEX = list(range(7))
+"""the robot's own part of the study's 25-number state: the TCP's position and velocity and the fingers' opening"""
+
+
+def proprio_index(setting: str) -> list[int]:
+    """Where the robot's own state sits in a setting's state vector (what an image model with ``proprio`` is given)."""
+    from policies.bc.env import PROPRIO_INDEX
+
+    return CUBE_PROPRIO_INDEX if setting == "cube" else PROPRIO_INDEX
+
+
 def setting_of(env_id: str) -> str:
     """The BC setting an env id belongs to."""
     return "cube" if env_id == CUBE_ENV_ID else "relocate"

@@ -275,13 +275,11 @@ class BCDataset(torch.utils.data.Dataset):
         return self._obs(rows - self.step_in_episode[rows])
 
     def proprio(self, rows) -> torch.Tensor:
-        """The robot's state (n, 16) at dataset rows (the current step of each window; the relocation setting)."""
-        from policies.bc.env import proprio
+        """The robot's own state at dataset rows (the current step of each window): (n, 16) in the relocation
+        setting, (n, 7) in the cube setting (``policies.bc.cube_env.proprio_index``)."""
+        from policies.bc.cube_env import proprio_index
 
-        if self.setting == "cube":
-            raise BCDataError("the cube setting's image models see the image only (no robot state input)")
-
-        return proprio(self.states[torch.as_tensor(rows)])
+        return self.states[torch.as_tensor(rows)][:, proprio_index(self.setting)]
 
     def __getitem__(self, i):
         x, a = self.batch(torch.as_tensor([i]))

@@ -62,8 +62,10 @@ class BCConfig:
     robomimic's and Levine et al.'s choice for manipulation) or ``conv`` (``ImageCNN``: four strided
     convolutions and a linear layer, the study's plain CNN)"""
     proprio: bool = True
-    """image models also see the robot's own state (joint positions and TCP pose, ``policies.bc.env.PROPRIO_INDEX``),
-    as robomimic's image policies do; the object, the goal and the target's kind come from the image only"""
+    """image models also see the robot's own state (the relocation setting: joint positions and TCP pose,
+    ``policies.bc.env.PROPRIO_INDEX``; the cube setting: the TCP's position and velocity and the fingers' opening,
+    ``policies.bc.cube_env.CUBE_PROPRIO_INDEX``), as robomimic's, Diffusion Policy's and ManiSkill's image policies
+    do; the object and the goal (and the target's kind) come from the image only"""
     aux_weight: float = 1.0
     """image models: weight of an auxiliary loss during training, the squared error of a linear read-out
     of the image feature against the scene part of the (normalised) policy state (``policies.bc.env.AUX_INDEX``:
@@ -139,14 +141,10 @@ class BCConfig:
 
         if self.setting not in SETTINGS:
             raise ValueError(f"unknown BC setting {self.setting!r}; choose from {SETTINGS}")
-        if (
-            self.setting == "cube"
-            and self.images
-            and (self.proprio or self.aux_weight > 0 or self.first_frame or self.bottleneck)
-        ):
+        if self.setting == "cube" and self.images and (self.aux_weight > 0 or self.first_frame or self.bottleneck):
             raise ValueError(
-                "the cube setting's image models see the image only, as the study's: proprio, aux_weight, first_frame and "
-                "bottleneck are the relocation setting's (its robot state and scene read-out indices)"
+                "aux_weight, first_frame and bottleneck are the relocation setting's (its scene read-out and first frame); "
+                "the cube setting's image models see the image (and with proprio the robot's own state)"
             )
         from policies.bc.readout import READOUTS
 
@@ -175,6 +173,13 @@ class BCConfig:
     @property
     def uses_proprio(self) -> bool:
         return self.images and self.proprio
+
+    @property
+    def proprio_index(self) -> list[int]:
+        """the robot's own state in this setting's state vector (``policies.bc.cube_env.proprio_index``)"""
+        from policies.bc.cube_env import proprio_index
+
+        return proprio_index(self.setting)
 
     @property
     def uses_first_frame(self) -> bool:
@@ -346,7 +351,7 @@ class BCModel(nn.Module):
         if cfg.sequence and cfg.residual:
             nn.init.zeros_(self.seq.out.weight)
             nn.init.zeros_(self.seq.out.bias)
-        head_in = feat + (len(E.PROPRIO_INDEX) if cfg.uses_proprio else 0)
+        head_in = feat + (len(cfg.proprio_index) if cfg.uses_proprio else 0)
         self.head = nn.Sequential(
             nn.Linear(head_in, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, cfg.latent), nn.ReLU()
         )
@@ -423,7 +428,7 @@ class BCModel(nn.Module):
         if self.cfg.uses_proprio:
             if proprio is None:
                 raise ValueError(f"{self.cfg.model} with proprio=True needs the robot state (proprio) beside the images")
-            idx = E.PROPRIO_INDEX
+            idx = self.cfg.proprio_index
             f = torch.cat([f, (proprio - self.state_mean[idx]) / self.state_std[idx]], dim=-1)
         h = self.head(f)
         lo, hi = self.cfg.log_std_range

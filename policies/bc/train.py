@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import torch
@@ -55,12 +56,14 @@ class Args(TrainArgs):
     states of a demo, and a Gaussian head otherwise explains those labels as noise around keep-open"""
     encoder: str = BCConfig.encoder
     """image models' encoder: keypoints (spatial soft-argmax) or conv (the study's plain CNN)"""
-    proprio: bool = BCConfig.proprio
-    """image models also see the robot's joint positions and TCP pose (not the object, goal or kind); the
-    relocation setting only: on HLCubeToGoal-v1 demos image models see the image alone, as the study's"""
+    proprio: Literal["auto", "on", "off"] = "auto"
+    """image models also see the robot's own state (not the object, goal or kind): the joint positions and TCP pose
+    (relocation setting), the TCP's position and velocity and the fingers' opening (cube setting). auto: on in the
+    relocation setting, off in the cube setting (the study's image models see the frame alone; on is what the anchors'
+    image policies do)"""
     aux_weight: float = BCConfig.aux_weight
     """image models: weight of the auxiliary read-out of the goal, object pose and kind from the image
-    feature (a training target, never an input; 0: off); the relocation setting only, like --proprio"""
+    feature (a training target, never an input; 0: off); the relocation setting only"""
     nll_beta: float = BCConfig.nll_beta
     """beta-NLL: weight each action dimension's NLL by its predicted variance^beta (no gradient through the
     weight); 0: the study's plain NLL, 1: the mean learns as under a squared error"""
@@ -114,7 +117,7 @@ class BCFamily:
                 gmm_modes=args.gmm_modes,
                 readout=args.readout,
                 encoder=args.encoder,
-                proprio=args.proprio,
+                proprio=args.proprio != "off",
                 aux_weight=args.aux_weight,
                 bottleneck=args.bottleneck,
             )
@@ -164,7 +167,7 @@ class BCFamily:
             head_hidden=args.head_hidden,
             latent=args.latent or args.head_hidden // 2,
             encoder=args.encoder,
-            proprio=args.proprio and not cube,
+            proprio=(not cube) if args.proprio == "auto" else args.proprio == "on",
             residual=args.residual,
             aux_weight=0.0 if cube else args.aux_weight,
             first_frame=args.first_frame,
