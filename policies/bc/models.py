@@ -395,7 +395,7 @@ class BCModel(nn.Module):
         self, x: torch.Tensor, proprio: torch.Tensor | None = None, first: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and log standard deviation (n, A) of the action (of a mixture's most probable mode); ``x`` is
-        (n, window, ...) for sequence models and (n, ...) for the others; ``proprio`` (n, P), the robot's state now (``policies.bc.env.proprio``),
+        (n, window, ...) for sequence models and (n, ...) for the others; ``proprio`` (n, P), the robot's state now (``cfg.proprio_index`` of the state),
         is required by image models with ``cfg.proprio``, and ``first`` (n, C, H, W), the episode's first
         image, by image models with ``cfg.first_frame``."""
         mu, log_std, _, logits = self._forward(x, proprio, first)
@@ -407,7 +407,7 @@ class BCModel(nn.Module):
 
     def _forward(
         self, x: torch.Tensor, proprio: torch.Tensor | None, first: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """Mean, log standard deviation (n, A * chunk, or n, K * A for a mixture of K modes), the current step's
         encoded input (n, F; with ``cfg.bottleneck`` the read-out of the scene state), and the mixture's mode
         logits (n, K; None for one Gaussian)."""
