@@ -75,7 +75,9 @@ def main() -> int:
         ("ResNet-18 + GroupNorm (the anchors')", resnet18(), args.crop),
     ):
         sps = steps_per_second(model, size, args.steps)
-        print(f"{name}: {num_params(model):,} parameters, {sps:.2f} steps/s at {size} px, 40,000 steps = {40000 / sps / 3600:.1f} h")
+        print(
+            f"{name}: {num_params(model):,} parameters, {sps:.2f} steps/s at {size} px, 40,000 steps = {40000 / sps / 3600:.1f} h"
+        )
     return 0
 
 
