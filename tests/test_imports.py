@@ -1,7 +1,8 @@
 """Imports flow one way down the pipeline: the dataset format, tasks, the shared learning core, model families,
 planning, policies, evaluation; no module imports one of a later layer (lazy imports inside functions count too),
 and families do not import each other. The trainers' CLIs (``<family>.train``) sit on top: they may use the
-harness (checkpoint selection by rollouts), and no module imports them."""
+harness (checkpoint selection by rollouts), and no module imports them; so does the BC probes' CLI
+(``policies.bc.probes``), which runs a trained policy in its closed loop."""
 
 from __future__ import annotations
 
@@ -32,6 +33,7 @@ LAYERS = [  # (module prefix, layer); the longest matching prefix wins
     ("policies.report", 6),
     ("policies.export_checkpoint", 6),
     ("policies.bc.train", 7),
+    ("policies.bc.probes", 7),
     ("policies.predictive.train", 7),
     ("policies.gqcnn.train", 7),
     ("transporter_baseline.train", 7),
