@@ -9,6 +9,7 @@ STEPS=${STEPS:-40000}
 SELECT_EPISODES=${SELECT_EPISODES:-50}   # rollouts per snapshot for the checkpoint choice (image models: 30, ~4 s each)
 NLL_BETA=${NLL_BETA:-0}   # 0: the study's plain Gaussian NLL; 1: beta-NLL (docs/notebook/bc.md: 4% against 92% on a probe)
 SHIFT=${SHIFT:-0}   # image models: random-shift augmentation of up to SHIFT pixels (the anchors' random crop); 0: off
+PROPRIO=${PROPRIO:-auto}   # image models: on = the robot's own state beside the frame (the anchors' form); auto: the frame alone
 [ "${SKIP_COLLECT:-0}" = 1 ] || python -m hl_tasks.collect_demos --env HLCubeToGoal-v1 --num-episodes 3000 --seed 10000 --num-procs 2 \
     --out runs/demos/cube3000 --resume
 [ "${SKIP_COLLECT:-0}" = 1 ] || python -m policies.evaluate --policy cube_expert --env HLCubeToGoal-v1 --episodes 200 --seed 1000 \
@@ -16,6 +17,7 @@ SHIFT=${SHIFT:-0}   # image models: random-shift augmentation of up to SHIFT pix
 for m in $MODELS; do
   run=cube_${m}_b$NLL_BETA; aug=""
   if [ "$SHIFT" != 0 ] && [[ $m == bc_cnn* ]]; then run=${run}_shift$SHIFT; aug="--random-shift $SHIFT"; fi
+  if [ "$PROPRIO" = on ] && [[ $m == bc_cnn* ]]; then run=${run}_proprio; aug="$aug --proprio on"; fi
   python -m policies.bc.train --model $m --data runs/demos/cube3000 --out runs/bc_train/$run --steps $STEPS \
       --head-hidden 64 --toggle-weight 1 --no-residual --encoder conv --nll-beta $NLL_BETA $aug --select-by rollouts \
       --select-episodes $SELECT_EPISODES --auto-resume
