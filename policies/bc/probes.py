@@ -89,7 +89,7 @@ def segment_scene(rgb: np.ndarray, depth_mm: np.ndarray, cam: G.CameraGeometry) 
 
 def half_turn_error(a, b) -> np.ndarray:
     """|a - b| of yaws modulo a half-turn (rad, in [0, pi/2])."""
-    return np.abs(np.remainder(np.asarray(a) - np.asarray(b) + np.pi / 2, np.pi) - np.pi / 2)
+    return np.abs(G.wrap_half_pi(np.asarray(a) - np.asarray(b)))
 
 
 def scene_errors(goal, obj_xy, yaw, sponge, state: np.ndarray) -> dict:
