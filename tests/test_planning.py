@@ -95,7 +95,7 @@ def test_visual_planner_and_visual_mpc_run_in_the_harness(tmp_path):
     save_checkpoint(str(ck), SVGPredictor(PRESETS["tiny"]))
     for policy, opts, extra in (
         ("visual_planner", ["samples=16", "elites=4", "cost=l1_tol", "tolerance=0.05"], ["--max-steps", "1"]),
-        ("visual_mpc", ["samples=8", "elites=2", "horizon=3", "cost=l1_tol"], ["--max-low-level-steps", "2"]),
+        ("visual_mpc", ["samples=8", "elites=2", "nactions=2", "repeat=2", "execute=2"], ["--max-low-level-steps", "3"]),
     ):
         out = tmp_path / policy
         cmd = [

@@ -1,11 +1,14 @@
 """``visual_planner`` (CEM over pick-and-places with the predictive model), ``visual_mpc`` (CEM over
-low-level displacements, replanned after every one), ``perfect_planner`` (the visual planner with the
+low-level displacements, replanned after every one), ``perfect_mpc`` (the same with the simulator as its
+model), ``perfect_planner`` (the visual planner with the
 simulator as its model) and ``proposal_random`` (the planner's proposal without a model)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from typing import Literal
+
+import numpy as np
 
 from policies.options import opt
 from policies.planning.cem import CEMConfig
@@ -14,7 +17,7 @@ from policies.planning.predictors import LearnedPredictor, Observation, PerfectP
 from policies.planning.samplers import ProposalConfig
 from policies.registry import Decision, Policy, register
 
-Cost = Literal["l1", "l2", "l1_tol"]
+Cost = Literal["l1", "l2", "l1_tol", "l1_blur"]
 
 
 def _observation(obs: dict) -> Observation:
@@ -97,40 +100,136 @@ class VisualPlannerPolicy(Policy):
 
 
 @dataclass(frozen=True)
-class VisualMPCOptions(CEMOptions):
-    samples: int = opt(64, "CEM candidates per iteration (M)")
-    max_iters: int = opt(3, "CEM iterations at most per decision")
-    min_improvement: float = opt(0.01, "see patience")
+class LowLevelMPCOptions(CEMOptions):
+    samples: int = opt(200, "CEM candidates per iteration (M; visual foresight: 200)")
+    elites: int = opt(10, "candidates the distribution is refitted on (K; visual foresight: 10)")
+    max_iters: int = opt(3, "CEM iterations per decision (visual foresight: 3)")
+    min_iters: int = opt(3, "CEM iterations at least per decision")
+    min_improvement: float = opt(0.0, "see patience")
+    nactions: int = opt(5, "distinct displacements per candidate (visual foresight: 5)")
+    repeat: int = opt(3, "low-level steps each displacement is repeated (visual foresight: 3)")
+    execute: int = opt(1, "low-level steps of the best plan executed before planning again (1: after every step)")
+    z_close: float = opt(0.04, "autograsp: the gripper closes below this TCP height above the table (m)")
+    full_cov: bool = opt(True, "refit a full covariance (visual foresight) instead of a diagonal one")
+    warm_start: bool = opt(
+        True, "centre each decision's first draw on the rest of the previous plan (visual foresight's reuse_action)"
+    )
+    cost: Cost = opt("l1_blur", "image cost against the goal: l1, l2, l1_tol or l1_blur (l1 over several blurs)")
+    tolerance: float = opt(0.05, "the dead zone of l1_tol (ignored by the other costs)")
+
+    def mpc_config(self):
+        from policies.planning.action_sequences import SequenceConfig
+        from policies.planning.low_level import VisualMPCConfig
+
+        if not 1 <= self.execute <= self.nactions * self.repeat:
+            raise ValueError(f"execute must be 1..nactions*repeat = {self.nactions * self.repeat}, got {self.execute}")
+        return VisualMPCConfig(
+            sequence=SequenceConfig(nactions=self.nactions, repeat=self.repeat, z_close=self.z_close),
+            cem=self.cem(),
+            cost=self.cost,
+            cost_tolerance=self.tolerance if self.cost == "l1_tol" else None,
+            full_covariance=self.full_cov,
+        )
+
+
+class _LowLevelMPCPolicy(Policy):
+    """Shared by the two low-level MPCs: plan, execute ``execute`` steps of the plan, plan again.
+
+    The gripper follows autograsp; as in visual foresight it reopens when the TCP is above the autograsp
+    height holding nothing (a missed grasp)."""
+
+    kind = "low_level"
+    plans = True
+    releases = False
+    """True: a held object is released where doing nothing more costs no more than the best plan"""
+
+    def reset(self, env, seed):
+        super().reset(env, seed)
+        self.queue: list[np.ndarray] = []
+        self.next_mean: np.ndarray | None = None
+
+    def _planning_state(self, obs, env) -> np.ndarray:
+        from hl_tasks.executor import EMPTY_GAP
+        from policies.planning.action_sequences import close_height_base
+
+        state = np.asarray(obs["state"], np.float64).copy()
+        q = env.unwrapped.agent.robot.get_qpos().cpu().numpy()[0]
+        self.holding = state[4] >= 0.5 and float(q[7] + q[8]) > EMPTY_GAP
+        if state[4] >= 0.5 and not self.holding and state[2] >= close_height_base(self.mpc.cfg.sequence):
+            state[4] = 0.0  # reopen after a missed grasp
+        return state
+
+    def act(self, obs, env) -> Decision:
+        if self.queue:
+            return Decision(self.queue.pop(0))
+        state = self._planning_state(obs, env)
+        self.observe(obs)
+        mean = self.next_mean if self.opts.warm_start else None
+        out = self.mpc.plan(state, obs["goal_rgb"], self.rng, stop_candidate=self.releases and self.holding, mean=mean)
+        if out["stop"]:
+            action = np.zeros(5)  # release in place
+            self.next_mean = None
+        else:
+            action = out["actions"][0]
+            self.queue = list(out["actions"][1 : self.opts.execute])
+            self.next_mean = self.mpc.shifted(out["x"], self.opts.execute)
+        return Decision(
+            action,
+            iterations=out["iterations"],
+            plan_seconds=out["seconds"],
+            info=dict(cost=out["cost"], stop_cost=out["stop_cost"], released=bool(out["stop"])),
+        )
+
+    def observe(self, obs) -> None:
+        pass
+
+
+@dataclass(frozen=True)
+class VisualMPCOptions(LowLevelMPCOptions):
     ckpt: str = opt("babbling", "predictive model of low-level moves: a shipped name (babbling) or a checkpoint path")
-    horizon: int = opt(10, "low-level steps planned ahead")
-    cost: Cost = opt("l1_tol", "image cost against the goal: l1, l2, or l1_tol")
-    tolerance: float = opt(0.05, "the dead zone of l1_tol")
     model_seed: int = opt(0, "seed of the model's noise")
 
 
 @register("visual_mpc")
-class VisualMPCPolicy(Policy):
-    """Low-level visual MPC: CEM over sequences of small end-effector moves with the babbling model, the first
-    move executed, then re-planned."""
+class VisualMPCPolicy(_LowLevelMPCPolicy):
+    """Low-level visual MPC (visual foresight): CEM over 5 displacements each repeated 3 times, the
+    gripper by autograsp, scored by the learned model's predicted last frame against the goal image."""
 
     Options = VisualMPCOptions
-    kind = "low_level"
-    plans = True
 
     def __init__(self, opts=None):
         super().__init__(opts)
-        from policies.planning.low_level import LowLevelVisualMPC, VisualMPCConfig
+        from policies.planning.low_level import LearnedLowLevelModel, LowLevelVisualMPC
         from policies.predictive.checkpoint import load_model
 
         o = self.opts
         model, _ = load_model(o.ckpt)
         self.checkpoints = [o.ckpt]
-        cfg = replace(VisualMPCConfig(), horizon=o.horizon, cem=o.cem(), cost=o.cost, cost_tolerance=o.tolerance)
-        self.mpc = LowLevelVisualMPC(model, cfg, seed=o.model_seed)
+        self.model = LearnedLowLevelModel(model, seed=o.model_seed)
+        self.mpc = LowLevelVisualMPC(self.model, o.mpc_config())
 
-    def act(self, obs, env) -> Decision:
-        out = self.mpc.plan(obs["rgb"], obs["state"], obs["goal_rgb"], self.rng)
-        return Decision(out["action"], iterations=out["iterations"], plan_seconds=out["seconds"], info=dict(cost=out["cost"]))
+    def observe(self, obs) -> None:
+        self.model.observe(obs["rgb"])
+
+
+@register("perfect_mpc")
+class PerfectMPCPolicy(_LowLevelMPCPolicy):
+    """Low-level visual MPC with the simulator as its model (the planner's ceiling): every candidate runs
+    from the saved state, then the retreat the goal image assumes (gripper open, arm at rest out of view),
+    and that frame is scored against the goal. Holding the object, it releases it where doing nothing more
+    costs no more than the best plan."""
+
+    Options = LowLevelMPCOptions
+    releases = True
+
+    def reset(self, env, seed):
+        super().reset(env, seed)
+        if not hasattr(self, "mpc"):
+            from policies.planning.low_level import LowLevelVisualMPC
+            from policies.planning.sim_low_level import SimulatorLowLevelModel
+
+            self.model = SimulatorLowLevelModel(env)
+            self.mpc = LowLevelVisualMPC(self.model, self.opts.mpc_config())
 
 
 @dataclass(frozen=True)
@@ -187,4 +286,4 @@ class PerfectPlannerPolicy(Policy):
         )
 
 
-__all__ = ["VisualPlannerPolicy", "PerfectPlannerPolicy", "CEMOptions"]
+__all__ = ["VisualPlannerPolicy", "PerfectPlannerPolicy", "PerfectMPCPolicy", "VisualMPCPolicy", "CEMOptions"]

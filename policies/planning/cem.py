@@ -66,6 +66,28 @@ class GaussianSampler:
 
 
 @dataclass
+class FullCovarianceSampler:
+    """A Gaussian with a full covariance, clipped to a box; ``refit`` takes the elites' mean and
+    covariance (visual foresight's CEM), with ``min_std`` added to the diagonal so it never collapses."""
+
+    mean: np.ndarray
+    cov: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    min_std: np.ndarray | float = 1e-3
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        x = rng.multivariate_normal(self.mean, self.cov, size=n, method="cholesky")
+        return np.clip(x, self.low, self.high)
+
+    def refit(self, elites: np.ndarray) -> None:
+        self.mean = elites.mean(0)
+        d = elites - self.mean
+        floor = np.broadcast_to(np.asarray(self.min_std, dtype=np.float64), self.mean.shape) ** 2
+        self.cov = d.T @ d / max(len(elites) - 1, 1) + np.diag(floor)
+
+
+@dataclass
 class CEMResult:
     best: np.ndarray
     best_cost: float

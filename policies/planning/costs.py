@@ -28,7 +28,34 @@ def l1_tolerant_cost(pred: torch.Tensor, goal: torch.Tensor, tolerance: float = 
     return (err - tolerance).clamp(min=0.0).flatten(1).mean(1)
 
 
-COSTS = {"l1": l1_cost, "l2": l2_cost, "l1_tol": l1_tolerant_cost}
+def _blur(x: torch.Tensor, sigma: float) -> torch.Tensor:
+    """Separable Gaussian blur of (N, C, H, W) images, borders replicated."""
+    r = max(1, int(round(3 * sigma)))
+    k = torch.exp(-0.5 * (torch.arange(-r, r + 1, dtype=x.dtype) / sigma) ** 2)
+    k = k / k.sum()
+    c = x.shape[1]
+    x = torch.nn.functional.pad(x, (r, r, r, r), mode="replicate")
+    x = torch.nn.functional.conv2d(x, k.view(1, 1, 1, -1).expand(c, 1, 1, -1), groups=c)
+    return torch.nn.functional.conv2d(x, k.view(1, 1, -1, 1).expand(c, 1, -1, 1), groups=c)
+
+
+BLUR_SIGMAS = (0.0, 4.0, 12.0)
+
+
+def l1_blur_cost(pred: torch.Tensor, goal: torch.Tensor, sigmas: tuple[float, ...] = BLUR_SIGMAS) -> torch.Tensor:
+    """l1 averaged over several Gaussian blurs of both images (sigma in pixels; 0 is the image itself).
+
+    Plain l1 against a goal image is flat until the object overlaps its goal: an object anywhere else
+    costs the same. The blurred levels spread each object over a few pixels' neighbourhood, so an object
+    nearer its goal costs less, which gives a sampling planner something to climb."""
+    out = 0.0
+    for s in sigmas:
+        p, g = (pred, goal[None]) if s == 0 else (_blur(pred, s), _blur(goal[None], s))
+        out = out + (p - g).abs().flatten(1).mean(1)
+    return out / len(sigmas)
+
+
+COSTS = {"l1": l1_cost, "l2": l2_cost, "l1_tol": l1_tolerant_cost, "l1_blur": l1_blur_cost}
 
 
 def make_cost(name: str, tolerance: float | None = None) -> CostFn:

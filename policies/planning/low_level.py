@@ -1,83 +1,128 @@
-"""Vanilla visual MPC (visual foresight): CEM over short sequences of low-level end-effector
-displacements, scored by the predicted last frame against the goal; execute the first displacement and
-replan after every one."""
+"""Vanilla visual MPC (visual foresight, Ebert et al. 2018): CEM over short sequences of low-level
+end-effector displacements, scored by the frame a model predicts at their end against the goal image;
+the first action is executed, then the planner plans again.
+
+The sequences are visual foresight's (``action_sequences``: 5 displacements each repeated 3 times, the
+gripper by autograsp), the CEM refits a full covariance, and the model is either the learned low-level
+predictor (``LearnedLowLevelModel``, the ``babbling`` checkpoint) or the simulator itself
+(``policies.planning.sim_low_level.SimulatorLowLevelModel``, the ``perfect_mpc`` control).
+"""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 import torch
 
-from hl_tasks.random_policies import BabblingConfig
-from policies.planning.cem import CEMConfig, GaussianSampler, cem
+from policies.planning.action_sequences import SequenceConfig, expand, step_limits
+from policies.planning.cem import CEMConfig, FullCovarianceSampler, GaussianSampler, cem
 from policies.planning.costs import make_cost
 from policies.planning.predictors import to_tensor
 
 
-@dataclass(frozen=True)
-class VisualMPCConfig:
-    horizon: int = 10
-    cem: CEMConfig = field(
-        default_factory=lambda: CEMConfig(samples=100, elites=10, max_iters=3, patience=1, min_improvement=0.01)
-    )
-    cost: str = "l1"
-    """as ``VisualPlannerConfig.cost``: ``l1``, ``l2`` or ``l1_tol``"""
-    cost_tolerance: float | None = None
-    """the dead zone of ``l1_tol`` (None: its default)"""
-    init_std_fraction: float = 0.5
-    """initial standard deviation as a fraction of the largest babbling step"""
+class LowLevelModel(Protocol):
+    def last_frames(self, state: np.ndarray, actions: np.ndarray) -> torch.Tensor:
+        """(N, horizon, 5) low-level actions from the commanded ``state`` -> the (N, 3, H, W) frames scored."""
+        ...
 
 
-def step_limits() -> np.ndarray:
-    b = BabblingConfig()
-    return np.array([b.max_step_xy, b.max_step_xy, b.max_step_z, b.max_step_yaw])
+class LearnedLowLevelModel:
+    """A low-level sequence model (kind ``svg``) predicting the last frame from the current one."""
 
-
-class LowLevelVisualMPC:
-    def __init__(self, model, cfg: VisualMPCConfig = VisualMPCConfig(), seed: int = 0):
+    def __init__(self, model, seed: int = 0):
         if model.kind != "svg":
             raise ValueError("visual MPC needs a sequence model (kind 'svg'), not a CVAE")
-        self.model, self.cfg = model.eval(), cfg
-        self.cost_fn = make_cost(cfg.cost, cfg.cost_tolerance)
+        self.model = model.eval()
         self.generator = torch.Generator().manual_seed(seed)
+        self.frame: torch.Tensor | None = None
 
-    def sampler(self, gripper: float) -> GaussianSampler:
-        H, lim = self.cfg.horizon, step_limits()
-        low = np.tile(np.r_[-lim, 0.0], H)
-        high = np.tile(np.r_[lim, 1.0], H)
-        mean = np.tile(np.r_[np.zeros(4), gripper], H)
-        std = np.tile(np.r_[lim * self.cfg.init_std_fraction, 0.5], H)
-        return GaussianSampler(mean=mean, std=std, low=low, high=high, min_std=np.tile(np.r_[lim * 0.05, 0.05], H))
+    def observe(self, rgb: np.ndarray) -> None:
+        self.frame = to_tensor(rgb)
 
-    def plan(self, rgb: np.ndarray, state: np.ndarray, goal_rgb: np.ndarray, rng: np.random.Generator) -> dict:
-        t0 = time.perf_counter()
-        f0, goal = to_tensor(rgb), to_tensor(goal_rgb)
+    def last_frames(self, state: np.ndarray, actions: np.ndarray) -> torch.Tensor:
+        if self.frame is None:
+            raise RuntimeError("observe() the current frame before predicting from it")
+        n = len(actions)
         s0 = torch.from_numpy(np.asarray(state, np.float32))
-        H = self.cfg.horizon
-
-        def cost(x: np.ndarray) -> np.ndarray:
-            a = x.reshape(len(x), H, 5).copy()
-            a[..., 4] = (a[..., 4] >= 0.5).astype(np.float64)
-            n = len(a)
-            pred = self.model.rollout(
-                f0[None].expand(n, -1, -1, -1),
+        with torch.no_grad():
+            return self.model.rollout(
+                self.frame[None].expand(n, -1, -1, -1),
                 s0[None].expand(n, -1),
-                torch.from_numpy(a).float(),
+                torch.from_numpy(np.asarray(actions)).float(),
                 generator=self.generator,
                 last_only=True,
             )
-            return self.cost_fn(pred, goal).numpy()
 
-        res = cem(cost, self.sampler(float(state[4])), self.cfg.cem, rng)
-        seq = res.best.reshape(H, 5).copy()
-        seq[:, 4] = (seq[:, 4] >= 0.5).astype(np.float64)
+
+@dataclass(frozen=True)
+class VisualMPCConfig:
+    sequence: SequenceConfig = field(default_factory=SequenceConfig)
+    cem: CEMConfig = field(
+        default_factory=lambda: CEMConfig(samples=200, elites=10, max_iters=3, min_iters=3, patience=1, min_improvement=0.0)
+    )
+    """visual foresight: 200 samples, 10 elites, 3 iterations"""
+    cost: str = "l1_blur"
+    cost_tolerance: float | None = None
+    """the dead zone of ``l1_tol`` (None: its default)"""
+    full_covariance: bool = True
+    """refit a full covariance (visual foresight) instead of a diagonal one"""
+
+
+class LowLevelVisualMPC:
+    def __init__(self, model: LowLevelModel, cfg: VisualMPCConfig = VisualMPCConfig()):
+        self.model, self.cfg = model, cfg
+        self.cost_fn = make_cost(cfg.cost, cfg.cost_tolerance)
+
+    def sampler(self, mean: np.ndarray | None = None):
+        """The first CEM draw: centred on ``mean`` (a warm start) or on no motion, the initial spread."""
+        sq = self.cfg.sequence
+        lim = np.tile(step_limits(), sq.nactions)
+        std = lim * sq.init_std_fraction
+        mean = np.zeros(sq.dim) if mean is None else np.clip(np.asarray(mean, np.float64), -lim, lim)
+        if self.cfg.full_covariance:
+            return FullCovarianceSampler(mean=mean, cov=np.diag(std**2), low=-lim, high=lim, min_std=lim * 0.02)
+        return GaussianSampler(mean=mean, std=std, low=-lim, high=lim, min_std=lim * 0.02)
+
+    def shifted(self, x: np.ndarray, executed_steps: int) -> np.ndarray:
+        """The rest of plan ``x`` after ``executed_steps`` low-level steps, padded with no motion: the next
+        decision's first mean (visual foresight's ``reuse_action``). Whole repeated actions only."""
+        k = 4 * (executed_steps // self.cfg.sequence.repeat)
+        return np.r_[x[k:], np.zeros(k)]
+
+    def score(self, state: np.ndarray, x: np.ndarray, goal: torch.Tensor) -> np.ndarray:
+        frames = self.model.last_frames(state, expand(x, state, self.cfg.sequence))
+        return self.cost_fn(frames, goal).numpy()
+
+    def plan(
+        self,
+        state: np.ndarray,
+        goal_rgb: np.ndarray,
+        rng: np.random.Generator,
+        stop_candidate: bool = False,
+        mean: np.ndarray | None = None,
+    ) -> dict:
+        """The best candidate's low-level actions (horizon, 5) from the commanded ``state`` (and the
+        candidate itself, ``x``); ``mean`` centres the first draw (a warm start).
+
+        ``stop_candidate``: also score doing nothing more (the empty candidate, which with the simulator
+        model is "release here and retreat"); ``stop`` says it costs no more than the best candidate."""
+        t0 = time.perf_counter()
+        goal = to_tensor(goal_rgb)
+        res = cem(lambda x: self.score(state, x, goal), self.sampler(mean), self.cfg.cem, rng)
+        stop_cost = float(self.score(state, np.zeros((1, self.cfg.sequence.dim)), goal)[0]) if stop_candidate else np.inf
         return dict(
-            action=seq[0],
-            sequence=seq,
+            x=res.best,
+            actions=expand(res.best[None], state, self.cfg.sequence)[0],
             cost=res.best_cost,
+            stop=stop_cost <= res.best_cost,
+            stop_cost=stop_cost,
             iterations=res.iterations,
             seconds=time.perf_counter() - t0,
             history=res.history,
         )
+
+
+__all__ = ["LearnedLowLevelModel", "LowLevelModel", "LowLevelVisualMPC", "VisualMPCConfig"]

@@ -1,0 +1,116 @@
+"""The action sequences of low-level visual MPC, as visual foresight plans them (Ebert et al. 2018).
+
+A candidate is ``nactions`` end-effector displacements ``(dx, dy, dz, dyaw)`` (base frame), each repeated
+``repeat`` times, so the horizon is ``nactions * repeat`` low-level steps. The gripper is not sampled: it
+follows the anchor's *autograsp* rule, closing when the commanded TCP goes below ``z_close`` (metres above
+the table) and staying closed for the rest of the plan. ``expand`` turns a candidate into the
+``(horizon, 5)`` low-level actions of ``hl_tasks.wrappers.LowLevelActionWrapper`` (the displacement and the
+gripper command, 0 open, 1 closed), with the wrapper's own clipping to the babbling box.
+
+Pure logic (no simulator): the planners and the simulator model share it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hl_tasks import geometry as G
+from hl_tasks.random_policies import BabblingConfig
+
+
+@dataclass(frozen=True)
+class SequenceConfig:
+    nactions: int = 5
+    """distinct displacements per candidate (visual foresight: 5)"""
+    repeat: int = 3
+    """low-level steps each displacement is repeated (visual foresight: 3; horizon 15)"""
+    z_close: float = 0.04
+    """autograsp: the gripper closes once the commanded TCP is below this height above the table (m)"""
+    init_std_fraction: float = 0.5
+    """first CEM draw: standard deviation as a fraction of the largest low-level step"""
+
+    def __post_init__(self):
+        if self.nactions < 1 or self.repeat < 1:
+            raise ValueError(f"nactions and repeat must be >= 1, got {self.nactions} and {self.repeat}")
+        lo, hi = BabblingConfig().z_range
+        if not lo < self.z_close < hi:
+            raise ValueError(f"z_close must lie inside the babbling height range {lo}..{hi} m, got {self.z_close}")
+
+    @property
+    def horizon(self) -> int:
+        return self.nactions * self.repeat
+
+    @property
+    def dim(self) -> int:
+        return 4 * self.nactions
+
+
+def step_limits() -> np.ndarray:
+    """The largest low-level displacement per step: dx, dy, dz, dyaw (the babbling data's)."""
+    b = BabblingConfig()
+    return np.array([b.max_step_xy, b.max_step_xy, b.max_step_z, b.max_step_yaw])
+
+
+def state_box() -> tuple[np.ndarray, np.ndarray]:
+    """The box (x, y, z, yaw; base frame) the low-level wrapper clips its targets to."""
+    b = BabblingConfig()
+    base_z = G.TABLE_Z - G.ROBOT_BASE_XYZ[2]
+    low = np.r_[G.WORKSPACE_LOW_BASE + b.margin, base_z + b.z_range[0], -np.pi / 2]
+    high = np.r_[G.WORKSPACE_HIGH_BASE - b.margin, base_z + b.z_range[1], np.pi / 2]
+    return low, high
+
+
+def close_height_base(cfg: SequenceConfig) -> float:
+    """``cfg.z_close`` in the base frame."""
+    return G.TABLE_Z - G.ROBOT_BASE_XYZ[2] + cfg.z_close
+
+
+def expand(x: np.ndarray, state: np.ndarray, cfg: SequenceConfig) -> np.ndarray:
+    """Candidates ``(N, 4 * nactions)`` -> low-level actions ``(N, horizon, 5)`` from the commanded
+    ``state`` (x, y, z, yaw, gripper). Displacements are as sampled (the wrapper clips the targets); the
+    gripper column is the autograsp rule applied to the clipped targets."""
+    x = np.asarray(x, dtype=np.float64)
+    n = len(x)
+    d = np.repeat(x.reshape(n, cfg.nactions, 4), cfg.repeat, axis=1)
+    low, high = state_box()
+    z_close = close_height_base(cfg)
+    pos = np.tile(np.asarray(state[:4], np.float64), (n, 1))
+    closed = np.full(n, float(state[4]) >= 0.5)
+    out = np.empty((n, cfg.horizon, 5))
+    for t in range(cfg.horizon):
+        pos = np.clip(pos + d[:, t], low, high)
+        closed |= pos[:, 2] < z_close
+        out[:, t, :4] = d[:, t]
+        out[:, t, 4] = closed
+    return out
+
+
+def targets(state: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """The commanded states ``(horizon + 1, 5)`` that low-level ``actions`` (horizon, 5) reach from
+    ``state``, clipped as the wrapper clips them (row 0 is ``state``)."""
+    low, high = state_box()
+    k = np.empty((len(actions) + 1, 5))
+    k[0] = state
+    for t, a in enumerate(actions):
+        k[t + 1, :4] = np.clip(k[t, :4] + a[:4], low, high)
+        k[t + 1, 4] = 1.0 if a[4] >= 0.5 else 0.0
+    return k
+
+
+def merge_runs(keyframes: np.ndarray) -> np.ndarray:
+    """Keyframes with straight runs of equal steps and one gripper state merged into their endpoints
+    (a repeated displacement is one straight move): the simulator model then plans one move per run."""
+    keep = [0]
+    for t in range(1, len(keyframes)):
+        if t + 1 < len(keyframes):
+            same_grip = keyframes[t + 1, 4] == keyframes[t, 4] == keyframes[t - 1, 4]
+            step_a, step_b = keyframes[t, :4] - keyframes[t - 1, :4], keyframes[t + 1, :4] - keyframes[t, :4]
+            if same_grip and np.allclose(step_a, step_b, atol=1e-9):
+                continue
+        keep.append(t)
+    return keyframes[keep]
+
+
+__all__ = ["SequenceConfig", "close_height_base", "expand", "merge_runs", "state_box", "step_limits", "targets"]

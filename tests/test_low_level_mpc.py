@@ -1,0 +1,184 @@
+"""Low-level visual MPC: visual foresight's action sequences and autograsp, the full-covariance CEM, the
+blurred cost, and (on the real simulator) the simulator model whose retreat keeps the arm out of the cost."""
+
+import numpy as np
+import pytest
+import torch
+
+from hl_tasks import geometry as G
+from policies.planning.action_sequences import (
+    SequenceConfig,
+    close_height_base,
+    expand,
+    merge_runs,
+    state_box,
+    step_limits,
+    targets,
+)
+from policies.planning.cem import CEMConfig, FullCovarianceSampler, cem
+from policies.planning.costs import l1_blur_cost, l1_cost
+
+
+def _state(z_above_table: float, gripper: float = 0.0) -> np.ndarray:
+    return np.array([0.45, 0.0, G.TABLE_Z - G.ROBOT_BASE_XYZ[2] + z_above_table, 0.0, gripper])
+
+
+def test_expand_repeats_each_displacement_and_autograsp_closes_below_its_height():
+    cfg = SequenceConfig(nactions=3, repeat=2, z_close=0.04)
+    lim = step_limits()
+    down = np.array([0.0, 0.0, -lim[2], 0.0])
+    up = np.array([0.01, 0.0, lim[2], 0.0])
+    x = np.concatenate([down, down, up])[None]
+    a = expand(x, _state(0.12), cfg)
+    assert a.shape == (1, 6, 5)
+    assert np.allclose(a[0, 0, :4], down) and np.allclose(a[0, 1, :4], down) and np.allclose(a[0, 4, :4], up)
+    z = targets(_state(0.12), a[0])[1:, 2]
+    closes = z < close_height_base(cfg)
+    assert closes.any() and not closes.all()
+    first = int(np.argmax(closes))
+    assert np.all(a[0, :first, 4] == 0) and np.all(a[0, first:, 4] == 1)  # closed from there on, lifted or not
+    # a plan that stays high never closes; one that starts closed stays closed
+    assert np.all(expand(np.zeros((1, cfg.dim)), _state(0.12), cfg)[0, :, 4] == 0)
+    assert np.all(expand(np.zeros((1, cfg.dim)), _state(0.12, 1.0), cfg)[0, :, 4] == 1)
+
+
+def test_targets_clip_to_the_wrappers_box_and_runs_merge_into_straight_moves():
+    low, high = state_box()
+    cfg = SequenceConfig(nactions=2, repeat=3)
+    lim = step_limits()
+    x = np.concatenate([[lim[0], 0, 0, 0], [0, lim[1], 0, 0]])[None]
+    s = _state(0.12)
+    k = targets(s, expand(x, s, cfg)[0])
+    assert k.shape == (7, 5) and np.all(k[:, :4] >= low - 1e-12) and np.all(k[:, :4] <= high + 1e-12)
+    m = merge_runs(k)
+    assert len(m) == 3  # start, end of the x run, end of the y run
+    assert np.allclose(m[-1], k[-1]) and np.allclose(m[1], k[3])
+    edge = s.copy()
+    edge[0] = high[0] - 0.06  # the x run hits the box after one step: the clipped steps are not merged away
+    ke = targets(edge, expand(x, edge, cfg)[0])
+    assert np.isclose(ke[3, 0], high[0]) and np.allclose(merge_runs(ke)[-1], ke[-1])
+
+
+def test_sequence_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="nactions"):
+        SequenceConfig(nactions=0)
+    with pytest.raises(ValueError, match="z_close"):
+        SequenceConfig(z_close=0.5)
+
+
+def test_full_covariance_cem_learns_a_correlated_optimum_and_stays_in_bounds():
+    target = np.array([0.4, -0.3])
+
+    def cost(x):
+        d = x - target
+        return d[:, 0] ** 2 + d[:, 1] ** 2 + 4 * (d[:, 0] + d[:, 1]) ** 2
+
+    s = FullCovarianceSampler(mean=np.zeros(2), cov=np.eye(2) * 0.25, low=-np.ones(2), high=np.ones(2), min_std=1e-4)
+    r = cem(cost, s, CEMConfig(samples=100, elites=10, max_iters=20, patience=3, min_improvement=1e-4), np.random.default_rng(0))
+    assert np.abs(r.best - target).max() < 0.03
+    x = s.sample(500, np.random.default_rng(1))
+    assert x.min() >= -1 and x.max() <= 1
+    s.refit(np.array([[0.0, 0.0], [0.1, 0.1], [0.2, 0.2]]))
+    assert s.cov[0, 1] > 0.5 * s.cov[0, 0]  # the elites' correlation is kept, not thrown away
+
+
+def _blob(cx: float, cy: float, size: int = 64) -> torch.Tensor:
+    yy, xx = torch.meshgrid(torch.arange(size), torch.arange(size), indexing="ij")
+    img = torch.full((3, size, size), 0.6)
+    img[:, (xx - cx) ** 2 + (yy - cy) ** 2 <= 16] = 0.1
+    return img
+
+
+def test_blurred_cost_falls_as_the_object_nears_its_goal_where_plain_l1_is_flat():
+    goal = _blob(44, 32)
+    dists = [30, 20, 12, 6, 0]
+    blur = [float(l1_blur_cost(_blob(44 - d, 32)[None], goal)) for d in dists]
+    plain = [float(l1_cost(_blob(44 - d, 32)[None], goal)) for d in dists]
+    assert all(a > b for a, b in zip(blur, blur[1:])), blur
+    assert plain[0] == pytest.approx(plain[1]) == pytest.approx(plain[2])  # no overlap: all the same
+    assert blur[-1] == pytest.approx(0.0)
+
+
+@pytest.fixture(scope="module")
+def low_level_env():
+    from policies.evaluate import make_env
+
+    env = make_env("HLRelocate-v1", "low_level", 4)
+    yield env
+    env.close()
+
+
+def test_simulator_model_scores_after_the_retreat_so_the_arm_does_not_count(low_level_env):
+    """Two candidates that move only the arm, to two different places, cost the same; a candidate whose
+    scene has the object moved costs more; the saved state is restored after every candidate."""
+    from mani_skill.utils.structs import Pose
+
+    from policies.planning.costs import make_cost
+    from policies.planning.predictors import to_tensor
+    from policies.planning.sim_low_level import SimulatorLowLevelModel
+
+    obs, _ = low_level_env.reset(seed=2003)
+    u = low_level_env.env.unwrapped
+    model = SimulatorLowLevelModel(low_level_env.env)
+    goal, cost = to_tensor(obs["goal_rgb"]), make_cost("l1_blur")
+    cfg = SequenceConfig(nactions=2, repeat=1)
+    lim = step_limits()
+    state = obs["state"]
+    obj = G.world_to_base(u.objects[u.target_kind(0)].pose.p[0].cpu().numpy())
+    away = -np.sign(obj[:2] - state[:2])  # move the arm away from the object: it is never touched
+    x = np.stack([np.r_[away[0] * lim[0], 0, lim[2], 0, 0, away[1] * lim[1], 0, 0], np.r_[0, 0, lim[2], lim[3], 0, 0, 0, 0]])
+    qpos0 = u.agent.robot.get_qpos().clone()
+    frames = model.last_frames(state, expand(x, state, cfg))
+    assert torch.equal(u.agent.robot.get_qpos(), qpos0)
+    c = cost(frames, goal)
+    current = cost(to_tensor(obs["rgb"])[None], goal)
+    assert abs(float(c[0] - c[1])) < 0.1 * float(c.mean())  # the arm's pose does not change the cost
+    assert float(current[0]) > 3 * float(c.max())  # with the arm in view it would dominate the cost
+    # the object at its goal costs far less; the object elsewhere costs more than where it starts
+    saved = u.get_state_dict()
+    target = u.objects[u.target_kind(0)]
+    raw = target.pose.raw_pose.clone()
+    raw[0, :2] = u._goal_xy_tensor()[0]
+    target.set_pose(Pose.create(raw))
+    at_goal = cost(to_tensor(model.retreat_frame())[None], goal)
+    u.set_state_dict(saved)
+    assert float(at_goal[0]) < 0.3 * float(c.min())
+
+
+def test_perfect_mpc_solves_a_relocate_episode_within_a_small_budget(low_level_env):
+    """The simulator as the model (a failure is the planner's): the target set 6 cm short of its goal and
+    the hand starting 7 cm behind it, 16 candidates x 2 CEM iterations a decision, re-planned every 3
+    low-level steps, 24 steps at most. (The image cost rewards moving the object, not reaching it: from
+    the default start, far from the object, a budget this small finds nothing to climb.)"""
+    from mani_skill.utils.structs import Pose
+
+    from policies.registry import make_policy
+
+    env = low_level_env
+    obs, _ = env.reset(seed=2000)
+    u = env.env.unwrapped
+    goal = u._goal_xy_tensor()[0].cpu().numpy()
+    start = u.objects[u.target_kind(0)].pose.raw_pose[0, :2].cpu().numpy()
+    direction = (start - goal) / np.linalg.norm(start - goal)
+    obj_xy = goal + 0.06 * direction
+    hand = G.world_to_base(np.r_[obj_xy + 0.07 * direction, G.TABLE_Z + 0.05])
+    saved_start = env.start.copy()
+    env.start = np.r_[hand, 0.0, 0.0]
+    try:
+        obs, _ = env.reset(seed=2000)
+        target = u.objects[u.target_kind(0)]
+        raw = target.pose.raw_pose.clone()
+        raw[0, :2] = torch.as_tensor(obj_xy, dtype=raw.dtype)
+        target.set_pose(Pose.create(raw))
+        obs = env._observation()
+        policy = make_policy("perfect_mpc", samples="16", elites="4", max_iters="2", min_iters="2", execute="3")
+        policy.reset(env.env, 2000)
+        success = False
+        for _ in range(24):
+            obs, _, done, _, info = env.step(policy.act(obs, env.env).action)
+            success |= bool(info["success"])
+            if done:
+                break
+    finally:
+        env.start = saved_start
+    assert success, f"the object ended {info['obj_to_goal_dist'] * 100:.1f} cm from its goal"
