@@ -22,7 +22,7 @@ settings. Writes, in ``--out``:
   ``--resume`` skips the seeds already there;
 * ``summary.json`` and ``summary.md``: policy, env_id, episodes, seeds, success_rate with its Wilson 95%
   interval (``success_ci95``),
-  avg_cem_iterations (planning policies), avg_plan_seconds (per decision), pick_success_rate, ...;
+  avg_cem_iterations and avg_decisions (planning policies), avg_plan_seconds (per decision), pick_success_rate, ...;
 * ``strips/seed_XXXX.png``: per episode and step, the current image, the goal, the predicted outcome of
   the chosen action (where the policy predicts one) and the real outcome;
 * ``videos/seed_XXXX.gif``: the executed keyframes (``--videos``).
@@ -309,6 +309,12 @@ def _strip(rows, path):
         imageio.imwrite(path, np.concatenate(lines, 0))
 
 
+def _decisions(record: dict) -> int:
+    """Planning decisions of an episode (the study's "avg. iters"): the steps whose action was planned
+    (with a cost); a low-level MPC executing several steps of one plan decides once for them."""
+    return sum(c is not None for c in record.get("costs", []))
+
+
 def summarize(records: list[dict], args: Args, policy, options: dict) -> dict:
     from policies.stats import wilson
 
@@ -329,6 +335,7 @@ def summarize(records: list[dict], args: Args, policy, options: dict) -> dict:
         avg_steps_solved=float(np.mean([r["steps"] for r in succ])) if succ else None,
         avg_cem_iterations=float(np.mean([r["iterations"] for r in records])) if policy.plans and n else None,
         avg_cem_iterations_solved=float(np.mean([r["iterations"] for r in succ])) if policy.plans and succ else None,
+        avg_decisions=float(np.mean([_decisions(r) for r in records])) if policy.plans and n else None,
         avg_plan_seconds=float(np.sum([r["plan_seconds"] for r in records]) / max(1, sum(r["steps"] for r in records))),
         avg_episode_seconds=float(np.mean([r["seconds"] for r in records])) if n else 0.0,
         pick_success_rate=(picks_target / picks) if picks else None,

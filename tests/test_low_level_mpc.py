@@ -182,3 +182,17 @@ def test_perfect_mpc_solves_a_relocate_episode_within_a_small_budget(low_level_e
     finally:
         env.start = saved_start
     assert success, f"the object ended {info['obj_to_goal_dist'] * 100:.1f} cm from its goal"
+
+
+def test_goal_weighted_cost_is_not_lowered_by_removing_the_object():
+    """The symmetric costs prefer the object out of view to the object left at its start; ``l1_goal``
+    does not, and still falls as the object nears its goal."""
+    from policies.planning.costs import l1_goal_cost
+
+    goal = _blob(44, 32)
+    start, gone = _blob(14, 32), torch.full((3, 64, 64), 0.6)
+    assert float(l1_blur_cost(gone[None], goal)) < 0.8 * float(l1_blur_cost(start[None], goal))  # the exploit
+    c_start, c_gone = float(l1_goal_cost(start[None], goal)), float(l1_goal_cost(gone[None], goal))
+    assert c_gone >= 0.98 * c_start
+    near = [float(l1_goal_cost(_blob(44 - d, 32)[None], goal)) for d in (20, 12, 6, 0)]
+    assert all(a > b for a, b in zip(near, near[1:])) and near[-1] == pytest.approx(0.0)

@@ -55,7 +55,37 @@ def l1_blur_cost(pred: torch.Tensor, goal: torch.Tensor, sigmas: tuple[float, ..
     return out / len(sigmas)
 
 
-COSTS = {"l1": l1_cost, "l2": l2_cost, "l1_tol": l1_tolerant_cost, "l1_blur": l1_blur_cost}
+def _table_colour(goal: torch.Tensor) -> torch.Tensor:
+    """(3, 1, 1): the goal image's per-channel median, the table filling most of the view."""
+    return goal.flatten(1).median(1).values.view(-1, 1, 1)
+
+
+def goal_object_weight(goal: torch.Tensor, threshold: float = 0.1) -> torch.Tensor:
+    """(H, W) in [0, 1]: how far each goal pixel is from the table's colour, saturating at ``threshold``
+    mean absolute RGB difference: where the goal image shows an object."""
+    return ((goal - _table_colour(goal)).abs().mean(0) / threshold).clamp(max=1.0)
+
+
+def l1_goal_cost(pred: torch.Tensor, goal: torch.Tensor, sigmas: tuple[float, ...] = BLUR_SIGMAS) -> torch.Tensor:
+    """l1 counted only where the goal image shows an object (weighted by ``goal_object_weight``), on the
+    image and its blurs, each level divided by its value for an empty table (1: nothing where the goal has
+    it, 0: all of it): is every object where the goal has it?
+
+    The symmetric costs are lowered by removing the object from view (one mismatched blob instead of two),
+    and the simulator model finds that: a football knocked off the table costs less than one left at its
+    start (docs/notebook/planning.md). Here an object anywhere but its goal costs the same, out of view or
+    not, and one nearer its goal less (through the blurred levels)."""
+    w0 = goal_object_weight(goal)[None, None]
+    empty = _table_colour(goal).expand_as(goal)[None]
+    out = 0.0
+    for s in sigmas:
+        p, g, e, w = (pred, goal[None], empty, w0) if s == 0 else (_blur(pred, s), _blur(goal[None], s), empty, _blur(w0, s))
+        level = ((p - g).abs().mean(1, keepdim=True) * w).flatten(1).sum(1)
+        out = out + level / ((e - g).abs().mean(1, keepdim=True) * w).flatten(1).sum(1).clamp(min=1e-8)
+    return out / len(sigmas)
+
+
+COSTS = {"l1": l1_cost, "l2": l2_cost, "l1_tol": l1_tolerant_cost, "l1_blur": l1_blur_cost, "l1_goal": l1_goal_cost}
 
 
 def make_cost(name: str, tolerance: float | None = None) -> CostFn:
