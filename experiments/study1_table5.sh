@@ -18,15 +18,15 @@ for t in HLRelocate-v1 HLRelocateObstacles-v1 HLPlaceRoundBowl-v1 HLPlaceRectBow
   python -m policies.evaluate $common --env $t --opt ckpt=cvae --out runs/eval/table5/visual_planner_cvae_s$SEED/$t
 done
 if [ "${MPC:-1}" = 1 ]; then
-  MPC_N=${MPC_N:-20}
+  MPC_N=${MPC_N:-8}; COST=${COST:-l1_goal}
   for i in $(seq 0 $((PROCS - 1))); do
     python -m policies.evaluate --policy perfect_mpc --env HLRelocate-v1 --episodes $MPC_N --seed $SEED --shard $i/$PROCS \
       --max-low-level-steps 40 --no-videos --resume --threads 1 \
-      --opt samples=${MPC_SAMPLES:-40} elites=${MPC_ELITES:-5} execute=${MPC_EXECUTE:-3} \
-      --out runs/eval/table5/perfect_mpc_s$SEED/HLRelocate-v1_$i &
+      --opt samples=${MPC_SAMPLES:-40} elites=${MPC_ELITES:-5} execute=${MPC_EXECUTE:-3} cost=$COST \
+      --out runs/eval/table5/perfect_mpc_${COST}_s$SEED/HLRelocate-v1_$i &
   done
   wait
-  python -m policies.evaluate_merge --out runs/eval/table5/perfect_mpc_s$SEED/HLRelocate-v1 \
-    $(for i in $(seq 0 $((PROCS - 1))); do echo runs/eval/table5/perfect_mpc_s$SEED/HLRelocate-v1_$i; done)
+  python -m policies.evaluate_merge --out runs/eval/table5/perfect_mpc_${COST}_s$SEED/HLRelocate-v1 \
+    $(for i in $(seq 0 $((PROCS - 1))); do echo runs/eval/table5/perfect_mpc_${COST}_s$SEED/HLRelocate-v1_$i; done)
 fi
 python -m policies.report evaluation runs/eval/table5/*_s$SEED/*/summary.json

@@ -141,6 +141,8 @@ class PandaMotionPlanner:
             raise MotionError(reason, f"{status} (target xyz {np.round(pose.p, 3).tolist()})")
         path = res["position"]
         n = len(path)
+        if n == 0:  # already there (a move shorter than the planner's resolution): nothing to execute
+            return 0
         total = n + self.cfg.settle_steps
         if after_step is not None and hasattr(after_step, "on_path"):
             after_step.on_path(np.asarray(path)[:, :7])
