@@ -115,7 +115,7 @@ class LowLevelMPCOptions(CEMOptions):
         True, "centre each decision's first draw on the rest of the previous plan (visual foresight's reuse_action)"
     )
     cost: Cost = opt(
-        "l1_blur",
+        "l1_goal",
         "image cost against the goal: l1, l2, l1_tol, l1_blur (l1 over several blurs) or l1_goal (l1_blur where the goal shows an object)",
     )
     tolerance: float = opt(0.05, "the dead zone of l1_tol (ignored by the other costs)")

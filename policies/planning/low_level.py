@@ -64,7 +64,7 @@ class VisualMPCConfig:
         default_factory=lambda: CEMConfig(samples=200, elites=10, max_iters=3, min_iters=3, patience=1, min_improvement=0.0)
     )
     """visual foresight: 200 samples, 10 elites, 3 iterations"""
-    cost: str = "l1_blur"
+    cost: str = "l1_goal"
     cost_tolerance: float | None = None
     """the dead zone of ``l1_tol`` (None: its default)"""
     full_covariance: bool = True
