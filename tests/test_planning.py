@@ -132,7 +132,10 @@ def test_visual_planner_and_visual_mpc_run_in_the_harness(tmp_path):
         )
         rec = json.loads(lines[0])  # every decision's action (and its predicted cost) is recorded, for tracing failures
         assert len(rec["actions"]) == len(rec["costs"]) == rec["steps"] >= 1
-        assert {len(a) for a in rec["actions"]} == {6 if policy == "visual_planner" else 5} and all(c >= 0 for c in rec["costs"])
+        assert {len(a) for a in rec["actions"]} == {6 if policy == "visual_planner" else 5}
+        planned = [c for c in rec["costs"] if c is not None]  # visual_mpc executes 2 steps of each plan
+        assert all(c >= 0 for c in planned) and len(planned) == (rec["steps"] if policy == "visual_planner" else 2)
+        assert s["avg_decisions"] == np.mean([sum(c is not None for c in json.loads(x)["costs"]) for x in lines])
         assert (out / "strips" / "seed_0005.png").exists() and (out / "summary.md").exists()
         # resume: nothing left to run, the same summary; without --resume the folder is refused
         r = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, env=ENV, timeout=300)
