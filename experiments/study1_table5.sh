@@ -18,7 +18,7 @@ for t in HLRelocate-v1 HLRelocateObstacles-v1 HLPlaceRoundBowl-v1 HLPlaceRectBow
   python -m policies.evaluate $common --env $t --opt ckpt=cvae --out runs/eval/table5/visual_planner_cvae_s$SEED/$t
 done
 if [ "${MPC:-1}" = 1 ]; then
-  MPC_N=${MPC_N:-7}; COST=${COST:-l1_goal}
+  MPC_N=${MPC_N:-9}; COST=${COST:-l1_goal}
   for i in $(seq 0 $((PROCS - 1))); do
     python -m policies.evaluate --policy perfect_mpc --env HLRelocate-v1 --episodes $MPC_N --seed $SEED --shard $i/$PROCS \
       --max-low-level-steps 40 --no-videos --resume --threads 1 \
