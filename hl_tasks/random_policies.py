@@ -96,16 +96,26 @@ class BabblingConfig:
     """TCP height range (m above the table)"""
     margin: float = 0.03
 
+    def step_limits(self) -> np.ndarray:
+        """The largest displacement per step: dx, dy, dz, dyaw."""
+        return np.array([self.max_step_xy, self.max_step_xy, self.max_step_z, self.max_step_yaw])
+
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The (x, y, z, yaw) box, base frame, that babbling and the low-level wrapper keep the TCP in."""
+        low = np.r_[G.WORKSPACE_LOW_BASE + self.margin, self.z_range[0] + G.TABLE_Z - G.ROBOT_BASE_XYZ[2], -np.pi / 2]
+        high = np.r_[G.WORKSPACE_HIGH_BASE - self.margin, self.z_range[1] + G.TABLE_Z - G.ROBOT_BASE_XYZ[2], np.pi / 2]
+        return low, high
+
 
 def babbling_keyframes(rng: np.random.RandomState, cfg: BabblingConfig = BabblingConfig()) -> np.ndarray:
     """(T + 1, 5) keyframes of random end-effector displacements from a random start above the workspace."""
-    lo = np.r_[G.WORKSPACE_LOW_BASE + cfg.margin, cfg.z_range[0] + G.TABLE_Z - G.ROBOT_BASE_XYZ[2]]
-    hi = np.r_[G.WORKSPACE_HIGH_BASE - cfg.margin, cfg.z_range[1] + G.TABLE_Z - G.ROBOT_BASE_XYZ[2]]
+    low, high = cfg.box()
+    lo, hi = low[:3], high[:3]
     k = np.empty((cfg.T + 1, 5))
     k[0, :3] = rng.uniform(lo, hi)
     k[0, 3] = rng.uniform(-np.pi / 2, np.pi / 2)
     k[0, 4] = GRIPPER_OPEN
-    step = np.array([cfg.max_step_xy, cfg.max_step_xy, cfg.max_step_z, cfg.max_step_yaw])
+    step = cfg.step_limits()
     for t in range(1, cfg.T + 1):
         d = rng.uniform(-step, step)
         k[t, :3] = np.clip(k[t - 1, :3] + d[:3], lo, hi)

@@ -154,11 +154,10 @@ class LowLevelActionWrapper(HighLevelActionWrapper):
         super().__init__(env, HighLevelConfig(max_high_level_steps=max_steps), on_step=on_step)
         b = BabblingConfig()
         base_z = G.TABLE_Z - G.ROBOT_BASE_XYZ[2]
-        self.low = np.r_[G.WORKSPACE_LOW_BASE + b.margin, base_z + b.z_range[0], -np.pi / 2]
-        self.high = np.r_[G.WORKSPACE_HIGH_BASE - b.margin, base_z + b.z_range[1], np.pi / 2]
+        self.low, self.high = b.box()
         c = (G.WORKSPACE_LOW_BASE + G.WORKSPACE_HIGH_BASE) / 2
         self.start = np.asarray(start if start is not None else [c[0], c[1], base_z + 0.15, 0.0, 0.0], dtype=np.float64)
-        step = np.array([b.max_step_xy, b.max_step_xy, b.max_step_z, b.max_step_yaw, 1.0], np.float32)
+        step = np.r_[b.step_limits(), 1.0].astype(np.float32)
         self.action_space = gym.spaces.Box(np.r_[-step[:4], 0.0].astype(np.float32), step)
         self.state = self.start.copy()
 

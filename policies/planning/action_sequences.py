@@ -49,17 +49,12 @@ class SequenceConfig:
 
 def step_limits() -> np.ndarray:
     """The largest low-level displacement per step: dx, dy, dz, dyaw (the babbling data's)."""
-    b = BabblingConfig()
-    return np.array([b.max_step_xy, b.max_step_xy, b.max_step_z, b.max_step_yaw])
+    return BabblingConfig().step_limits()
 
 
 def state_box() -> tuple[np.ndarray, np.ndarray]:
     """The box (x, y, z, yaw; base frame) the low-level wrapper clips its targets to."""
-    b = BabblingConfig()
-    base_z = G.TABLE_Z - G.ROBOT_BASE_XYZ[2]
-    low = np.r_[G.WORKSPACE_LOW_BASE + b.margin, base_z + b.z_range[0], -np.pi / 2]
-    high = np.r_[G.WORKSPACE_HIGH_BASE - b.margin, base_z + b.z_range[1], np.pi / 2]
-    return low, high
+    return BabblingConfig().box()
 
 
 def close_height_base(cfg: SequenceConfig) -> float:
