@@ -117,3 +117,30 @@ def test_read_out_options_are_checked_and_earlier_checkpoints_keep_the_relative_
     assert BCConfig.from_dict({k: v for k, v in cfg.to_dict().items() if k != "readout"}).readout == "relative"
     assert BCModel(cfg).aux.out_features == R.ABSOLUTE_DIM  # an auxiliary loss only, no bottleneck
     assert BCModel(BCConfig(model="bc_cnn")).aux.out_features == len(E.AUX_INDEX)
+
+
+def test_a_latched_read_out_keeps_the_goal_and_until_the_first_close_the_object_of_the_first_frame():
+    g = torch.Generator().manual_seed(3)
+    now, first = torch.randn(4, R.ABSOLUTE_DIM, generator=g), torch.randn(4, R.ABSOLUTE_DIM, generator=g)
+    before, after = R.latched(now, first, object_moved=False), R.latched(now, first, object_moved=True)
+    torch.testing.assert_close(before[:, :7], first[:, :7])  # goal xy, object xyz, the yaw's double angle
+    torch.testing.assert_close(after[:, R.GOAL_COLUMNS], first[:, R.GOAL_COLUMNS])
+    torch.testing.assert_close(after[:, R.OBJECT_COLUMNS], now[:, R.OBJECT_COLUMNS])
+    torch.testing.assert_close(before[:, R.KIND_COLUMNS], now[:, R.KIND_COLUMNS])
+    assert not torch.equal(now, before)  # the input is not changed in place
+
+
+def test_a_bottleneck_model_decides_from_a_given_read_out_as_from_its_own():
+    torch.manual_seed(0)
+    st = _states(8, seed=4)
+    m = BCModel(BCConfig(model="bc_cnn", bottleneck=True, readout="absolute", first_frame=True, chunk=4))
+    m.set_normalization(st.mean(0), st.std(0))
+    x, first, p = torch.rand(8, 4, 64, 64), torch.rand(8, 4, 64, 64), E.proprio(st)
+    with torch.no_grad():
+        own = m.read_scene(x, first)
+        torch.testing.assert_close(m.act(x, p, first, own), m.act(x, p, first))
+        other = own + 0.5
+        assert not torch.allclose(m.act(x, p, first, other), m.act(x, p, first))
+    seq = BCModel(BCConfig(model="bc_cnn_lstm", bottleneck=True, readout="absolute"))
+    with pytest.raises(ValueError, match="takes a read-out"):
+        seq(torch.rand(2, seq.cfg.window, 4, 64, 64), E.proprio(st[:2]), None, torch.zeros(2, R.ABSOLUTE_DIM))

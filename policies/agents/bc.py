@@ -27,6 +27,12 @@ class BCOptions:
     temporal_ensemble: bool = opt(
         True, "chunking models: execute the ensemble of the overlapping chunks (False: each chunk's first action)"
     )
+    latch: bool = opt(
+        False,
+        "single-step models with the absolute read-out as their bottleneck: the goal always, and the object until the "
+        "first close command, from the first frame's read-out, where the hand cannot be mistaken for the object "
+        "(policies.bc.readout.latched)",
+    )
 
 
 class BCPolicy(Policy):
@@ -61,6 +67,16 @@ class BCPolicy(Policy):
 
         self.ensemble = TemporalEnsemble(self.model.cfg.chunk, self.opts.ensemble_decay)
         self.t = 0
+        cfg = self.model.cfg
+        if self.opts.latch and not (cfg.uses_absolute_readout and cfg.uses_bottleneck and not cfg.sequence):
+            raise SystemExit(
+                f"error: latch=True needs a single-step image model with the absolute read-out as its bottleneck; "
+                f"{ckpt} holds {cfg.model} (readout={cfg.readout}, bottleneck={cfg.bottleneck})"
+            )
+        self.first_readout = None
+        self.closed = False
+        self.readout = None
+        """the read-out the last action was decided from (with ``latch``; the closed-loop probe scores it)"""
 
     def reset(self, env, seed: int) -> None:
         super().reset(env, seed)
@@ -68,6 +84,9 @@ class BCPolicy(Policy):
         self.first = None
         self.ensemble.reset()
         self.t = 0
+        self.first_readout = None
+        self.closed = False
+        self.readout = None
 
     def _input(self, obs) -> torch.Tensor:
         if self.model.cfg.setting == "cube":
@@ -98,13 +117,23 @@ class BCPolicy(Policy):
         if self.model.cfg.uses_proprio:
             p = torch.as_tensor(obs["state"], dtype=torch.float32)[self.model.cfg.proprio_index][None]
         first = self.first[None] if self.model.cfg.uses_first_frame else None
-        a = self.model.act(x, p, first)[0].numpy()
+        readout = None
+        if self.opts.latch:
+            from policies.bc.readout import latched
+
+            with torch.no_grad():
+                now = self.model.read_scene(x, first)
+            if self.first_readout is None:
+                self.first_readout = now
+            readout = self.readout = latched(now, self.first_readout, self.closed)
+        a = self.model.act(x, p, first, readout)[0].numpy()
         if self.model.cfg.chunk > 1:
             self.ensemble.add(self.t, a)
             a = self.ensemble.action(self.t).astype(np.float32) if self.opts.temporal_ensemble else a[0]
         self.t += 1
         if self.binary_gripper:  # the expert's gripper command is open (1) or closed (-1), never between
             a[-1] = 1.0 if a[-1] >= 0 else -1.0
+        self.closed = self.closed or bool(a[-1] < 0)
         return Decision(a, plan_seconds=time.perf_counter() - t0)
 
 

@@ -392,13 +392,18 @@ class BCModel(nn.Module):
         return f * (~pad).to(f.dtype)[:, None]
 
     def forward(
-        self, x: torch.Tensor, proprio: torch.Tensor | None = None, first: torch.Tensor | None = None
+        self,
+        x: torch.Tensor,
+        proprio: torch.Tensor | None = None,
+        first: torch.Tensor | None = None,
+        readout: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and log standard deviation (n, A) of the action (of a mixture's most probable mode); ``x`` is
         (n, window, ...) for sequence models and (n, ...) for the others; ``proprio`` (n, P), the robot's state now (``cfg.proprio_index`` of the state),
         is required by image models with ``cfg.proprio``, and ``first`` (n, C, H, W), the episode's first
-        image, by image models with ``cfg.first_frame``."""
-        mu, log_std, _, logits = self._forward(x, proprio, first)
+        image, by image models with ``cfg.first_frame``. ``readout`` (n, R): single-step models with the absolute
+        read-out as the bottleneck decide from this read-out instead of their own of ``x`` (``x`` is then unused)."""
+        mu, log_std, _, logits = self._forward(x, proprio, first, readout)
         if logits is None:
             return mu, log_std
         k = logits.argmax(-1)[:, None, None].expand(-1, 1, self.cfg.action_dim)
@@ -406,14 +411,26 @@ class BCModel(nn.Module):
         return mu.view(len(mu), -1, A).gather(1, k)[:, 0], log_std.view(len(mu), -1, A).gather(1, k)[:, 0]
 
     def _forward(
-        self, x: torch.Tensor, proprio: torch.Tensor | None, first: torch.Tensor | None = None
+        self,
+        x: torch.Tensor,
+        proprio: torch.Tensor | None,
+        first: torch.Tensor | None = None,
+        readout: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """Mean, log standard deviation (n, A * chunk, or n, K * A for a mixture of K modes), the current step's
         encoded input (n, F; with ``cfg.bottleneck`` the read-out of the scene state), and the mixture's mode
         logits (n, K; None for one Gaussian)."""
-        if self.cfg.uses_first_frame and first is None:
+        takes_readout = self.cfg.uses_absolute_readout and self.cfg.uses_bottleneck and not self.cfg.sequence
+        if readout is not None and not takes_readout:
+            raise ValueError(
+                f"{self.cfg.model}: only a single-step model with the absolute read-out as its bottleneck takes a read-out"
+            )
+        if self.cfg.uses_first_frame and first is None and readout is None:
             raise ValueError(f"{self.cfg.model} with first_frame=True needs the episode's first image (first)")
-        if self.cfg.sequence:
+        if readout is not None:
+            now = readout
+            f = self._scene(now, proprio)
+        elif self.cfg.sequence:
             n, w = x.shape[:2]
             fw = None
             if self.cfg.uses_first_frame:
@@ -530,10 +547,16 @@ class BCModel(nn.Module):
         return loss, parts
 
     @torch.no_grad()
-    def act(self, x: torch.Tensor, proprio: torch.Tensor | None = None, first: torch.Tensor | None = None) -> torch.Tensor:
+    def act(
+        self,
+        x: torch.Tensor,
+        proprio: torch.Tensor | None = None,
+        first: torch.Tensor | None = None,
+        readout: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """The mean action (n, A), or the mean chunk (n, chunk, A) of a chunking model, clipped to the normalised
-        action box."""
-        mu, _ = self(x, proprio, first)
+        action box (``readout``: as in ``forward``)."""
+        mu, _ = self(x, proprio, first, readout)
         mu = mu.clamp(-1.0, 1.0)
         return mu if self.cfg.chunk == 1 else mu.reshape(len(mu), self.cfg.chunk, self.cfg.action_dim)
 

@@ -284,6 +284,9 @@ class ClosedLoopArgs:
     steps: int = E.EPISODE_STEPS
     """control steps an episode runs (the harness's full episode by default)"""
     out: str = "runs/probes/closed_loop"
+    latch: bool = False
+    """act as the policy option ``latch=True`` does (the goal, and the object until the first close, from the first
+    frame's read-out), and score that read-out"""
     quiet: bool = False
 
 
@@ -295,11 +298,14 @@ KIND_FEATURES = slice(14, None)
 """the kind scores in the scene features"""
 
 
-def estimated_scene(model, x: torch.Tensor, proprio: torch.Tensor, first: torch.Tensor | None) -> torch.Tensor:
-    """A model's estimate of the scene features (n, len(AUX_INDEX)) in raw units, whichever its read-out."""
+def estimated_scene(
+    model, x: torch.Tensor, proprio: torch.Tensor, first: torch.Tensor | None, readout: torch.Tensor | None = None
+) -> torch.Tensor:
+    """A model's estimate of the scene features (n, len(AUX_INDEX)) in raw units, whichever its read-out
+    (``readout``: the absolute read-out the policy decided from, when it was not the model's own of ``x``)."""
     idx = E.AUX_INDEX
     with torch.no_grad():
-        pred = model.read_scene(x, first)
+        pred = model.read_scene(x, first) if readout is None else readout
         if model.cfg.uses_absolute_readout:
             pred = R.scene_features(pred, proprio, model.state_mean, model.state_std)
     return pred * model.state_std[idx] + model.state_mean[idx]
@@ -328,7 +334,7 @@ def closed_loop_probe(args: ClosedLoopArgs) -> dict:
             f"error: seeds {args.seed}-{args.seed + args.episodes - 1} reach the test seeds {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1}, "
             "which only the tables use; probe on the selection seeds (--seed 2000)"
         )
-    pol = make_policy_from_ckpt(args.ckpt)
+    pol = make_policy_from_ckpt(args.ckpt, latch=args.latch)
     if not pol.model.cfg.images or not hasattr(pol.model, "aux"):
         raise SystemExit(f"error: {args.ckpt} holds no image model with a scene read-out (aux_weight > 0)")
     env = ControlWrapper(args.env, max_steps=args.steps)
@@ -347,7 +353,7 @@ def closed_loop_probe(args: ClosedLoopArgs) -> dict:
                 dec = pol.act(obs, env)
                 x = pol.window[-1][None]
                 first = pol.first[None] if pol.model.cfg.uses_first_frame else None
-                est = estimated_scene(pol.model, x, proprio(obs["state"])[None], first)[0]
+                est = estimated_scene(pol.model, x, proprio(obs["state"])[None], first, pol.readout)[0]
                 t = truth[E.AUX_INDEX]
                 for k, sl in QUANTITIES.items():
                     errs[k].append((est[sl] - t[sl]).numpy())
@@ -381,6 +387,7 @@ def closed_loop_probe(args: ClosedLoopArgs) -> dict:
         env=args.env,
         seeds=[args.seed, args.seed + args.episodes - 1],
         readout=pol.model.cfg.readout,
+        latch=args.latch,
         success=sum(r["success"] for r in per_ep),
         episodes=len(per_ep),
         metres={k: agg(k) for k in QUANTITIES},
@@ -400,13 +407,13 @@ def closed_loop_probe(args: ClosedLoopArgs) -> dict:
     return summary
 
 
-def make_policy_from_ckpt(ckpt: str):
-    """The registered BC policy that runs this checkpoint."""
+def make_policy_from_ckpt(ckpt: str, **opts):
+    """The registered BC policy that runs this checkpoint (``opts``: further options of ``BCOptions``)."""
     from policies.bc.checkpoint import load_bc
     from policies.registry import make_policy
 
     model, _ = load_bc(ckpt)
-    return make_policy(model.cfg.model, ckpt=ckpt)
+    return make_policy(model.cfg.model, ckpt=ckpt, **opts)
 
 
 Probe = Union[

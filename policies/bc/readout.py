@@ -73,6 +73,23 @@ def decode_absolute(pred: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -
     return dict(goal=pos[:, :2], object=pos[:, 2:5], yaw=yaw, kind=pred[:, KIND_COLUMNS])
 
 
+GOAL_COLUMNS = slice(0, 2)
+OBJECT_COLUMNS = slice(2, 7)
+"""the read-out's goal xy, and its object xyz with the double angle of its yaw"""
+
+
+def latched(now: torch.Tensor, first: torch.Tensor, object_moved: bool) -> torch.Tensor:
+    """An ``absolute`` read-out (n, ABSOLUTE_DIM) that takes what cannot have changed from the episode's first
+    frame's read-out ``first``, where the arm hides and confuses nothing: the goal always (it never moves), and the
+    object's position and yaw until ``object_moved`` (the policy has closed the gripper once); the kind and,
+    after that, the object from the current read-out ``now``."""
+    out = now.clone()
+    out[:, GOAL_COLUMNS] = first[:, GOAL_COLUMNS]
+    if not object_moved:
+        out[:, OBJECT_COLUMNS] = first[:, OBJECT_COLUMNS]
+    return out
+
+
 def scene_features(pred: torch.Tensor, proprio_raw: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
     """The scene part of the policy state (n, len(AUX_INDEX)), normalised like the state models' input, computed
     from an ``absolute`` read-out (n, ABSOLUTE_DIM) and the robot's own raw state (n, 16; ``policies.bc.env.proprio``):
@@ -107,4 +124,13 @@ def scene_features(pred: torch.Tensor, proprio_raw: torch.Tensor, mean: torch.Te
     return (raw - mean[idx]) / std[idx]
 
 
-__all__ = ["READOUTS", "ABSOLUTE_NAMES", "ABSOLUTE_DIM", "absolute_targets", "absolute_loss", "decode_absolute", "scene_features"]
+__all__ = [
+    "READOUTS",
+    "ABSOLUTE_NAMES",
+    "ABSOLUTE_DIM",
+    "absolute_targets",
+    "latched",
+    "absolute_loss",
+    "decode_absolute",
+    "scene_features",
+]
