@@ -20,7 +20,9 @@ EPISODES_DIR = "episodes"
 TRAJECTORY_H5 = "trajectory.h5"
 TRAJECTORY_JSON = "trajectory.json"
 MANIFEST_JSON = "manifest.json"
-SOURCES = ("oracle", "random", "babbling", "teleop")
+SOURCES = ("oracle", "random", "babbling", "foresight", "teleop")
+BABBLING_SOURCES = ("babbling", "foresight")
+"""sources of low-level babbling, not of a pick-and-place (no high-level action, no stages)"""
 ARM_DOF = 7
 ACTION_DIM = ARM_DOF + 1  # pd_joint_pos: 7 joint targets + gripper
 

@@ -19,6 +19,7 @@ import tyro
 
 from demos.format import (
     ACTION_DIM,
+    BABBLING_SOURCES,
     HL_FIELDS,
     MANIFEST_JSON,
     SOURCES,
@@ -78,7 +79,7 @@ def validate_episode_file(path: str, report: Report, expected_seed: int | None =
         p.append(f"{path}: {K} keyframes outside [1, T+1]")
     if not ep.completed and ep.status == "ok":
         p.append(f"{path}: an incomplete episode must carry a failure status")
-    if ep.success and ep.status not in ("ok",) and ep.source != "babbling":
+    if ep.success and ep.status not in ("ok",) and ep.source not in BABBLING_SOURCES:
         p.append(f"{path}: success with failure status {ep.status!r}")
     if "keyframe_env_step" in ep.hl:
         ks = ep.hl["keyframe_env_step"]
@@ -96,7 +97,7 @@ def validate_episode_file(path: str, report: Report, expected_seed: int | None =
             for name, ds in traj["env_states"][grp].items():
                 if ds.shape[0] != n + 1:
                     p.append(f"{path}: traj/env_states/{grp}/{name} has {ds.shape[0]} rows, expected N+1 = {n + 1}")
-        if n and bool(traj["success"][-1]) != ep.success and ep.source != "babbling":
+        if n and bool(traj["success"][-1]) != ep.success and ep.source not in BABBLING_SOURCES:
             p.append(f"{path}: final traj/success {bool(traj['success'][-1])} differs from the episode's success {ep.success}")
 
 

@@ -50,9 +50,11 @@ class Args(ScaleArgs):
     """number of episodes (high-level examples) the dataset should hold"""
     out: str | None = None
     """output folder (default: runs/demos/<env>-<policy>)"""
-    policy: Literal["oracle", "random", "babbling", "expert"] = "oracle"
+    policy: Literal["oracle", "random", "babbling", "foresight", "expert"] = "oracle"
     """oracle: the scripted task expert; random: random pick-and-place; babbling: 20 random end-effector moves;
-    expert: a control task's reactive expert (HLCubeToGoal-v1; its only policy, chosen by itself)"""
+    foresight: random visual-foresight candidates (5 displacements x 3 steps, biased down, autograsp), then the
+    retreat out of view, the data of a low-level MPC model that predicts the arm-free frame (needs --T 33 or
+    18); expert: a control task's reactive expert (HLCubeToGoal-v1; its only policy, chosen by itself)"""
     seed: int = 0
     """seed of episode 0; episode i uses seed + i"""
     image_size: int = 64
@@ -119,6 +121,13 @@ def check_args(args: Args) -> str:
 
     if args.T < MIN_T:
         raise CollectError(f"--T must be at least {MIN_T}, got {args.T}")
+    if args.policy == "foresight":
+        from hl_tasks.collection import foresight_config
+
+        try:
+            foresight_config(args.T)
+        except ValueError as e:
+            raise CollectError(str(e)) from None
     if args.seed < 0:
         raise CollectError(f"--seed must be non-negative, got {args.seed}")
     if not 0.0 <= args.pick_jitter <= 0.05:

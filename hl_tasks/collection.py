@@ -8,7 +8,7 @@ action and env state (ManiSkill's trajectory format), and keep the keyframe imag
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import gymnasium as gym
 import numpy as np
@@ -18,12 +18,14 @@ from hl_tasks import geometry as G
 from hl_tasks.actions import ActionError, HighLevelAction
 from hl_tasks.decomposer import DecomposerConfig, actions_from_keyframes
 from hl_tasks.executor import ExecutorConfig, KeyframeExecutor
-from hl_tasks.oracles import oracle_action
+from hl_tasks.low_level_sequences import RETREAT_STEPS, ForesightBabblingConfig, foresight_keyframes
+from hl_tasks.objects import BOWL_KINDS
+from hl_tasks.oracles import grasp_of, oracle_action
 from hl_tasks.random_policies import BabblingConfig, RandomPickPlaceConfig, babbling_keyframes, random_pick_place
 from hl_tasks.sim_state import StateLog
 from hl_tasks.wrappers import HighLevelConfig, default_executor_config, plan_pick_place
 
-POLICIES = ("oracle", "random", "babbling")
+POLICIES = ("oracle", "random", "babbling", "foresight")
 NO_STAGE = -1  # babbling frames belong to no pick-and-place stage
 
 
@@ -51,6 +53,20 @@ class CollectConfig:
         if self.view_camera_size:
             kw["view_camera_size"] = int(self.view_camera_size)
         return kw
+
+
+def foresight_config(T: int) -> ForesightBabblingConfig:
+    """The ``foresight`` babbling of ``T`` low-level steps: (T - RETREAT_STEPS) / 15 visual-foresight candidates,
+    then the retreat."""
+    cfg = ForesightBabblingConfig()
+    h = cfg.sequence.horizon
+    k, rest = divmod(T - RETREAT_STEPS, h)
+    if k < 1 or rest:
+        raise ValueError(
+            f"--policy foresight runs candidates of {h} low-level steps, then the {RETREAT_STEPS}-step retreat: "
+            f"T must be {RETREAT_STEPS} + k * {h} (e.g. {cfg.T}), got {T}"
+        )
+    return replace(cfg, segments=k)
 
 
 def make_collection_env(cfg: CollectConfig):
@@ -107,6 +123,17 @@ class EpisodeCollector:
         t.success.append(bool(np.asarray(info["success"]).reshape(-1)[0]))
         t.fail.append(bool(np.asarray(info.get("fail", False)).reshape(-1)[0]))
 
+    def _foresight_start(self, rng: np.random.RandomState) -> tuple[float, float, float] | None:
+        """Half the ``foresight`` episodes start above one of the scene's objects (its grasp point and yaw, jittered
+        by ``pick_jitter``), so that autograsp closes on something; None: a random start."""
+        u = self.env.unwrapped
+        kinds = [k for k in u.active_kinds() if k not in BOWL_KINDS]
+        if not kinds or rng.rand() >= 0.5:
+            return None
+        xy, yaw = grasp_of(u, kinds[int(rng.randint(len(kinds)))])
+        xy = xy + rng.normal(0, self.cfg.pick_jitter, 2)
+        return float(xy[0]), float(xy[1]), float(yaw)
+
     def collect(self, index: int, seed: int, action: HighLevelAction | None = None, reset: bool = True) -> EpisodeRecord:
         """Collect episode ``index`` with ``seed``; ``action`` overrides the policy (teleop).
 
@@ -125,8 +152,11 @@ class EpisodeCollector:
         hl: dict[str, np.ndarray] = {}
         nan6 = np.full(6, np.nan)
         try:
-            if cfg.policy == "babbling" and action is None:
-                keys = babbling_keyframes(rng, BabblingConfig(T=cfg.T))
+            if cfg.policy in ("babbling", "foresight") and action is None:
+                if cfg.policy == "babbling":
+                    keys = babbling_keyframes(rng, BabblingConfig(T=cfg.T))
+                else:
+                    keys = foresight_keyframes(rng, foresight_config(cfg.T), self._foresight_start(rng))
                 # move (recorded in the trajectory, not as a frame) to the babbling start
                 self.executor.motion.sync_base_pose()
                 self.executor.motion.move_to_pose(

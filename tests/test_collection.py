@@ -136,6 +136,26 @@ def test_random_and_babbling_datasets_share_one_format(tmp_path):
             assert set(item["frame_stage"].tolist()) == {0, 1, 2, 3}
 
 
+def test_foresight_babbling_records_candidates_then_the_retreat_to_rest(tmp_path):
+    from demos.torch_dataset import KeyframeDataset
+    from hl_tasks import geometry as G
+
+    out = tmp_path / "foresight"
+    args = ("--env", "HLPickPlaceRandom-v1", "--policy", "foresight", "--T", "18", "--num-episodes", "2", "--out", str(out))
+    r = _run("hl_tasks.collect_demos", *args, "--quiet")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert validate(str(out)).ok
+    ds = KeyframeDataset(str(out))
+    assert len(ds) == 2
+    for i, path in enumerate(episode_paths(str(out))):
+        item = ds[i]
+        assert item["frames"].shape == (19, 3, 64, 64) and item["a_low"].shape == (18, 5)
+        assert bool(np.isnan(item["a_high"].numpy()).all()) and (item["frame_stage"] == -1).all()
+        assert np.allclose(read_episode(path).hl["keyframes"][-1], [*G.REST_TCP_BASE, 0.0, 0.0])
+        # the retreat's last frame has no arm in it: it differs from the frame before the retreat where the arm was
+        assert float((item["frames"][-1] - item["frames"][-4]).abs().mean()) > 0.005
+
+
 def test_bad_inputs_are_clear_errors_and_lose_nothing(tmp_path, capsys):
     """(A worker killed mid-collection, and --resume after it: tests/test_parallel.py.)"""
     from hl_tasks.collect_demos import Args, main
@@ -148,6 +168,7 @@ def test_bad_inputs_are_clear_errors_and_lose_nothing(tmp_path, capsys):
         assert message in capsys.readouterr().err
 
     refused("--num-episodes must be at least 1", num_episodes=0, out=str(tmp_path / "x"))
+    refused("T must be 3 + k * 15 (e.g. 33), got 20", policy="foresight", T=20, out=str(tmp_path / "x"))
     refused(
         "--place-in-bowl-prob must be a probability in [0, 1], got 1.5",
         policy="random",

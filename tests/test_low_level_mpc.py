@@ -6,14 +6,19 @@ import pytest
 import torch
 
 from hl_tasks import geometry as G
-from policies.planning.action_sequences import (
+from hl_tasks.low_level_sequences import (
+    RETREAT_STEPS,
+    ForesightBabblingConfig,
     SequenceConfig,
     close_height_base,
     expand,
+    foresight_keyframes,
     merge_runs,
+    retreat_actions,
     state_box,
     step_limits,
     targets,
+    with_retreat,
 )
 from policies.planning.cem import CEMConfig, FullCovarianceSampler, cem
 from policies.planning.costs import l1_blur_cost, l1_cost
@@ -196,3 +201,66 @@ def test_goal_weighted_cost_is_not_lowered_by_removing_the_object():
     assert c_gone >= 0.98 * c_start
     near = [float(l1_goal_cost(_blob(44 - d, 32)[None], goal)) for d in (20, 12, 6, 0)]
     assert all(a > b for a, b in zip(near, near[1:])) and near[-1] == pytest.approx(0.0)
+
+
+def test_the_retreat_opens_rises_and_ends_at_rest_and_ends_every_query_of_a_foresight_model():
+    held = _state(0.05, gripper=1.0)
+    k = targets(held, retreat_actions(held))  # (clipping aside, the keyframes the executor runs)
+    r = retreat_actions(held)
+    assert r.shape == (RETREAT_STEPS, 5) and np.all(r[:, 4] == 0)
+    assert np.allclose(r[0, :4], 0)  # open in place first
+    assert np.allclose(r[1, [0, 1, 3]], 0) and r[1, 2] > 0  # then straight up
+    assert np.allclose(held[:4] + r[:, :4].sum(0), [*G.REST_TCP_BASE, 0.0])  # then to the rest pose
+    assert k.shape == (RETREAT_STEPS + 1, 5)
+    a = expand(np.zeros((4, 20)), held, SequenceConfig())
+    q = with_retreat(held, a)
+    assert q.shape == (4, 15 + RETREAT_STEPS, 5) and np.allclose(q[:, 15:], r)
+
+
+def test_foresight_babbling_is_mpc_candidates_biased_down_with_autograsp_then_the_retreat():
+    from hl_tasks.collection import foresight_config
+
+    cfg = ForesightBabblingConfig()
+    rng = np.random.RandomState(0)
+    keys = [foresight_keyframes(rng, cfg) for _ in range(200)]
+    assert all(k.shape == (cfg.T + 1, 5) for k in keys) and cfg.T == 2 * 15 + RETREAT_STEPS
+    low, high = state_box()
+    z_close = close_height_base(cfg.sequence)
+    moves = np.concatenate([k[:-RETREAT_STEPS] for k in keys])
+    assert np.all(moves[:, :4] >= low - 1e-9) and np.all(moves[:, :4] <= high + 1e-9)  # the MPC's box
+    first_dz = np.array([k[1, 2] - k[0, 2] for k in keys])  # (the first step from the start is not yet at the floor)
+    assert first_dz.mean() < -0.2 * step_limits()[2]
+    closed = 0
+    for k in keys:
+        g = k[:-RETREAT_STEPS, 4]
+        below = k[:-RETREAT_STEPS, 2] < z_close
+        if below.any():  # autograsp: closed from the first step below its height, until the retreat
+            first = int(np.argmax(below))
+            assert np.all(g[first:] == 1) and np.all(g[:first] == 0)
+            closed += 1
+        assert np.allclose(k[-1], [*G.REST_TCP_BASE, 0.0, 0.0])
+    assert 0.3 < closed / len(keys) < 1.0
+    k = foresight_keyframes(np.random.RandomState(1), cfg, start_xy_yaw=(0.45, -0.1, 2.0))
+    assert np.allclose(k[0, :2], [0.45, -0.1]) and np.isclose(k[0, 3], G.wrap_half_pi(2.0)) and k[0, 4] == 0
+    assert foresight_config(18).segments == 1 and foresight_config(48).segments == 3
+    with pytest.raises(ValueError, match="T must be 3 \\+ k \\* 15"):
+        foresight_config(20)
+
+
+def test_a_foresight_model_is_queried_with_each_candidates_retreat():
+    from policies.planning.low_level import LearnedLowLevelModel
+    from policies.predictive.config import PRESETS
+    from policies.predictive.model import SVGPredictor
+
+    torch.manual_seed(0)
+    model = SVGPredictor(PRESETS["tiny"])
+    seen = []
+    rollout = model.rollout
+    model.rollout = lambda frame, s0, a, **kw: seen.append(a.shape) or rollout(frame, s0, a, **kw)
+    rgb = np.zeros((64, 64, 3), np.uint8)
+    a = expand(np.zeros((2, 20)), _state(0.1), SequenceConfig())
+    for retreat, horizon in ((False, 15), (True, 15 + RETREAT_STEPS)):
+        m = LearnedLowLevelModel(model, retreat=retreat)
+        m.observe(rgb)
+        out = m.last_frames(_state(0.1), a)
+        assert out.shape == (2, 3, 64, 64) and seen[-1] == (2, horizon, 5)

@@ -121,7 +121,7 @@ class LowLevelMPCOptions(CEMOptions):
     tolerance: float = opt(0.05, "the dead zone of l1_tol (ignored by the other costs)")
 
     def mpc_config(self):
-        from policies.planning.action_sequences import SequenceConfig
+        from hl_tasks.low_level_sequences import SequenceConfig
         from policies.planning.low_level import VisualMPCConfig
 
         if not 1 <= self.execute <= self.nactions * self.repeat:
@@ -153,7 +153,7 @@ class _LowLevelMPCPolicy(Policy):
 
     def _planning_state(self, obs, env) -> np.ndarray:
         from hl_tasks.executor import EMPTY_GAP
-        from policies.planning.action_sequences import close_height_base
+        from hl_tasks.low_level_sequences import close_height_base
 
         state = np.asarray(obs["state"], np.float64).copy()
         q = env.unwrapped.agent.robot.get_qpos().cpu().numpy()[0]
@@ -191,6 +191,11 @@ class _LowLevelMPCPolicy(Policy):
 class VisualMPCOptions(LowLevelMPCOptions):
     ckpt: str = opt("babbling", "predictive model of low-level moves: a shipped name (babbling) or a checkpoint path")
     model_seed: int = opt(0, "seed of the model's noise")
+    retreat: bool = opt(
+        False,
+        "the model was trained on --policy foresight data: score the frame it predicts after each candidate and the "
+        "retreat (arm-free, as the goal image), and release a held object where that costs no more than the best plan",
+    )
 
 
 @register("visual_mpc")
@@ -208,8 +213,9 @@ class VisualMPCPolicy(_LowLevelMPCPolicy):
         o = self.opts
         model, _ = load_model(o.ckpt)
         self.checkpoints = [o.ckpt]
-        self.model = LearnedLowLevelModel(model, seed=o.model_seed)
+        self.model = LearnedLowLevelModel(model, seed=o.model_seed, retreat=o.retreat)
         self.mpc = LowLevelVisualMPC(self.model, o.mpc_config())
+        self.releases = o.retreat
 
     def observe(self, obs) -> None:
         self.model.observe(obs["rgb"])

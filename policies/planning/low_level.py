@@ -2,7 +2,7 @@
 end-effector displacements, scored by the frame a model predicts at their end against the goal image;
 the first action is executed, then the planner plans again.
 
-The sequences are visual foresight's (``action_sequences``: 5 displacements each repeated 3 times, the
+The sequences are visual foresight's (``hl_tasks.low_level_sequences``: 5 displacements each repeated 3 times, the
 gripper by autograsp), the CEM refits a full covariance, and the model is either the learned low-level
 predictor (``LearnedLowLevelModel``, the ``babbling`` checkpoint) or the simulator itself
 (``policies.planning.sim_low_level.SimulatorLowLevelModel``, the ``perfect_mpc`` control).
@@ -17,7 +17,7 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from policies.planning.action_sequences import SequenceConfig, expand, step_limits
+from hl_tasks.low_level_sequences import SequenceConfig, expand, step_limits, with_retreat
 from policies.planning.cem import CEMConfig, FullCovarianceSampler, GaussianSampler, cem
 from policies.planning.costs import make_cost
 from policies.planning.predictors import to_tensor
@@ -30,14 +30,16 @@ class LowLevelModel(Protocol):
 
 
 class LearnedLowLevelModel:
-    """A low-level sequence model (kind ``svg``) predicting the last frame from the current one."""
+    """A low-level sequence model (kind ``svg``) predicting the last frame from the current one; with
+    ``retreat`` (a model trained on ``foresight`` data), the frame after each candidate and the retreat."""
 
-    def __init__(self, model, seed: int = 0):
+    def __init__(self, model, seed: int = 0, retreat: bool = False):
         if model.kind != "svg":
             raise ValueError("visual MPC needs a sequence model (kind 'svg'), not a CVAE")
         self.model = model.eval()
         self.generator = torch.Generator().manual_seed(seed)
         self.frame: torch.Tensor | None = None
+        self.retreat = retreat
 
     def observe(self, rgb: np.ndarray) -> None:
         self.frame = to_tensor(rgb)
@@ -45,6 +47,8 @@ class LearnedLowLevelModel:
     def last_frames(self, state: np.ndarray, actions: np.ndarray) -> torch.Tensor:
         if self.frame is None:
             raise RuntimeError("observe() the current frame before predicting from it")
+        if self.retreat:
+            actions = with_retreat(state, actions)
         n = len(actions)
         s0 = torch.from_numpy(np.asarray(state, np.float32))
         with torch.no_grad():

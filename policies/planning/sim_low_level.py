@@ -17,8 +17,8 @@ import numpy as np
 import torch
 
 from hl_tasks import geometry as G
+from hl_tasks.low_level_sequences import merge_runs, targets
 from hl_tasks.motion import GRIPPER_CLOSED_CMD, GRIPPER_OPEN_CMD, MotionError
-from policies.planning.action_sequences import merge_runs, targets
 from policies.planning.predictors import to_tensor
 
 

@@ -7,7 +7,12 @@ the table) and staying closed for the rest of the plan. ``expand`` turns a candi
 ``(horizon, 5)`` low-level actions of ``hl_tasks.wrappers.LowLevelActionWrapper`` (the displacement and the
 gripper command, 0 open, 1 closed), with the wrapper's own clipping to the babbling box.
 
-Pure logic (no simulator): the planners and the simulator model share it.
+The same sequences, ended by the retreat every pick-and-place of ``hl_tasks.decomposer`` ends with
+(``retreat_actions``: open, straight up, to the rest pose, out of the scene camera's view), are the
+``foresight`` babbling data (``foresight_keyframes``) a learned model of the MPC trains on: it then predicts
+the arm-free frame the goal image shows, as the simulator model renders it for ``perfect_mpc``.
+
+Pure logic (no simulator): the planners, the simulator model and the data collection share it.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hl_tasks import geometry as G
+from hl_tasks.decomposer import GRIPPER_OPEN, actions_from_keyframes, keyframes_from_actions
 from hl_tasks.random_policies import BabblingConfig
 
 
@@ -108,4 +114,85 @@ def merge_runs(keyframes: np.ndarray) -> np.ndarray:
     return keyframes[keep]
 
 
-__all__ = ["SequenceConfig", "close_height_base", "expand", "merge_runs", "state_box", "step_limits", "targets"]
+RETREAT_STEPS = 3
+"""low-level steps of ``retreat_actions``"""
+
+
+def retreat_actions(end: np.ndarray) -> np.ndarray:
+    """The retreat (``RETREAT_STEPS``, 5) from the commanded state ``end`` (x, y, z, yaw, gripper): open in place,
+    straight up to the travel height, then to the rest pose, gripper open: the decomposer's release and retreat,
+    after which the arm is out of the scene camera's view. Not clipped to the box (it runs as keyframes)."""
+    end = np.asarray(end, np.float64)
+    up = max(G.TRAVEL_Z - G.ROBOT_BASE_XYZ[2], float(end[2]))
+    k = np.array([end, [*end[:4], GRIPPER_OPEN], [*end[:2], up, end[3], GRIPPER_OPEN], [*G.REST_TCP_BASE, 0.0, GRIPPER_OPEN]])
+    return actions_from_keyframes(k)[1]
+
+
+def with_retreat(state: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """Low-level actions (N, horizon, 5) from ``state`` -> (N, horizon + RETREAT_STEPS, 5), each ended by the
+    retreat from where it leaves the gripper: the query whose last frame a ``foresight``-trained model predicts
+    arm-free."""
+    return np.stack([np.concatenate([a, retreat_actions(targets(state, a)[-1])]) for a in np.asarray(actions)])
+
+
+@dataclass(frozen=True)
+class ForesightBabblingConfig:
+    """Random visual-foresight candidates as training data (visual foresight's collection: random actions biased
+    down towards the table, the gripper by autograsp), ``segments`` of them in a row from a random start above
+    the workspace, then the retreat. The first segments leave the gripper wherever they end (often holding an
+    object: the MPC's decisions mid-carry); the retreat's last frame is arm-free, as the goal image."""
+
+    sequence: SequenceConfig = SequenceConfig()
+    segments: int = 2
+    down_bias: float = 0.3
+    """mean of each displacement's z as a fraction of the largest z step, downwards"""
+    start_z: tuple[float, float] = (0.06, 0.16)
+    """height range of the random start (m above the table)"""
+
+    @property
+    def T(self) -> int:
+        return self.segments * self.sequence.horizon + RETREAT_STEPS
+
+
+def foresight_keyframes(
+    rng: np.random.RandomState,
+    cfg: ForesightBabblingConfig = ForesightBabblingConfig(),
+    start_xy_yaw: tuple[float, float, float] | None = None,
+) -> np.ndarray:
+    """(cfg.T + 1, 5) keyframes: a start (gripper open; ``start_xy_yaw`` in the base frame, or random in the
+    box), ``cfg.segments`` random candidates expanded with autograsp and clipped to the box as the MPC's, then
+    the retreat."""
+    low, high = state_box()
+    sq = cfg.sequence
+    start = np.empty(5)
+    start[:2] = rng.uniform(low[:2], high[:2])
+    start[2] = rng.uniform(*cfg.start_z) + G.TABLE_Z - G.ROBOT_BASE_XYZ[2]
+    start[3] = rng.uniform(-np.pi / 2, np.pi / 2)
+    if start_xy_yaw is not None:
+        start[:2] = np.clip(start_xy_yaw[:2], low[:2], high[:2])
+        start[3] = G.wrap_half_pi(start_xy_yaw[2])
+    start[4] = GRIPPER_OPEN
+    lim = np.tile(step_limits(), sq.nactions)
+    mean = np.tile([0.0, 0.0, -cfg.down_bias * step_limits()[2], 0.0], sq.nactions)
+    keys = [start[None]]
+    for _ in range(cfg.segments):
+        x = np.clip(rng.normal(mean, lim * sq.init_std_fraction), -lim, lim)
+        keys.append(targets(keys[-1][-1], expand(x[None], keys[-1][-1], sq)[0])[1:])
+    keys.append(keyframes_from_actions(keys[-1][-1], retreat_actions(keys[-1][-1]))[1:])
+    return np.concatenate(keys)
+
+
+__all__ = [
+    "RETREAT_STEPS",
+    "ForesightBabblingConfig",
+    "SequenceConfig",
+    "close_height_base",
+    "expand",
+    "foresight_keyframes",
+    "merge_runs",
+    "retreat_actions",
+    "state_box",
+    "step_limits",
+    "targets",
+    "with_retreat",
+]
