@@ -21,6 +21,12 @@ def _yaw_quat(yaw: torch.Tensor) -> torch.Tensor:
 def _states(n: int, seed: int = 0) -> torch.Tensor:
     """Raw policy states (n, POLICY_STATE_DIM) with real quaternions: the object turned about z, the hand pointing
     down (a half-turn about x, then a turn about z)."""
+    raw, kinds = _raw_states(n, seed)
+    return E.policy_state(raw, kinds)
+
+
+def _raw_states(n: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """The env's raw states (n, RAW_STATE_DIM) behind ``_states`` and the kinds' indices (n,)."""
     g = torch.Generator().manual_seed(seed)
     raw = torch.rand(n, E.RAW_STATE_DIM, generator=g) * 0.4 - 0.2
     obj_yaw = torch.rand(n, generator=g) * 2 * math.pi - math.pi
@@ -35,7 +41,7 @@ def _states(n: int, seed: int = 0) -> torch.Tensor:
          w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], -1)  # fmt: skip
     raw[:, E.TCP_TO_OBJ_SLICE] = raw[:, 28:31] - raw[:, 18:21]
     kinds = torch.randint(len(TARGET_KINDS), (n,), generator=g)
-    return E.policy_state(raw, kinds)
+    return raw, kinds
 
 
 def test_features_computed_from_exact_read_outs_are_the_state_models_input():
@@ -144,3 +150,43 @@ def test_a_bottleneck_model_decides_from_a_given_read_out_as_from_its_own():
     seq = BCModel(BCConfig(model="bc_cnn_lstm", bottleneck=True, readout="absolute"))
     with pytest.raises(ValueError, match="takes a read-out"):
         seq(torch.rand(2, seq.cfg.window, 4, 64, 64), E.proprio(st[:2]), None, torch.zeros(2, R.ABSOLUTE_DIM))
+
+
+def test_the_latch_option_acts_on_the_first_frames_object_until_the_policy_closes(tmp_path):
+    import numpy as np
+
+    from policies.registry import make_policy
+    from policies.train.checkpoint_io import save_model
+
+    torch.manual_seed(0)
+    st = _states(16, seed=5)
+    raw, _ = _raw_states(16, seed=5)
+    m = BCModel(BCConfig(model="bc_cnn", bottleneck=True, readout="absolute", first_frame=True))
+    m.set_normalization(st.mean(0), st.std(0))
+    with torch.no_grad():
+        m.mu.bias[-1] = 50.0  # the gripper command: open
+    save_model(str(tmp_path / "open.pt"), m)
+    with torch.no_grad():
+        m.mu.bias[-1] = -50.0  # closed
+    save_model(str(tmp_path / "closes.pt"), m)
+    rng = np.random.default_rng(0)
+
+    def obs():
+        return dict(
+            rgb=rng.integers(0, 256, (64, 64, 3), dtype=np.uint8),
+            depth=rng.integers(500, 1500, (64, 64)).astype(np.int16),
+            state=raw[0].numpy(),
+        )
+
+    for name, closes in (("open.pt", False), ("closes.pt", True)):
+        pol = make_policy("bc_cnn", ckpt=str(tmp_path / name), latch=True)
+        pol.reset(None, 0)
+        pol.act(obs(), None)
+        first = pol.readout.clone()
+        pol.act(obs(), None)  # another frame: the model's own read-out of it differs
+        torch.testing.assert_close(pol.readout[:, R.GOAL_COLUMNS], first[:, R.GOAL_COLUMNS])
+        same_object = torch.allclose(pol.readout[:, R.OBJECT_COLUMNS], first[:, R.OBJECT_COLUMNS])
+        assert same_object != closes  # latched until the first close command, the current read-out after it
+    with pytest.raises(SystemExit, match="latch=True needs a single-step image model"):
+        save_model(str(tmp_path / "relative.pt"), BCModel(BCConfig(model="bc_cnn", bottleneck=True)))
+        make_policy("bc_cnn", ckpt=str(tmp_path / "relative.pt"), latch=True)
