@@ -11,6 +11,7 @@ The choice and every snapshot's numbers go to ``RUN/selection.json``; the rollou
 from __future__ import annotations
 
 import glob
+import json
 import os
 import sys
 from dataclasses import dataclass
@@ -70,6 +71,12 @@ def select_by_rollouts(
                 **eval_kwargs,
             )
         )
+        errors = {k: n for k, n in s.get("failure_reasons", {}).items() if k.startswith("policy_error")}
+        if errors:  # a broken policy is no candidate: say so instead of choosing among zeros
+            raise SystemExit(
+                f"error: selection of {run}: snapshot step {step} raised in {sum(errors.values())} of {s['episodes']} "
+                f"episodes ({out}/episodes.jsonl): {next(iter(errors))}"
+            )
         rows.append(
             dict(
                 step=step,
@@ -91,6 +98,11 @@ def select_by_rollouts(
     save_state(os.path.join(run, "best.pt"), d)
     res = dict(policy=policy, env_id=env_id, chosen_step=best["step"], candidates=rows)
     write_json_atomic(os.path.join(run, "selection.json"), res)
+    result_path = os.path.join(run, "result.json")
+    if os.path.exists(result_path):  # a selection run again after training: the run's result follows it
+        with open(result_path) as f:
+            result = json.load(f)
+        write_json_atomic(result_path, dict(result, selection=res, best_step=best["step"], selected_by="rollouts"))
     return res
 
 

@@ -440,7 +440,9 @@ def test_a_chunking_model_masks_the_steps_past_the_demo_and_chunk_1_is_the_singl
 
 
 @pytest.mark.slow
-def test_checkpoints_chosen_by_rollouts_on_the_selection_seeds_and_a_chunking_policy_in_the_harness(bc_data, tmp_path):
+def test_checkpoints_chosen_by_rollouts_on_the_selection_seeds_and_a_chunking_policy_in_the_harness(
+    bc_data, tmp_path, monkeypatch
+):
     import json
 
     from policies.bc.train import Args, train
@@ -470,6 +472,30 @@ def test_checkpoints_chosen_by_rollouts_on_the_selection_seeds_and_a_chunking_po
     assert res["best_step"] == sel["chosen_step"] and res["selected_by"] == "rollouts"
     recs = [json.loads(line) for line in open(run / "selection" / "bc_state_HLRelocate-v1" / "step_0000010" / "episodes.jsonl")]
     assert [r["seed"] for r in recs] == [2000]
+
+    from policies.selection import select_by_rollouts
+
+    # run again (the rollouts resume), the selection and the run's result.json agree
+    again = select_by_rollouts(str(run), "bc_state", "HLRelocate-v1", episodes=1, last=2, quiet=True)
+    result = json.loads((run / "result.json").read_text())
+    assert result["selection"] == again == json.loads((run / "selection.json").read_text())
+    assert result["best_step"] == again["chosen_step"]
+
+    # a snapshot whose policy raises is no candidate: the selection stops and names the error
+    import shutil
+
+    from policies.agents.bc import BCPolicy
+
+    broken = tmp_path / "broken"
+    shutil.copytree(run / "snapshots", broken / "snapshots")
+
+    def fail(self, obs, env):
+        raise RuntimeError("the model was built by other code")
+
+    monkeypatch.setattr(BCPolicy, "act", fail)
+    with pytest.raises(SystemExit, match="raised in 1 of 1 episodes .*RuntimeError: the model was built by other code"):
+        select_by_rollouts(str(broken), "bc_state", "HLRelocate-v1", episodes=1, last=1, quiet=True)
+    assert not (broken / "best.pt").exists()
 
 
 def test_random_shift_moves_each_sample_by_at_most_the_pad_and_shares_it_across_a_window():
