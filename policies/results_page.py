@@ -349,7 +349,7 @@ HEADLINE_START, HEADLINE_END = "<!-- headline:start (python -m policies.report) 
 
 def headline(root: str = "docs/results") -> str:
     """README's headline table: the cells ``page.json``'s ``headline`` picks (table id, the study's row and column,
-    ours), rendered from the same summaries as the page."""
+    our row by its ``method``, so rows added to a table move nothing), rendered from the same summaries as the page."""
     spec = json.load(open(os.path.join(root, "page.json"))).get("headline", [])
     tables = {t["table"]: t for t in load_tables(root)}
     out = ["| result | the study | ours | seeds |", "|---|---|---|---|"]
@@ -358,7 +358,12 @@ def headline(root: str = "docs/results") -> str:
             raise SummaryError(f"{root}/page.json: headline names an unknown table {h['table']!r}")
         t = tables[h["table"]]
         theirs = t["study_rows"][h["study_row"]]["cells"][h["col"]] if h.get("study_row") is not None else "-"
-        row = t["rows"][h["row"]]
+        rows = [r for r in t["rows"] if r["method"] == h["row"]]
+        if len(rows) != 1:
+            raise SummaryError(
+                f"{root}/page.json: headline {h['label']!r}: table {h['table']!r} has {len(rows)} rows named {h['row']!r}"
+            )
+        row = rows[0]
         out.append(f"| {h['label']} | {theirs} | {cell_text(row['cells'][h['col']])} | {row.get('seeds', '')} |")
     return "\n".join([HEADLINE_START, *out, HEADLINE_END])
 

@@ -152,3 +152,25 @@ def test_docs_results_md_is_the_reports_output_for_the_committed_summaries():
         os.chdir(cwd)
     with open(os.path.join(root, "docs", "results.md")) as f:
         assert f.read() == page, "docs/results.md is out of date: run python -m policies.report"
+
+
+def test_the_headline_names_its_rows_by_method_so_added_rows_move_nothing(tmp_path):
+    import pytest
+
+    from policies.results_page import SummaryError, headline
+
+    root = tmp_path / "results"
+    _fixture(root)
+    page = json.loads((root / "page.json").read_text())
+    page["headline"] = [dict(label="planning", table="s1-t5", study_row=0, row="ours", col=0)]
+    (root / "page.json").write_text(json.dumps(page))
+    before = headline(str(root))
+    assert "| planning | 70% | 95% [76, 99] (19/20), 3 it | 1000-1019 |" in before
+    t = json.loads((root / "tables" / "t5.json").read_text())
+    t["rows"].insert(0, dict(method="a new row", command="c", source="s", cells=[dict(text="1%"), dict(text="2%")]))
+    (root / "tables" / "t5.json").write_text(json.dumps(t))
+    assert headline(str(root)) == before
+    page["headline"][0]["row"] = "nobody"
+    (root / "page.json").write_text(json.dumps(page))
+    with pytest.raises(SummaryError, match="headline 'planning': table 's1-t5' has 0 rows named 'nobody'"):
+        headline(str(root))
