@@ -27,6 +27,9 @@ from hl_tasks.wrappers import HighLevelConfig, default_executor_config, plan_pic
 
 POLICIES = ("oracle", "random", "babbling", "foresight")
 NO_STAGE = -1  # babbling frames belong to no pick-and-place stage
+FORESIGHT_STEPS_PER_KEYFRAME = 40
+"""control-step budget per keyframe of a ``foresight`` episode: with the executor's 500 (a pick-and-place's), 444 of
+1,000 episodes of T = 33 ran out before the retreat, the frame the data exists for"""
 
 
 @dataclass(frozen=True)
@@ -105,6 +108,8 @@ class EpisodeCollector:
         self.env = make_collection_env(cfg)
         self.hl_cfg = HighLevelConfig(decomposer=DecomposerConfig(T=cfg.T))
         ex_cfg: ExecutorConfig = default_executor_config(self.env)
+        if cfg.policy == "foresight":  # 33 short moves and the retreat need more than a pick-and-place's budget
+            ex_cfg = replace(ex_cfg, max_env_steps=max(ex_cfg.max_env_steps, FORESIGHT_STEPS_PER_KEYFRAME * (cfg.T + 1)))
         self.executor = KeyframeExecutor(self.env, ex_cfg, on_step=self._on_step)
         self._traj: TrajectoryRecord | None = None
 

@@ -141,7 +141,21 @@ def test_foresight_babbling_records_candidates_then_the_retreat_to_rest(tmp_path
     from hl_tasks import geometry as G
 
     out = tmp_path / "foresight"
-    args = ("--env", "HLPickPlaceRandom-v1", "--policy", "foresight", "--T", "18", "--num-episodes", "2", "--out", str(out))
+    # seeds 2 and 3 ran out of a pick-and-place's control-step budget before the retreat (FORESIGHT_STEPS_PER_KEYFRAME)
+    args = (
+        "--env",
+        "HLPickPlaceRandom-v1",
+        "--policy",
+        "foresight",
+        "--T",
+        "33",
+        "--seed",
+        "2",
+        "--num-episodes",
+        "2",
+        "--out",
+        str(out),
+    )
     r = _run("hl_tasks.collect_demos", *args, "--quiet")
     assert r.returncode == 0, r.stderr[-3000:]
     assert validate(str(out)).ok
@@ -149,9 +163,11 @@ def test_foresight_babbling_records_candidates_then_the_retreat_to_rest(tmp_path
     assert len(ds) == 2
     for i, path in enumerate(episode_paths(str(out))):
         item = ds[i]
-        assert item["frames"].shape == (19, 3, 64, 64) and item["a_low"].shape == (18, 5)
+        assert item["frames"].shape == (34, 3, 64, 64) and item["a_low"].shape == (33, 5)
         assert bool(np.isnan(item["a_high"].numpy()).all()) and (item["frame_stage"] == -1).all()
-        assert np.allclose(read_episode(path).hl["keyframes"][-1], [*G.REST_TCP_BASE, 0.0, 0.0])
+        ep = read_episode(path)
+        assert ep.status == "ok" and ep.completed and len(ep.hl["keyframe_env_step"]) == 34
+        assert np.allclose(ep.hl["keyframes"][-1], [*G.REST_TCP_BASE, 0.0, 0.0])
         # the retreat's last frame has no arm in it: it differs from the frame before the retreat where the arm was
         assert float((item["frames"][-1] - item["frames"][-4]).abs().mean()) > 0.005
 
