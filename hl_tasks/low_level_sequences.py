@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hl_tasks import geometry as G
-from hl_tasks.decomposer import GRIPPER_OPEN, actions_from_keyframes, keyframes_from_actions
+from hl_tasks.decomposer import GRIPPER_OPEN, DecomposerConfig, actions_from_keyframes, keyframes_from_actions
 from hl_tasks.random_policies import BabblingConfig
 
 
@@ -123,7 +123,7 @@ def retreat_actions(end: np.ndarray) -> np.ndarray:
     straight up to the travel height, then to the rest pose, gripper open: the decomposer's release and retreat,
     after which the arm is out of the scene camera's view. Not clipped to the box (it runs as keyframes)."""
     end = np.asarray(end, np.float64)
-    up = max(G.TRAVEL_Z - G.ROBOT_BASE_XYZ[2], float(end[2]))
+    up = max(DecomposerConfig().travel_z, float(end[2]))  # the decomposer's own travel height
     k = np.array([end, [*end[:4], GRIPPER_OPEN], [*end[:2], up, end[3], GRIPPER_OPEN], [*G.REST_TCP_BASE, 0.0, GRIPPER_OPEN]])
     return actions_from_keyframes(k)[1]
 
