@@ -6,7 +6,6 @@
 set -euo pipefail
 RUNS=${RUNS:-"single chunk8"}; SHIFT=${SHIFT:-4}
 python -m policies.bc.probes first-frame --out runs/probes/first_frame
-python -m policies.bc.probes closed-loop --ckpt bc_image --episodes 20 --seed 2000 --out runs/probes/closed_loop_bc_image
 python -m hl_tasks.collect_demos --env HLRelocate-v1 --num-episodes 600 --num-procs 2 --out runs/demos/relocate600 --resume
 python -m policies.bc.convert --src runs/demos/relocate600 --out runs/bc/relocate_images --num-procs 2 --resume
 common="--model bc_cnn --data runs/bc/relocate_images --readout absolute --bottleneck --first-frame --nll-beta 1 \

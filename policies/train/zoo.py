@@ -126,9 +126,12 @@ SHIPPED: dict[str, Shipped] = {
             "bc_image",
             "bc",
             "bc",
-            "the bottleneck image model (bc_cnn, first frame, read-out bottleneck), 40,000 steps in a chain",
-            "see docs/notebook/bc.md (runs/bc_train6/bc_cnn_bneck_40k)",
-            _RELOCATE,
+            "the image model (bc_cnn, first frame, the absolute scene read-out as its bottleneck, random shift 4 px), "
+            "40,000 steps from scratch, the step chosen by rollouts on seeds 2000-2049",
+            "SHIFT=4 RUNS=single experiments/study2_relocate_image.sh "
+            "(then python -m policies.export_checkpoint runs/bc_train/relocate_cnn_abs_single/best.pt policies/checkpoints/bc_image.pt)",
+            [_d("runs/bc/relocate_images", "HLRelocate-v1", 0, 599)],
+            code="66562e5",
         ),
     )
 }
