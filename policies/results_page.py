@@ -317,27 +317,43 @@ def figure_dataset_size(tables: list[dict], path: str) -> str | None:
     return path
 
 
+CURVE_METRICS = {
+    "val_mse": ("action error (MSE), log scale", True),
+    "val_psnr_last": ("last frame's PSNR (dB)", False),
+    "val_accuracy": ("accuracy", False),
+    "val_px_err": ("pick/place pixel error, log scale", True),
+}
+"""the validation metric a run's curve shows (the first its ``metrics.jsonl`` holds), its axis label and scale"""
+
+
 def figure_training(root: str, path: str) -> str | None:
-    """Each committed training run's validation curve (``docs/results/training/<run>.jsonl``)."""
+    """Each committed training run's validation curve (``docs/results/training/<run>.jsonl``), one panel per metric,
+    so families with different metrics (action error, PSNR) do not share an axis."""
     files = sorted(glob.glob(os.path.join(root, "training", "*.jsonl")))
-    if not files:
-        return None
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(4.6, 3.2))
+    runs: dict[str, list] = {}
     for f in files:
         rows = [json.loads(line) for line in open(f) if line.strip()]
-        key = next((k for k in ("val_mse", "val_psnr_last", "val_accuracy", "val_px_err") if k in rows[-1]), None)
-        if key:
-            (line,) = ax.plot(
-                [r["step"] for r in rows], [r[key] for r in rows], marker=".", label=f"{os.path.basename(f)[:-6]} ({key})"
-            )
+        key = next((k for k in CURVE_METRICS if rows and k in rows[-1]), None)
+        if key is None:
+            raise SummaryError(f"{f}: no validation metric among {', '.join(CURVE_METRICS)} in its last row")
+        runs.setdefault(key, []).append((os.path.basename(f)[:-6], rows))
+    if not runs:
+        return None
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(runs), figsize=(4.6 * len(runs), 3.2), squeeze=False)
+    for ax, (key, group) in zip(axes[0], runs.items()):
+        label, log = CURVE_METRICS[key]
+        for name, rows in group:
+            (line,) = ax.plot([r["step"] for r in rows], [r[key] for r in rows], marker=".", label=name)
             train = "train_" + key[len("val_") :]
             if all(train in r for r in rows):  # the training split's running mean beside it, dashed: the gap is the overfit
                 ax.plot([r["step"] for r in rows], [r[train] for r in rows], ls="--", lw=0.8, color=line.get_color())
-    ax.set_yscale("log")
-    ax.set_xlabel("step", fontsize=8)
-    ax.legend(fontsize=6)
-    ax.set_title("validation (EMA weights, solid); training batches (live weights, dashed)", fontsize=9)
+        if log:
+            ax.set_yscale("log")
+        ax.set_xlabel("step", fontsize=8)
+        ax.set_ylabel(label, fontsize=8)
+        ax.legend(fontsize=6)
+    fig.suptitle("validation (EMA weights, solid); training batches (live weights, dashed)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

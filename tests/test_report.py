@@ -63,6 +63,7 @@ def _fixture(root):
     (root / "training" / "run.jsonl").write_text(
         json.dumps(dict(step=10, val_mse=0.1)) + "\n" + json.dumps(dict(step=20, val_mse=0.05)) + "\n"
     )
+    (root / "training" / "predictor.jsonl").write_text(json.dumps(dict(step=10, val_psnr_last=20.5)) + "\n")
     table = dict(
         table="s1-t5",
         order=1,
@@ -174,3 +175,14 @@ def test_the_headline_names_its_rows_by_method_so_added_rows_move_nothing(tmp_pa
     (root / "page.json").write_text(json.dumps(page))
     with pytest.raises(SummaryError, match="headline 'planning': table 's1-t5' has 0 rows named 'nobody'"):
         headline(str(root))
+
+
+def test_a_training_curve_without_a_known_metric_is_an_error_naming_the_file(tmp_path):
+    import pytest
+
+    from policies.results_page import SummaryError, figure_training
+
+    (tmp_path / "training").mkdir()
+    (tmp_path / "training" / "odd.jsonl").write_text(json.dumps(dict(step=10, val_loss=0.1)) + "\n")
+    with pytest.raises(SummaryError, match="odd.jsonl: no validation metric"):
+        figure_training(str(tmp_path), str(tmp_path / "curves.png"))
