@@ -5,6 +5,7 @@
     frames     (T + 1, 3, H, W) float32 in [0, 1]   the keyframe images I_0..I_T
     depth      (T + 1, H, W) float32 metres
     s0         (5,) float32                          start gripper state (x, y, z, theta, gripper)
+    states     (T + 1, 5) float32                    the gripper state at each keyframe (states[0] is s0)
     a_low      (T, 5) float32                        low-level actions (dx, dy, dz, dtheta, gripper)
     a_high     (6,) float32                          pick (x, y, theta), place (x, y, theta); NaN for babbling
     frame_stage (T + 1,) int64                       0 approach, 1 grasp, 2 move, 3 release, -1 babbling
@@ -60,6 +61,7 @@ class KeyframeDataset(Dataset):
             frames=torch.from_numpy(np.ascontiguousarray(hl["rgb"].transpose(0, 3, 1, 2))).float() / 255.0,
             depth=torch.from_numpy(hl["depth"].astype(np.float32) / 1000.0),
             s0=torch.from_numpy(hl["s0"].astype(np.float32)),
+            states=torch.from_numpy(hl["keyframes"].astype(np.float32)),
             a_low=torch.from_numpy(hl["a_low"].astype(np.float32)),
             a_high=torch.from_numpy(hl["action_base"].astype(np.float32)),
             frame_stage=torch.from_numpy(hl["frame_stage"].astype(np.int64)),

@@ -558,3 +558,31 @@ def test_the_predictor_refuses_the_up_down_flip(tiny_dataset, tmp_path):
 
     with pytest.raises(SystemExit, match="lr\\+ud is for the CVAE"):
         train(Args(data=[tiny_dataset], out=str(tmp_path / "x"), config="tiny", steps=1, flips="lr+ud", quiet=True))
+
+
+def test_the_tail_of_a_batch_starts_from_the_frame_and_state_before_it():
+    from policies.predictive.batches import tail_of
+
+    T = 33
+    b = dict(
+        frames=torch.arange(2 * (T + 1), dtype=torch.float32).reshape(2, T + 1, 1, 1, 1).expand(-1, -1, 3, 4, 4),
+        states=torch.arange(2 * (T + 1) * 5, dtype=torch.float32).reshape(2, T + 1, 5),
+        a_low=torch.arange(2 * T * 5, dtype=torch.float32).reshape(2, T, 5),
+        a_high=torch.zeros(2, 6),
+        frame_stage=torch.full((2, T + 1), -1),
+    )
+    b["s0"] = b["states"][:, 0]
+    t = tail_of(b, 18)
+    assert t["frames"].shape[1] == 19 and t["a_low"].shape[1] == 18 and t["frame_stage"].shape[1] == 19
+    assert torch.equal(t["frames"][:, 0], b["frames"][:, 15]) and torch.equal(t["frames"][:, -1], b["frames"][:, -1])
+    assert torch.equal(t["s0"], b["states"][:, 15]) and torch.equal(t["a_low"], b["a_low"][:, 15:])
+    for bad in (0, T):
+        with pytest.raises(ValueError, match=f"tail {bad}"):
+            tail_of(b, bad)
+
+
+def test_the_dataset_holds_each_keyframes_state(tiny_dataset):
+    from demos.torch_dataset import KeyframeDataset
+
+    it = KeyframeDataset(tiny_dataset)[0]
+    assert it["states"].shape == (it["frames"].shape[0], 5) and torch.equal(it["states"][0], it["s0"])

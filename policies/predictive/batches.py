@@ -7,9 +7,30 @@ import torch
 from policies.predictive.metrics import psnr, ssim
 
 
-def batch_of(ds, ids) -> dict:
+def batch_of(ds, ids, tail: int = 0) -> dict:
+    """Episodes ``ids`` of a ``KeyframeDataset`` stacked; ``tail`` > 0: each one's last ``tail`` steps as an
+    episode of their own (``tail_of``)."""
     items = [ds[i] for i in ids]
-    return {k: torch.stack([it[k] for it in items]) for k in ("frames", "s0", "a_low", "a_high", "frame_stage")}
+    b = {k: torch.stack([it[k] for it in items]) for k in ("frames", "s0", "states", "a_low", "a_high", "frame_stage")}
+    return tail_of(b, tail) if tail else b
+
+
+def tail_of(b: dict, tail: int) -> dict:
+    """The last ``tail`` low-level steps of each episode in batch ``b`` as episodes of their own, starting from the
+    frame and gripper state before them. On ``foresight`` data (two candidates, then the retreat) ``tail=18`` is
+    the last candidate and its retreat: the query ``visual_mpc --opt retreat=1`` makes from any frame."""
+    T = b["a_low"].shape[1]
+    if not 0 < tail < T:
+        raise ValueError(f"tail {tail}: must be between 1 and the episodes' {T - 1} steps")
+    start = T - tail
+    return dict(
+        b,
+        frames=b["frames"][:, start:],
+        s0=b["states"][:, start],
+        states=b["states"][:, start:],
+        a_low=b["a_low"][:, start:],
+        frame_stage=b["frame_stage"][:, start:],
+    )
 
 
 def predict(model, b, generator=None, z_mean: bool = False):
@@ -26,9 +47,9 @@ def predict(model, b, generator=None, z_mean: bool = False):
 
 
 @torch.no_grad()
-def validate(model, ds, ids, bs: int = 16, device: torch.device | str = "cpu") -> dict:
+def validate(model, ds, ids, bs: int = 16, device: torch.device | str = "cpu", tail: int = 0) -> dict:
     """PSNR and SSIM of prior rollouts on episodes ``ids`` (noise from a fixed seed, drawn on the CPU): the last
-    frame, and the sequence average for the predictor."""
+    frame, and the sequence average for the predictor; ``tail`` > 0: on each episode's last ``tail`` steps."""
     from policies.train.device import to_device
 
     was_training = model.training
@@ -36,7 +57,7 @@ def validate(model, ds, ids, bs: int = 16, device: torch.device | str = "cpu") -
     g = torch.Generator().manual_seed(1234)
     pl, sl, ps = [], [], []
     for k in range(0, len(ids), bs):
-        b = to_device(batch_of(ds, ids[k : k + bs]), device)
+        b = to_device(batch_of(ds, ids[k : k + bs], tail), device)
         pred = predict(model, b, g)
         gt = b["frames"]
         pl.append(psnr(pred[:, -1], gt[:, -1]).cpu())

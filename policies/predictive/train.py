@@ -59,6 +59,11 @@ class Args(TrainArgs):
     transport source is grown with it"""
     val_examples: int = 64
     """validation episodes rolled out per evaluation"""
+    tail: int = 0
+    """the predictor only: > 0 trains half the batches on each episode's last ``tail`` steps as episodes of their
+    own, and validates on those. ``--tail 18`` on ``--policy foresight`` data is the query of ``visual_mpc --opt
+    retreat=1`` (one candidate of 15 steps and the 3-step retreat, from any frame), which the whole episodes
+    (two candidates, then the retreat) never start from"""
 
 
 class PredictiveFamily:
@@ -77,6 +82,8 @@ class PredictiveFamily:
             )
         if not args.data:
             raise SystemExit("error: --data needs at least one dataset folder")
+        if args.tail and args.model != "svg":
+            raise SystemExit("error: --tail is for the predictor (--model svg): the CVAE predicts from a whole pick-and-place")
         self.args, self.flips = args, flips
         self.ds = KeyframeDataset(args.data)
         self.train_ids, val_ids, _ = split_indices(self.ds)
@@ -135,7 +142,7 @@ class PredictiveFamily:
     def batch(self, step: int, gen: torch.Generator, rng: np.random.Generator) -> dict:
         n = self.args.batch_size
         ids = rng.choice(self.train_ids, size=n, replace=len(self.train_ids) < n).tolist()
-        b = batch_of(self.ds, ids)
+        b = batch_of(self.ds, ids, self.args.tail if self.args.tail and rng.random() < 0.5 else 0)
         for fl in self.flips:
             b = flip_batch(b, fl, torch.from_numpy(rng.random(n) < 0.5))
         return b
@@ -148,7 +155,7 @@ class PredictiveFamily:
         return out["loss"], dict(mse=float(out["mse"].detach()), kl=float(out["kl"].detach()))
 
     def validate(self, model, device: torch.device) -> dict:
-        return validate(model, self.ds, self.val_ids, device=device)
+        return validate(model, self.ds, self.val_ids, device=device, tail=self.args.tail)
 
     def data_card(self) -> list[dict]:
         return self.entries
