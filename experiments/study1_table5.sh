@@ -6,7 +6,9 @@
 # sequences (5 displacements x 3 repeats, autograsp, full-covariance CEM, 3 iterations), each candidate scored
 # after the retreat the goal image assumes. MPC_SAMPLES=200 MPC_ELITES=10 MPC_EXECUTE=1 is the anchor's budget
 # (~5 min a decision here); the default is the budget measured in docs/notebook/planning.md. MPC=0 skips it.
-# The learned visual MPC keeps its earlier row (seeds 0-9, commit 5907451): its retrained model is open work.
+# The learned visual MPC (VMPC=1): visual foresight's own data (--policy foresight: its candidates, then the retreat
+# out of view), the shipped predictor fine-tuned on it with --tail 18 (one candidate and its retreat, the query the
+# MPC makes), then visual_mpc with retreat=1 at perfect_mpc's budget on the same seeds.
 # SEED=0 N=20 with --opt samples=100 snap=1 cost=l1_tol tolerance=0.05 reproduces the earlier rows.
 set -euo pipefail
 SEED=${SEED:-1000}; N=${N:-30}; PROCS=${PROCS:-2}
@@ -28,5 +30,22 @@ if [ "${MPC:-1}" = 1 ]; then
   wait
   python -m policies.evaluate_merge --out runs/eval/table5/perfect_mpc_${COST}_s$SEED/HLRelocate-v1 \
     $(for i in $(seq 0 $((PROCS - 1))); do echo runs/eval/table5/perfect_mpc_${COST}_s$SEED/HLRelocate-v1_$i; done)
+fi
+if [ "${VMPC:-1}" = 1 ]; then
+  VMPC_N=${VMPC_N:-9}
+  python -m hl_tasks.collect_demos --env HLPickPlaceRandom-v1 --policy foresight --T 33 --num-episodes 1000 --seed 0 \
+    --num-procs $PROCS --out runs/data/foresight1000 --resume --quiet
+  python -m policies.predictive.train --data runs/data/foresight1000 --out runs/train/foresight --init predictive \
+    --steps 1000 --eval-every 200 --tail 18 --auto-resume --quiet
+  for i in $(seq 0 $((PROCS - 1))); do
+    python -m policies.evaluate --policy visual_mpc --env HLRelocate-v1 --episodes $VMPC_N --seed $SEED --shard $i/$PROCS \
+      --max-low-level-steps 40 --no-videos --resume --threads 1 \
+      --opt ckpt=runs/train/foresight/best.pt retreat=1 samples=${MPC_SAMPLES:-40} elites=${MPC_ELITES:-5} \
+      execute=${MPC_EXECUTE:-3} cost=l1_goal \
+      --out runs/eval/table5/visual_mpc_foresight_s$SEED/HLRelocate-v1_$i &
+  done
+  wait
+  python -m policies.evaluate_merge --out runs/eval/table5/visual_mpc_foresight_s$SEED/HLRelocate-v1 \
+    $(for i in $(seq 0 $((PROCS - 1))); do echo runs/eval/table5/visual_mpc_foresight_s$SEED/HLRelocate-v1_$i; done)
 fi
 python -m policies.report evaluation runs/eval/table5/*_s$SEED/*/summary.json
