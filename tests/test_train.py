@@ -194,7 +194,18 @@ def test_evaluating_a_checkpoint_on_its_training_seeds_is_refused(tmp_path):
 
 @pytest.mark.parametrize(
     "name",
-    ["predictive", "cvae", "babbling", "gqcnn", "transporter", "transporter_goal", "bc_state", "bc_transformer", "bc_image"],
+    [
+        "predictive",
+        "cvae",
+        "babbling",
+        "foresight",
+        "gqcnn",
+        "transporter",
+        "transporter_goal",
+        "bc_state",
+        "bc_transformer",
+        "bc_image",
+    ],
 )
 def test_every_shipped_checkpoint_loads_through_the_registry_with_its_recorded_output(name):
     from shipped_outputs import REF, fixed_output

@@ -82,6 +82,18 @@ SHIPPED: dict[str, Shipped] = {
             [_d("runs/data/babbling200", "HLPickPlaceRandom-v1", 0, 199)],
         ),
         Shipped(
+            "foresight",
+            "predictive",
+            "svg",
+            "the shipped predictor fine-tuned 1,000 steps on visual foresight's own data (--policy foresight: its "
+            "candidates, then the retreat out of view), half the batches the last candidate and its retreat "
+            "(the visual-MPC model with retreat=1)",
+            "python -m policies.predictive.train --data runs/data/foresight1000 --out runs/train/foresight --init predictive "
+            "--steps 1000 --eval-every 200 --tail 18",
+            [_d("runs/data/foresight1000", "HLPickPlaceRandom-v1", 0, 999)] + _RANDOM,
+            code="f400106",
+        ),
+        Shipped(
             "gqcnn",
             "gqcnn",
             "gqcnn",
