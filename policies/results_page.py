@@ -348,8 +348,9 @@ def figure_training(root: str, path: str) -> str | None:
             train = "train_" + key[len("val_") :]
             if all(train in r for r in rows):  # the training split's running mean beside it, dashed: the gap is the overfit
                 ax.plot([r["step"] for r in rows], [r[train] for r in rows], ls="--", lw=0.8, color=line.get_color())
-        if log:
-            ax.set_yscale("log")
+        if log:  # a metric that reaches 0 (a pixel error) gets a linear stretch at the bottom of its log axis
+            zero = any(r[key] <= 0 for _, rows in group for r in rows)
+            ax.set_yscale("symlog", linthresh=0.1) if zero else ax.set_yscale("log")
         ax.set_xlabel("step", fontsize=8)
         ax.set_ylabel(label, fontsize=8)
         ax.legend(fontsize=6)
