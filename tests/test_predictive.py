@@ -527,8 +527,11 @@ def test_mirror_augmentation_flips_the_image_and_the_actions_together(flip):
     a[..., :4] = (a[..., :4] - 0.5) * 0.06
     a[..., 4] = (torch.arange(6) >= 2).float()
     a_high = torch.tensor([[0.45, 0.02, 0.3, 0.55, -0.1, 1.2], [0.5, -0.05, -0.6, 0.4, 0.1, 0.1]])
-    b = dict(frames=frames, s0=s0, a_low=a, a_high=a_high)
+    states = torch.stack([s0, s0 + 0.01], 1)  # the keyframes' states, where a batch holds them, mirror with s0
+    b = dict(frames=frames, s0=s0, states=states, a_low=a, a_high=a_high)
     fb = flip_batch(b, flip, torch.tensor([True, False]))
+    torch.testing.assert_close(fb["states"][:, 0], fb["s0"])
+    torch.testing.assert_close(fb["states"][1], states[1])
     torch.testing.assert_close(fb["frames"][1], frames[1])  # unmasked examples are untouched
     torch.testing.assert_close(fb["a_high"][1], a_high[1])
     dim = -1 if flip == "lr" else -2

@@ -34,8 +34,8 @@ def _mirror_yaw(theta: torch.Tensor, M: torch.Tensor) -> torch.Tensor:
 
 
 def flip_batch(batch: dict, flip: str, mask: torch.Tensor) -> dict:
-    """A copy of a training batch (``frames``, ``s0``, ``a_low``, ``a_high``) with the examples where
-    ``mask`` (B,) is true mirrored by ``flip``; the others unchanged."""
+    """A copy of a training batch (``frames``, ``s0``, ``a_low``, optionally ``states`` and ``a_high``) with the
+    examples where ``mask`` (B,) is true mirrored by ``flip``; the others unchanged."""
     if flip not in FLIPS:
         raise ValueError(f"unknown flip {flip!r}; one of {sorted(FLIPS)}")
     frames = batch["frames"]
@@ -47,11 +47,16 @@ def flip_batch(batch: dict, flip: str, mask: torch.Tensor) -> dict:
     def pick(new, old):
         return torch.where(m.view(-1, *([1] * (old.ndim - 1))), new, old)
 
+    def gripper_states(s):  # (..., 5) x, y, z, yaw, gripper: the position and the yaw mirrored
+        s = s.clone()
+        s[..., :2] = p + (s[..., :2] - p) @ M.T
+        s[..., 3] = _mirror_yaw(s[..., 3], M)
+        return s
+
     out["frames"] = pick(torch.flip(frames, dims=[FLIPS[flip]]), frames)
-    s0 = batch["s0"].clone()
-    s0[:, :2] = p + (s0[:, :2] - p) @ M.T
-    s0[:, 3] = _mirror_yaw(s0[:, 3], M)
-    out["s0"] = pick(s0, batch["s0"])
+    for key in ("s0", "states"):  # the start state, and every keyframe's where the batch holds them
+        if key in batch:
+            out[key] = pick(gripper_states(batch[key]), batch[key])
     a = batch["a_low"].clone()
     a[..., :2] = a[..., :2] @ M.T  # displacements: the linear part only
     a[..., 3] = -a[..., 3]  # a reflection reverses turning
