@@ -24,7 +24,8 @@ settings. Writes, in ``--out``:
   interval (``success_ci95``),
   avg_cem_iterations and avg_decisions (planning policies), avg_plan_seconds (per decision), pick_success_rate, ...;
 * ``strips/seed_XXXX.png``: per episode and step, the current image, the goal, the predicted outcome of
-  the chosen action (where the policy predicts one) and the real outcome;
+  the chosen action (where the policy predicts one) and the real outcome (a control policy: five rows, the frame
+  at a step and the frame a fifth of the episode later);
 * ``videos/seed_XXXX.gif``: the executed keyframes (``--videos``).
 
 Episodes run on this process, on ``--num-procs`` local processes or on Ray actors (``hl_tasks.parallel``: one
@@ -172,12 +173,30 @@ def make_env(env_id: str, policy_kind: str, max_steps: int, env_kwargs: dict | N
     return HighLevelActionWrapper(env, HighLevelConfig(clip_actions=True, max_high_level_steps=max_steps))
 
 
-def run_control_episode(policy, wenv, seed: int, video_every: int = 5) -> tuple[dict, list, list]:
+CONTROL_STRIP_ROWS = 5
+"""a control episode's strip: this many rows, each the frames a fifth of the episode apart"""
+
+
+def _goal_frame(wenv) -> np.ndarray | None:
+    """The task's goal image (robot out of view) for the strip, rendered after the episode so the episode is the
+    same with or without it; None where the task has none (HLCubeToGoal-v1: its goal is a visible cube)."""
+    from hl_tasks.tasks.cube_to_goal import HLCubeToGoalEnv
+
+    u = wenv.env.unwrapped
+    if isinstance(u, HLCubeToGoalEnv) or not hasattr(u, "get_goal_images"):
+        return None
+    return u.get_goal_images()["rgb"][0].cpu().numpy()
+
+
+def run_control_episode(policy, wenv, seed: int, video_every: int = 5, strips: bool = True) -> tuple[dict, list, list]:
     """One closed-loop control episode (``policy.kind == 'control'``): ``wenv.max_steps`` steps, never
-    stopped early; ``score`` = steps with the object at the goal, ``success`` = succeeded at some step."""
+    stopped early; ``score`` = steps with the object at the goal, ``success`` = succeeded at some step. Its strip
+    rows (``CONTROL_STRIP_ROWS``) pair the frame at a step with the frame a fifth of the episode later."""
     t0 = time.perf_counter()
     obs = wenv.reset(seed=seed)
     policy.reset(wenv.env, seed)
+    every = max(1, wenv.max_steps // CONTROL_STRIP_ROWS)
+    marks = [obs["rgb"] if "rgb" in obs else wenv.frame()]
     frames, score, success, success_end, plan_s, reason = [], 0, False, False, [], "never_succeeded"
     while True:
         try:
@@ -190,8 +209,12 @@ def run_control_episode(policy, wenv, seed: int, video_every: int = 5) -> tuple[
         score += int(info["at_goal"])
         success |= info["success"]
         success_end = info["success"]
-        if video_every and wenv.t % video_every == 0:
-            frames.append(obs["rgb"] if "rgb" in obs else wenv.frame())
+        if (video_every and wenv.t % video_every == 0) or wenv.t % every == 0 or done:
+            frame = obs["rgb"] if "rgb" in obs else wenv.frame()
+            if video_every and wenv.t % video_every == 0:
+                frames.append(frame)
+            if wenv.t % every == 0 or done:
+                marks.append(frame)
         if done:
             break
     rec = dict(
@@ -211,7 +234,9 @@ def run_control_episode(policy, wenv, seed: int, video_every: int = 5) -> tuple[
         pick_outcomes=[],
         last_status=None,
     )
-    return rec, [], frames
+    goal = _goal_frame(wenv) if strips else None
+    rows = [(a, goal, None, b) for a, b in zip(marks[:-1], marks[1:])][:CONTROL_STRIP_ROWS] if strips else []
+    return rec, rows, frames
 
 
 def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
@@ -304,6 +329,7 @@ def _strip(rows, path):
     for cur, goal, pred, real in rows:
         blank = np.full_like(cur, 255) if blank is None else blank
         sep = np.full((cur.shape[0], 2, 3), 255, np.uint8)
+        goal = blank if goal is None else goal
         lines.append(np.concatenate([cur, sep, goal, sep, pred if pred is not None else blank, sep, real], 1))
     if lines:
         imageio.imwrite(path, np.concatenate(lines, 0))
@@ -448,7 +474,7 @@ class EpisodeWorker:
                     views=getattr(self.policy, "needs_views", ()),
                 )
             every = 5 if args.videos else 0
-            self.episode = lambda p, w, sd: run_control_episode(p, w, sd, video_every=every)  # noqa: E731
+            self.episode = lambda p, w, sd: run_control_episode(p, w, sd, video_every=every, strips=args.strips)  # noqa: E731
         else:
             self.wenv = make_env(
                 args.env, self.policy.kind, _max_steps(args, self.policy), {**self.policy.env_kwargs, **env_kwargs}

@@ -1,7 +1,7 @@
 """The results front page, and markdown tables from result files (so the docs are pasted from outputs, not typed).
 
     python -m policies.report                                        # docs/results.md + figures from docs/results/
-    python -m policies.report --check                                # is docs/results.md up to date with the summaries?
+    python -m policies.report --check                                # are docs/results.md and its tables' pages up to date?
 
 python -m policies.report prediction runs/eval/pred/*.json     # Tables 1-3 (eval_prediction JSONs)
 python -m policies.report evaluation runs/eval/*/*/summary.json  # success / CEM iterations / time
@@ -12,6 +12,7 @@ python -m policies.report picks runs/eval/gqcnn/*/summary.json   # Table 7: what
 
 from __future__ import annotations
 
+import glob
 import json
 import os
 import sys
@@ -174,34 +175,32 @@ def picks(paths: list[str]) -> str:
 def main(argv: list[str]) -> int:
     tables = {"prediction": prediction, "evaluation": evaluation, "bc": bc, "picks": picks}
     if not argv or argv == ["--check"]:
-        from policies.results_page import SummaryError, build
+        from policies.results_page import SummaryError, build_all, with_headline
 
         try:
-            page = build(figures=not argv)
-        except SummaryError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        from policies.results_page import with_headline
-
-        readme = open("README.md").read()
-        try:
+            pages = build_all(figures=not argv)
+            readme = open("README.md").read()
             new_readme = with_headline(readme)
         except SummaryError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
+        pages["README.md"] = new_readme
+        stale = sorted(set(glob.glob("docs/results/details/*.md")) - set(pages))
         if argv:
-            same = os.path.exists("docs/results.md") and open("docs/results.md").read() == page and readme == new_readme
+            differ = [p for p, text in pages.items() if not os.path.exists(p) or open(p).read() != text] + stale
             print(
-                "docs/results.md and README's headline are up to date"
-                if same
-                else "docs/results.md or README's headline differs from the summaries: run python -m policies.report"
+                "docs/results.md, the tables' pages and README's headline are up to date"
+                if not differ
+                else f"differs from the summaries: {', '.join(differ)}: run python -m policies.report"
             )
-            return 0 if same else 1
-        with open("docs/results.md", "w") as f:
-            f.write(page)
-        with open("README.md", "w") as f:
-            f.write(new_readme)
-        print("wrote docs/results.md, docs/results/figures/ and README's headline")
+            return 1 if differ else 0
+        for p, text in pages.items():
+            os.makedirs(os.path.dirname(p) or ".", exist_ok=True)
+            with open(p, "w") as f:
+                f.write(text)
+        for p in stale:  # the page of a table whose summary is gone
+            os.remove(p)
+        print("wrote docs/results.md, docs/results/details/, docs/results/figures/ and README's headline")
         return 0
     if len(argv) < 2 or argv[0] not in tables:
         print(__doc__, file=sys.stderr)

@@ -19,6 +19,14 @@ output. A rate cell (``successes`` of ``episodes``) is printed with its Wilson 9
 mean with its standard error (and ``ci95`` when the summary holds one). ``docs/results/studies.json`` cites the
 studies; ``docs/results/prediction/*.json`` (``policies.eval_prediction`` outputs) give the per-frame figure;
 ``docs/results/training/*.jsonl`` (trainers' ``metrics.jsonl``) the training curves.
+
+Two more cell forms read several files: ``{"pool": ["a.json", "b.json"]}`` adds the episodes of evaluations of
+disjoint seed ranges (one cell measured in two runs), ``{"per_seed": ["s0.json", "s1.json", "s2.json"]}`` prints
+one evaluation per training seed and their median (its rate is the median seed's, for the figure).
+
+The page shows, per table, the rows marked ``"front": true`` (all rows where none is) with their commands and the
+table's ``summary`` (a table marked ``"front": false``: its summary and a link); every row, its caveat (``flag``) and the table's ``notes`` are on the table's own page,
+``docs/results/details/<summary file>.md``, which the front page links.
 """
 
 from __future__ import annotations
@@ -60,9 +68,11 @@ def load_tables(root: str) -> list[dict]:
                 raise SummaryError(f"{p} row {i} ({r['method']}): {len(r['cells'])} cells for {len(t['columns'])} columns")
             for j, c in enumerate(r["cells"]):
                 if not isinstance(c, dict) or not (
-                    {"successes", "episodes"} <= set(c) or "mean" in c or "text" in c or "file" in c
+                    {"successes", "episodes"} <= set(c) or {"mean", "text", "file", "pool", "per_seed"} & set(c)
                 ):
-                    raise SummaryError(f"{p} row {i} ({r['method']}) cell {j}: needs successes+episodes, mean, or text")
+                    raise SummaryError(
+                        f"{p} row {i} ({r['method']}) cell {j}: needs successes+episodes, mean, text, file, pool or per_seed"
+                    )
             r["cells"] = [_resolve(c, root, f"{p} row {i} ({r['method']}) cell {j}") for j, c in enumerate(r["cells"])]
         t["_path"] = p
         tables.append(t)
@@ -71,6 +81,8 @@ def load_tables(root: str) -> list[dict]:
 
 def _resolve(c: dict, root: str, where: str) -> dict:
     """A cell that names a result file, filled from it (the other cells unchanged)."""
+    if "pool" in c or "per_seed" in c:
+        return _resolve_many(c, root, where)
     if "file" not in c:
         if "note_from" in c:
             raise SummaryError(f"{where}: note_from reads a result file, and the cell names none")
@@ -109,8 +121,46 @@ def _resolve(c: dict, root: str, where: str) -> dict:
     return out
 
 
+def _evaluation(root: str, name: str, where: str) -> dict:
+    path = os.path.join(root, name)
+    if not os.path.exists(path):
+        raise SummaryError(f"{where}: no file {path}")
+    d = json.load(open(path))
+    if "successes" not in d or "episodes" not in d:
+        raise SummaryError(f"{path}: missing successes/episodes (not a policies.evaluate summary)")
+    return d
+
+
+def _resolve_many(c: dict, root: str, where: str) -> dict:
+    """``pool``: one rate from evaluations of disjoint seeds; ``per_seed``: one evaluation per training seed."""
+    kind = "pool" if "pool" in c else "per_seed"
+    names = c[kind]
+    if not isinstance(names, list) or len(names) < 2:
+        raise SummaryError(f"{where}: {kind} needs a list of at least two result files")
+    runs = [_evaluation(root, n, where) for n in names]
+    out = {k: v for k, v in c.items() if k != kind}
+    if kind == "pool":
+        seen: dict[int, str] = {}
+        for n, d in zip(names, runs):
+            for sd in d.get("seeds") or []:
+                if sd in seen:
+                    raise SummaryError(f"{where}: seed {sd} is in both {seen[sd]} and {n}; pooled runs need disjoint seeds")
+                seen[sd] = n
+        out.update(successes=sum(d["successes"] for d in runs), episodes=sum(d["episodes"] for d in runs))
+        return out
+    rates = [(d["successes"], d["episodes"]) for d in runs]
+    mid = sorted(rates, key=lambda kn: kn[0] / kn[1])[(len(rates) - 1) // 2]
+    out.update(successes=mid[0], episodes=mid[1], per_seed=rates)
+    return out
+
+
 def cell_text(c: dict) -> str:
-    if "successes" in c:
+    if "per_seed" in c:  # the median training seed with its interval, then every seed
+        k, n = int(c["successes"]), int(c["episodes"])
+        lo, hi = wilson(k, n)
+        each = " / ".join(f"{100 * a / b:.0f}" for a, b in c["per_seed"])
+        s = f"median {100 * k / n:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}] of {len(c['per_seed'])} training seeds ({each}%)"
+    elif "successes" in c:
         k, n = int(c["successes"]), int(c["episodes"])
         lo, hi = wilson(k, n)
         s = f"{100 * k / n:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}] ({k}/{n})" if n else "n/a"
@@ -132,28 +182,86 @@ def _row(cells: list[str]) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
-def render_table(t: dict, rel: str) -> list[str]:
-    out = [f"### {t['title']}", ""]
-    if t.get("what"):
-        out += [t["what"], ""]
+def front_rows(t: dict) -> list[dict]:
+    """The rows the front page shows: those marked ``front`` (every row where none is)."""
+    return [r for r in t["rows"] if r.get("front")] or t["rows"]
+
+
+def details_path(t: dict, root: str) -> str:
+    """The table's own page: ``ROOT/details/<summary file's name>.md``."""
+    return os.path.join(root, "details", os.path.splitext(os.path.basename(t["_path"]))[0] + ".md")
+
+
+def _grid(t: dict, rows: list[dict]) -> list[str]:
     cols = ["", *t["columns"]]
-    out += [_row(cols), "|" + "---|" * len(cols)]
+    out = [_row(cols), "|" + "---|" * len(cols)]
     for r in t["study_rows"]:
         out.append(_row([f"study: {r['method']}", *r["cells"]]))
-    for r in t["rows"]:
+    for r in rows:
         name = f"**ours: {r['method']}**" + (f" (`{r['checkpoint']}`)" if r.get("checkpoint") else "")
         out.append(_row([name, *(cell_text(c) for c in r["cells"])]))
-    out.append("")
-    for i, r in enumerate(t["rows"], 1):
+    return out
+
+
+def _commands(rows: list[dict], flags: bool) -> list[str]:
+    out = []
+    for i, r in enumerate(rows, 1):
         seeds = f"; seeds {r['seeds']}" if r.get("seeds") else ""
-        flag = f" **Caveat:** {r['flag']}" if r.get("flag") else ""
+        if flags:
+            flag = f" **Caveat:** {r['flag']}" if r.get("flag") else ""
+        else:
+            flag = " Caveat on the table's page." if r.get("flag") else ""
         out.append(f"{i}. {r['method']}: `{r['command']}` ({r['source']}{seeds}).{flag}")
+    return out
+
+
+def render_table(t: dict, rel: str, front: bool = False, root: str | None = None) -> list[str]:
+    """The table as markdown, links relative to the folder ``rel``. ``front``: only ``front_rows``, each command
+    without its caveat, the table's ``summary`` and a link to its own page (under ``root``); otherwise every row,
+    caveat and note."""
+    out = [f"### {t['title']}", ""]
+    summary = os.path.relpath(t["_path"], rel)
+    if front and t.get("front") is False:  # a table kept for the record: its summary and a link
+        link = os.path.relpath(details_path(t, root), rel)
+        return out + [f"{t.get('summary', '')} Its rows: [{os.path.basename(link)}]({link}).".strip(), ""]
+    if t.get("what"):
+        out += [t["what"], ""]
+    rows = front_rows(t) if front else t["rows"]
+    out += _grid(t, rows) + [""] + _commands(rows, flags=not front)
+    if front:
+        dev = ("Deviations from the study: " + "; ".join(t["deviations"]) + ". ") if t.get("deviations") else ""
+        link = os.path.relpath(details_path(t, root), rel)
+        more = len(t["rows"]) - len(rows)
+        what = f"{len(t['rows'])} rows ({more} not shown here)" if more else "the rows"
+        tail = f"All {what}, their caveats and notes: [{os.path.basename(link)}]({link}); summary [`{summary}`]({summary})."
+        out += ["", " ".join(x for x in (t.get("summary", ""), dev, tail) if x), ""]
+        return out
     for n in t.get("notes", []):
         out += ["", n]
     if t.get("deviations"):
         out += ["", "Deviations from the study: " + "; ".join(t["deviations"]) + "."]
-    out += ["", f"Summary: [`{os.path.relpath(t['_path'], rel)}`]({os.path.relpath(t['_path'], rel)})", ""]
+    out += ["", f"Summary: [`{summary}`]({summary})", ""]
     return out
+
+
+def render_details(root: str, page: str) -> dict[str, str]:
+    """Each table's own page (every row with its caveat, the notes), keyed by path."""
+    pages = {}
+    for t in load_tables(root):
+        path = details_path(t, root)
+        d = os.path.dirname(path)
+        back = os.path.relpath(page, d)
+        body = render_table(t, d)
+        head = [
+            f"# {t['title']}",
+            "",
+            f"<!-- generated by `python -m policies.report` from {root}; do not edit -->",
+            "",
+            f"Every row of this table, with its caveats; the front page, [{os.path.basename(page)}]({back}), shows the main ones.",
+            "",
+        ]
+        pages[path] = "\n".join(head + body[2:])
+    return pages
 
 
 def render_page(root: str, page_dir: str, figures: list[str], strips: list[str] = ()) -> str:
@@ -176,10 +284,9 @@ def render_page(root: str, page_dir: str, figures: list[str], strips: list[str] 
         "",
         "## Figures",
         "",
-        "Drawn by `python -m policies.report` from the summaries below (each bar and curve is a row of a table, with its",
-        "command and seeds there; success bars carry Wilson 95% intervals; prediction curves: seeds 6000-6099 of",
-        "HLPickPlaceRandom-v1; training curves: `docs/results/training/*.jsonl`, the trainers' own `metrics.jsonl`), on",
-        "this project's 2-core CPU machine.",
+        "Drawn by `python -m policies.report` from the summaries below (success bars: the front rows of each table, Wilson",
+        "95% intervals; prediction curves: seeds 6000-6099 of HLPickPlaceRandom-v1; training curves: the trainers' own",
+        "`metrics.jsonl`, kept in `docs/results/training/`).",
         "",
     ]
     for f in figures:
@@ -187,8 +294,8 @@ def render_page(root: str, page_dir: str, figures: list[str], strips: list[str] 
     if strips:
         out += [
             "",
-            "Qualitative strips (one decision a row: the current image, the goal, the predicted outcome where the",
-            "policy predicts one, the executed outcome; `python -m policies.evaluate ... --episodes 1`, test seed 1000):",
+            "Strips, one decision a row (the current image, the goal, the predicted outcome where the policy predicts one,",
+            "the executed outcome; `python -m policies.evaluate ... --episodes 1`, test seed 1000):",
             "",
         ]
         for f in strips:
@@ -199,7 +306,7 @@ def render_page(root: str, page_dir: str, figures: list[str], strips: list[str] 
         if ts:
             out += [f"## {studies[study]['short']}", ""]
             for t in ts:
-                out += render_table(t, page_dir)
+                out += render_table(t, page_dir, front=True, root=root)
     out += ["## Deviations common to every table", ""] + [f"- {d}" for d in intro["deviations"]] + [""]
     out += intro["outro"] + [""]
     return "\n".join(out)
@@ -219,7 +326,7 @@ def figure_success(tables: list[dict], path: str) -> str | None:
     """Success of each method on each task with its Wilson interval: one panel per table that holds rates (the
     dataset-size table has its own figure), a horizontal bar per (method, task)."""
     panels = [
-        t for t in tables if t.get("kind") != "dataset_size" and any("successes" in c for r in t["rows"] for c in r["cells"])
+        t for t in tables if t.get("kind") != "dataset_size" and any("successes" in c for r in front_rows(t) for c in r["cells"])
     ]
     if not panels:
         return None
@@ -227,7 +334,7 @@ def figure_success(tables: list[dict], path: str) -> str | None:
     cols = min(3, len(panels))
     nrows = (len(panels) + cols - 1) // cols
     bars = [
-        [(r, col, c) for r in t["rows"] for col, c in zip(t["columns"], r["cells"]) if "successes" in c and c["episodes"]]
+        [(r, col, c) for r in front_rows(t) for col, c in zip(t["columns"], r["cells"]) if "successes" in c and c["episodes"]]
         for t in panels
     ]
     height = max(len(b) for b in bars)
@@ -365,8 +472,9 @@ HEADLINE_START, HEADLINE_END = "<!-- headline:start (python -m policies.report) 
 
 
 def headline(root: str = "docs/results") -> str:
-    """README's headline table: the cells ``page.json``'s ``headline`` picks (table id, the study's row and column,
-    our row by its ``method``, so rows added to a table move nothing), rendered from the same summaries as the page."""
+    """README's headline table: the cells ``page.json``'s ``headline`` picks (table id, the study's row and column, or the
+    study's number as ``study``; our row by its ``method``, so rows added to a table move nothing), rendered from the
+    same summaries as the page."""
     spec = json.load(open(os.path.join(root, "page.json"))).get("headline", [])
     tables = {t["table"]: t for t in load_tables(root)}
     out = ["| result | the study | ours | seeds |", "|---|---|---|---|"]
@@ -374,7 +482,16 @@ def headline(root: str = "docs/results") -> str:
         if h["table"] not in tables:
             raise SummaryError(f"{root}/page.json: headline names an unknown table {h['table']!r}")
         t = tables[h["table"]]
-        theirs = t["study_rows"][h["study_row"]]["cells"][h["col"]] if h.get("study_row") is not None else "-"
+        if "study" in h:  # the study's number given in the spec (a table whose study rows group several numbers)
+            theirs = h["study"]
+        elif h.get("study_row") is not None:
+            if not 0 <= h["study_row"] < len(t["study_rows"]):
+                raise SummaryError(
+                    f"{root}/page.json: headline {h['label']!r}: table {h['table']!r} has no study row {h['study_row']}"
+                )
+            theirs = t["study_rows"][h["study_row"]]["cells"][h["col"]]
+        else:
+            theirs = "-"
         rows = [r for r in t["rows"] if r["method"] == h["row"]]
         if len(rows) != 1:
             raise SummaryError(
@@ -417,3 +534,8 @@ def build(root: str = "docs/results", page: str = "docs/results.md", figures: bo
     strips = sorted(glob.glob(os.path.join(root, "strips", "*.png")))
     page_dir = os.path.dirname(os.path.abspath(page)) if os.path.isabs(page) else os.path.dirname(page) or "."
     return render_page(root, page_dir, figs, strips)
+
+
+def build_all(root: str = "docs/results", page: str = "docs/results.md", figures: bool = True) -> dict[str, str]:
+    """The front page and every table's own page, keyed by path (``build``, ``render_details``)."""
+    return {page: build(root, page, figures), **render_details(root, page)}

@@ -311,6 +311,13 @@ def test_train_cli_and_harness(bc_data, tmp_path, name, first_frame):
     assert s["episodes"] == 2 and s["max_steps"] == 12 and "avg_score" in s
     recs = [json.loads(line) for line in open(os.path.join(ev, "episodes.jsonl"))]
     assert all(r["steps"] == 12 and 0 <= r["score"] <= 12 for r in recs)
+    import imageio.v2 as imageio
+
+    strip = imageio.imread(os.path.join(ev, "strips", "seed_1000.png"))  # 5 rows of current | goal | (none) | later
+    assert strip.shape[0] == 5 * 64 and strip.shape[1] == 4 * 64 + 3 * 2
+    goal = strip[:64, 66:130]
+    assert goal.std() > 1 and (goal == strip[64:128, 66:130]).all()  # the goal image, the same in every row
+    assert (strip[64:128, :64] == strip[:64, -64:]).all()  # each row starts where the row above ended
     with pytest.raises(SystemExit, match="not bc_state"):
         evaluate(
             EvalArgs(

@@ -140,19 +140,60 @@ def test_a_summary_missing_a_field_is_an_error_naming_the_file(tmp_path):
 
 
 def test_docs_results_md_is_the_reports_output_for_the_committed_summaries():
+    import glob
     import os
 
-    from policies.results_page import build
+    from policies.results_page import build_all
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     cwd = os.getcwd()
     os.chdir(root)
     try:
-        page = build(figures=False)
+        pages = build_all(figures=False)
+        stale = set(glob.glob("docs/results/details/*.md")) - set(pages)
     finally:
         os.chdir(cwd)
-    with open(os.path.join(root, "docs", "results.md")) as f:
-        assert f.read() == page, "docs/results.md is out of date: run python -m policies.report"
+    assert not stale, f"pages of tables that are gone: {sorted(stale)}: run python -m policies.report"
+    for path, text in pages.items():
+        with open(os.path.join(root, path)) as f:
+            assert f.read() == text, f"{path} is out of date: run python -m policies.report"
+
+
+def test_the_front_page_shows_the_front_rows_and_each_table_page_every_row(tmp_path):
+    import pytest
+
+    from policies.results_page import SummaryError, build_all
+
+    root = tmp_path / "results"
+    _fixture(root)
+    for seed, k in enumerate((90, 79, 81)):
+        (root / f"s{seed}.json").write_text(json.dumps(dict(successes=k, episodes=100, seeds=list(range(1000, 1100)))))
+    (root / "late.json").write_text(json.dumps(dict(successes=5, episodes=10, seeds=list(range(1100, 1110)))))
+    t = json.loads((root / "tables" / "t5.json").read_text())
+    t["rows"][0]["front"] = True
+    t["rows"][0]["flag"] = "a caveat only the table's page prints"
+    t["summary"] = "What the table shows."
+    t["rows"].append(
+        dict(
+            method="three seeds",
+            command="c",
+            source="s",
+            front=True,
+            cells=[dict(per_seed=["s0.json", "s1.json", "s2.json"]), dict(pool=["s0.json", "late.json"])],
+        )
+    )
+    (root / "tables" / "t5.json").write_text(json.dumps(t))
+    pages = build_all(root=str(root), page=str(tmp_path / "results.md"), figures=False)
+    front, details = pages[str(tmp_path / "results.md")], pages[str(root / "details" / "t5.md")]
+    assert "**ours: ours**" in front and "**ours: model**" not in front  # the unmarked row is on the table's page only
+    assert "**ours: model**" in details and "a caveat only the table's page prints" in details
+    assert "a caveat only" not in front and "What the table shows." in front and "(1 not shown here)" in front
+    assert "median 81% [72, 87] of 3 training seeds (90 / 79 / 81%)" in front  # the median seed's interval
+    assert "86% [79, 92] (95/110)" in front  # two runs of disjoint seeds pooled
+    t["rows"][-1]["cells"][1] = dict(pool=["s0.json", "s1.json"])
+    (root / "tables" / "t5.json").write_text(json.dumps(t))
+    with pytest.raises(SummaryError, match="seed 1000 is in both s0.json and s1.json"):
+        build_all(root=str(root), page=str(tmp_path / "results.md"), figures=False)
 
 
 def test_the_headline_names_its_rows_by_method_so_added_rows_move_nothing(tmp_path):
