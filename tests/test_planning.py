@@ -86,6 +86,25 @@ def test_planner_with_a_perfect_model_solves_a_relocate_episode(relocate_env):
     assert rec["iterations"] >= 1 and rows[0][2] is not None  # the predicted outcome of the chosen action
 
 
+def test_a_planning_decision_depends_on_its_episode_alone(relocate_env):
+    """The model's noise is reseeded per episode, so a worker's earlier episodes do not change a later one's."""
+    from policies.registry import make_policy
+
+    def first_decision(pol, seed):
+        obs, _ = relocate_env.reset(seed=seed)
+        pol.reset(relocate_env.env, seed)
+        obs["camera"] = relocate_env.camera()
+        d = pol.act(obs, relocate_env.env)
+        return d.action, d.info["cost"], d.predicted
+
+    opts = dict(ckpt="cvae", samples="12", elites="3", max_iters="2")
+    fresh = first_decision(make_policy("visual_planner", **opts), 5)
+    busy = make_policy("visual_planner", **opts)
+    first_decision(busy, 4)
+    for a, b in zip(first_decision(busy, 5), fresh):  # the action, its predicted cost and frame (the model's noise)
+        np.testing.assert_array_equal(a, b)
+
+
 def test_visual_planner_and_visual_mpc_run_in_the_harness(tmp_path):
     """Harness integration on 2 episodes each, with untrained tiny models (mechanics, not skill)."""
     from policies.predictive import PRESETS, SVGPredictor

@@ -20,6 +20,12 @@ from policies.registry import Decision, Policy, register
 Cost = Literal["l1", "l2", "l1_tol", "l1_blur", "l1_goal"]
 
 
+def episode_noise_seed(model_seed: int, episode_seed: int) -> int:
+    """The seed of a learned model's noise for one episode: a function of the episode alone, so an episode's record
+    does not depend on which episodes a worker ran before it (the harness's records are the same on any backend)."""
+    return model_seed * 1_000_003 + episode_seed
+
+
 def _observation(obs: dict) -> Observation:
     return Observation(obs["rgb"], obs["depth"], obs["camera"])
 
@@ -54,7 +60,7 @@ class VisualPlannerOptions(CEMOptions):
     snap_margin: float = opt(0.0, "metres: picks that far beside such an object snap to it too")
     cost: Cost = opt("l1_tol", "image cost against the goal: l1, l2, or l1_tol (l1 with a per-pixel dead zone)")
     tolerance: float = opt(0.05, "the dead zone of l1_tol (mean absolute RGB difference, 0..1)")
-    model_seed: int = opt(0, "seed of the model's noise")
+    model_seed: int = opt(0, "seed of the model's noise (each episode reseeds it from this and its own seed)")
 
     def proposal_config(self) -> ProposalConfig:
         return replace(ProposalConfig(), snap_picks=self.snap, snap_margin=self.snap_margin)
@@ -87,6 +93,10 @@ class VisualPlannerPolicy(Policy):
         self.checkpoints = [o.ckpt]
         self.cfg = o.planner_config()
         self.planner = HighLevelVisualPlanner(LearnedPredictor(self.model, seed=o.model_seed), self.cfg)
+
+    def reset(self, env, seed):
+        super().reset(env, seed)
+        self.planner.predictor.generator.manual_seed(episode_noise_seed(self.opts.model_seed, seed))
 
     def act(self, obs, env) -> Decision:
         out = self.planner.plan(_observation(obs), obs["goal_rgb"], self.rng, goal_depth_m=obs.get("goal_depth"))
@@ -190,7 +200,7 @@ class _LowLevelMPCPolicy(Policy):
 @dataclass(frozen=True)
 class VisualMPCOptions(LowLevelMPCOptions):
     ckpt: str = opt("babbling", "predictive model of low-level moves: a shipped name (babbling) or a checkpoint path")
-    model_seed: int = opt(0, "seed of the model's noise")
+    model_seed: int = opt(0, "seed of the model's noise (each episode reseeds it from this and its own seed)")
     retreat: bool = opt(
         False,
         "the model was trained on --policy foresight data: score the frame it predicts after each candidate and the "
@@ -216,6 +226,10 @@ class VisualMPCPolicy(_LowLevelMPCPolicy):
         self.model = LearnedLowLevelModel(model, seed=o.model_seed, retreat=o.retreat)
         self.mpc = LowLevelVisualMPC(self.model, o.mpc_config())
         self.releases = o.retreat
+
+    def reset(self, env, seed):
+        super().reset(env, seed)
+        self.model.generator.manual_seed(episode_noise_seed(self.opts.model_seed, seed))
 
     def observe(self, obs) -> None:
         self.model.observe(obs["rgb"])
