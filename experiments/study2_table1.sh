@@ -2,17 +2,18 @@
 # Study 2, Table 1 (state rows) in HLRelocate-v1: 600 oracle demos, converted without images, each state model over
 # training seeds with the shared loop, each checkpoint chosen by rollouts on seeds 2000+, then 100 test episodes.
 # MODELS picks the models (bc_state, bc_lstm, bc_transformer), NLL_BETA the loss (0: the study's plain Gaussian NLL;
-# 1: beta-NLL, the cube table's loss); every step resumes.
+# 1: beta-NLL, the cube table's loss), OBS_STEPS the states bc_state sees side by side (1: the study's; 2: Diffusion
+# Policy's n_obs_steps, the object's motion since the last step); every step resumes.
 set -euo pipefail
-SEEDS=${SEEDS:-"0 1 2"}; MODELS=${MODELS:-bc_state}; NLL_BETA=${NLL_BETA:-0}
-tag=""; [ "$NLL_BETA" != 0 ] && tag="_beta$NLL_BETA"
+SEEDS=${SEEDS:-"0 1 2"}; MODELS=${MODELS:-bc_state}; NLL_BETA=${NLL_BETA:-0}; OBS_STEPS=${OBS_STEPS:-1}
+tag=""; [ "$NLL_BETA" != 0 ] && tag="_beta$NLL_BETA"; [ "$OBS_STEPS" != 1 ] && tag="${tag}_obs$OBS_STEPS"
 python -m hl_tasks.collect_demos --env HLRelocate-v1 --num-episodes 600 --num-procs 2 --out runs/demos/relocate600 --resume
 python -m policies.bc.convert --src runs/demos/relocate600 --out runs/bc/relocate_state --no-images --num-procs 2 --resume
 for m in $MODELS; do
   for s in $SEEDS; do
     run=r10_$m${tag}_s$s
     python -m policies.bc.train --model "$m" --data runs/bc/relocate_state --out "runs/bc_train/$run" --seed "$s" \
-        --nll-beta "$NLL_BETA" --select-by rollouts --auto-resume
+        --nll-beta "$NLL_BETA" --obs-steps "$OBS_STEPS" --select-by rollouts --auto-resume
     python -m policies.evaluate --policy "$m" --env HLRelocate-v1 --episodes 100 --no-videos --no-strips \
         --opt "ckpt=runs/bc_train/$run/best.pt" --out "runs/eval/r10/$run" --resume
   done

@@ -134,6 +134,34 @@ def test_forward_shapes_and_padding(name):
         assert torch.isfinite(mu2).all()
 
 
+def test_a_state_mlp_with_stacked_states_sees_the_previous_step_and_learns_from_it():
+    torch.manual_seed(0)
+    cfg = BCConfig(model="bc_state", obs_steps=2)
+    assert (
+        cfg.input_window == 2 and BCConfig.from_dict({k: v for k, v in cfg.to_dict().items() if k != "obs_steps"}).obs_steps == 1
+    )
+    m = BCModel(cfg)
+    x = torch.rand(64, 2, cfg.state_dim)
+    x[:4, 0] = 0  # the first step of an episode: nothing before it
+    mu, log_std = m(x)
+    assert mu.shape == (64, 7) and torch.isfinite(mu).all()
+    x2 = x.clone()
+    x2[:, 0] += 1.0
+    assert not torch.allclose(m(x2)[0], mu)  # the earlier state is an input
+    a = torch.tanh(3 * (x[:, 1, :7] - x[:, 0, :7]))  # actions that depend on the change between the two states
+    opt = torch.optim.Adam(m.parameters(), lr=1e-3)
+    mse0 = m.loss(x, a)[1]["mse"]
+    for _ in range(150):
+        loss, parts = m.loss(x, a)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert parts["mse"] < 0.5 * mse0, (mse0, parts["mse"])
+    for bad in (dict(model="bc_lstm", obs_steps=2), dict(model="bc_state", obs_steps=0)):
+        with pytest.raises(ValueError, match="obs_steps"):
+            BCConfig(**bad)
+
+
 @pytest.mark.parametrize("name", ["bc_cnn", "bc_cnn_lstm"])
 def test_first_frame_models_see_the_episode_start(name):
     torch.manual_seed(0)
@@ -256,8 +284,8 @@ def test_a_few_steps_lower_the_loss(name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name,first_frame", [("bc_lstm", False), ("bc_cnn", True)])
-def test_train_cli_and_harness(bc_data, tmp_path, name, first_frame):
+@pytest.mark.parametrize("name,first_frame,obs_steps", [("bc_lstm", False, 1), ("bc_cnn", True, 1), ("bc_state", False, 2)])
+def test_train_cli_and_harness(bc_data, tmp_path, name, first_frame, obs_steps):
     import json
 
     from policies.bc.checkpoint import load_bc
@@ -276,11 +304,12 @@ def test_train_cli_and_harness(bc_data, tmp_path, name, first_frame):
             warmup=0,
             quiet=True,
             first_frame=first_frame,
+            obs_steps=obs_steps,
         )
     )
     assert res["params"] > 0 and res["steps"] == 30 and res["steps_per_second_this_run"] > 0
     model, _ = load_bc(str(tmp_path / "m" / "best.pt"))
-    assert model.cfg.model == name and model.cfg.uses_first_frame == first_frame
+    assert model.cfg.model == name and model.cfg.uses_first_frame == first_frame and model.cfg.obs_steps == obs_steps
     with pytest.raises(SystemExit, match="auto-resume"):  # OUT/last.pt exists: continuing it must be asked for
         train(
             Args(
@@ -292,6 +321,7 @@ def test_train_cli_and_harness(bc_data, tmp_path, name, first_frame):
                 warmup=0,
                 quiet=True,
                 first_frame=first_frame,
+                obs_steps=obs_steps,
             )
         )
     ev = str(tmp_path / "ev")
@@ -318,6 +348,8 @@ def test_train_cli_and_harness(bc_data, tmp_path, name, first_frame):
     goal = strip[:64, 66:130]
     assert goal.std() > 1 and (goal == strip[64:128, 66:130]).all()  # the goal image, the same in every row
     assert (strip[64:128, :64] == strip[:64, -64:]).all()  # each row starts where the row above ended
+    if name == "bc_state":
+        return
     with pytest.raises(SystemExit, match="not bc_state"):
         evaluate(
             EvalArgs(

@@ -37,7 +37,8 @@ class BCOptions:
 
 class BCPolicy(Policy):
     """A behaviour-cloning model as a closed-loop controller: the mean of the Gaussian head is the action;
-    sequence models see the last ``window`` observations, zeros before the episode start."""
+    sequence models see the last ``window`` observations (a state MLP with ``obs_steps`` > 1 its last states), zeros
+    before the episode start."""
 
     kind = "control"
     Options = BCOptions
@@ -106,7 +107,7 @@ class BCPolicy(Policy):
         self.window.append(self._input(obs))
         if self.first is None:  # the episode's first observation (image models with first_frame)
             self.first = self.window[-1]
-        if self.model.cfg.sequence:
+        if self.model.cfg.input_window > 1:  # a sequence model's window, or the state MLP's stacked states
             w = self.model.cfg.input_window
             items = list(self.window)
             pad = [torch.zeros_like(items[0])] * (w - len(items))

@@ -48,6 +48,10 @@ class BCConfig:
     action_dim: int = E.ACTION_DIM
     window: int = 5
     """steps seen by the sequence models (1 for the others)"""
+    obs_steps: int = 1
+    """the state MLP (``bc_state``): the last K states side by side, zeros before the episode's start (Diffusion
+    Policy's ``n_obs_steps`` = 2, robomimic's frame stacking); with K = 2 it sees how the object moved since the last
+    step (a rolling football's velocity, which one state of this setting lacks); 1: the study's single state"""
     head_hidden: int = 64
     latent: int = 32
     lstm_hidden: int = 32
@@ -130,6 +134,11 @@ class BCConfig:
             raise ValueError(f"unknown image encoder {self.encoder!r}; choose from {ENCODERS}")
         if self.chunk < 1:
             raise ValueError(f"chunk must be at least 1, got {self.chunk}")
+        if self.obs_steps < 1 or (self.obs_steps > 1 and self.model != "bc_state"):
+            raise ValueError(
+                f"obs_steps stacks the last states of the state MLP: 1, or more with bc_state (got {self.obs_steps} "
+                f"with {self.model}; the sequence models have their window)"
+            )
         if self.gmm_modes < 0:
             raise ValueError(f"gmm_modes must be 0 (one Gaussian) or a number of modes, got {self.gmm_modes}")
         if self.gmm_modes and (self.chunk > 1 or self.nll_beta > 0):
@@ -195,7 +204,7 @@ class BCConfig:
 
     @property
     def input_window(self) -> int:
-        return self.window if self.sequence else 1
+        return self.window if self.sequence else self.obs_steps
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -222,6 +231,7 @@ class BCConfig:
         d.setdefault("setting", "relocate")
         d.setdefault("readout", "relative")
         d.setdefault("gmm_modes", 0)
+        d.setdefault("obs_steps", 1)
         return cls(**d)
 
 
@@ -351,7 +361,7 @@ class BCModel(nn.Module):
         if cfg.sequence and cfg.residual:
             nn.init.zeros_(self.seq.out.weight)
             nn.init.zeros_(self.seq.out.bias)
-        head_in = feat + (len(cfg.proprio_index) if cfg.uses_proprio else 0)
+        head_in = feat * cfg.obs_steps + (len(cfg.proprio_index) if cfg.uses_proprio else 0)
         self.head = nn.Sequential(
             nn.Linear(head_in, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, cfg.latent), nn.ReLU()
         )
@@ -399,7 +409,8 @@ class BCModel(nn.Module):
         readout: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and log standard deviation (n, A) of the action (of a mixture's most probable mode); ``x`` is
-        (n, window, ...) for sequence models and (n, ...) for the others; ``proprio`` (n, P), the robot's state now (``cfg.proprio_index`` of the state),
+        (n, window, ...) for sequence models, (n, obs_steps, D) for a state MLP with ``cfg.obs_steps`` > 1 and (n, ...)
+        for the others; ``proprio`` (n, P), the robot's state now (``cfg.proprio_index`` of the state),
         is required by image models with ``cfg.proprio``, and ``first`` (n, C, H, W), the episode's first
         image, by image models with ``cfg.first_frame``. ``readout`` (n, R): single-step models with the absolute
         read-out as the bottleneck decide from this read-out instead of their own of ``x`` (``x`` is then unused)."""
@@ -439,6 +450,10 @@ class BCModel(nn.Module):
             now = f[:, -1]
             stop = self.cfg.uses_bottleneck and self.cfg.uses_absolute_readout  # the read-outs, not the encoder, train on
             f = self.seq(f.detach() if stop else f) + (self._scene(now, proprio) if self.cfg.residual else 0.0)
+        elif self.cfg.obs_steps > 1:  # the stacked states, side by side
+            n, k = x.shape[:2]
+            steps = self._features(x.reshape(n * k, *x.shape[2:])).reshape(n, k, -1)
+            now, f = steps[:, -1], steps.flatten(1)
         else:
             now = self._features(x, first)
             f = self._scene(now, proprio)

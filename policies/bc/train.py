@@ -79,6 +79,9 @@ class Args(TrainArgs):
     robot's state)"""
     residual: bool = BCConfig.residual
     """sequence models add their window encoding to the current step's feature (False: the study's form)"""
+    obs_steps: int = 1
+    """bc_state: the last K states side by side (Diffusion Policy's n_obs_steps; 2: it sees how things moved since the
+    last step); 1: the study's single state"""
     gmm_modes: int = 0
     """the head's distribution: 0, one Gaussian; K > 0, a mixture of K Gaussians (robomimic's GMM policy, K = 5 there),
     acting with the most probable mode's mean"""
@@ -115,6 +118,7 @@ class BCFamily:
                 chunk=args.chunk,
                 nll_beta=args.nll_beta,
                 gmm_modes=args.gmm_modes,
+                obs_steps=args.obs_steps,
                 readout=args.readout,
                 encoder=args.encoder,
                 proprio=args.proprio != "off",
@@ -176,6 +180,7 @@ class BCFamily:
             readout=args.readout,
             chunk=args.chunk,
             gmm_modes=args.gmm_modes,
+            obs_steps=args.obs_steps,
         )
         self.weights = self.ds.sampling_weights(args.toggle_weight) if args.toggle_weight != 1.0 else None
 
