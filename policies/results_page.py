@@ -25,8 +25,9 @@ disjoint seed ranges (one cell measured in two runs), ``{"per_seed": ["s0.json",
 one evaluation per training seed and their median (its rate is the median seed's, for the figure).
 
 The page shows, per table, the rows marked ``"front": true`` (all rows where none is) with their commands and the
-table's ``summary`` (a table marked ``"front": false``: its summary and a link); every row, its caveat (``flag``) and the table's ``notes`` are on the table's own page,
-``docs/results/details/<summary file>.md``, which the front page links.
+table's ``summary`` (a table marked ``"front": false``: its summary and a link); every row, its caveat (``flag``)
+and the table's ``notes`` are on the table's own page, ``docs/results/details/<summary file>.md``, which the front
+page links.
 """
 
 from __future__ import annotations
@@ -294,12 +295,10 @@ def render_page(root: str, page_dir: str, figures: list[str], strips: list[str] 
     if strips:
         out += [
             "",
-            "Strips, one decision a row (the current image, the goal, the predicted outcome where the policy predicts one,",
-            "the executed outcome; `python -m policies.evaluate ... --episodes 1`, test seed 1000):",
-            "",
+            "The last figure puts the strips of `docs/results/strips/` together, one decision a row: the current image, the goal, the",
+            "predicted outcome where the policy predicts one, the executed outcome (a control policy's rows are a fifth of its",
+            "episode apart); `python -m policies.evaluate ... --episodes 1` on test seed 1000 made each.",
         ]
-        for f in strips:
-            out.append(f"- `{os.path.splitext(os.path.basename(f))[0]}` ![{os.path.basename(f)}]({os.path.relpath(f, page_dir)})")
     out.append("")
     for study in studies:
         ts = [t for t in tables if t["study"] == study]
@@ -307,7 +306,7 @@ def render_page(root: str, page_dir: str, figures: list[str], strips: list[str] 
             out += [f"## {studies[study]['short']}", ""]
             for t in ts:
                 out += render_table(t, page_dir, front=True, root=root)
-    out += ["## Deviations common to every table", ""] + [f"- {d}" for d in intro["deviations"]] + [""]
+    out += ["## Deviations common to every table", "", "; ".join(intro["deviations"]) + ".", ""]
     out += intro["outro"] + [""]
     return "\n".join(out)
 
@@ -424,6 +423,43 @@ def figure_dataset_size(tables: list[dict], path: str) -> str | None:
     return path
 
 
+STRIP_ROWS = 5
+"""rows of each strip the figure shows (a low-level MPC makes a row per decision, 10-40 of them)"""
+
+
+def figure_strips(root: str, path: str) -> str | None:
+    """The qualitative strips (``ROOT/strips/*.png``, ``policies.evaluate``'s ``strips/seed_XXXX.png`` renamed
+    ``<policy>_<task>_seed<N>.png``) in one figure, two columns, each strip titled by its name and cut to its first
+    ``STRIP_ROWS`` rows."""
+    files = sorted(glob.glob(os.path.join(root, "strips", "*.png")))
+    if not files:
+        return None
+    import imageio.v2 as imageio
+
+    plt = _plt()
+    images = [imageio.imread(f) for f in files]
+    rows_px = [im.shape[1] // 4 - 1 for im in images]  # four images and three 2-px gaps a row: an image's height
+    cut = [im.shape[0] > STRIP_ROWS * h for im, h in zip(images, rows_px)]
+    images = [im[: STRIP_ROWS * h] for im, h in zip(images, rows_px)]
+    cols = 2
+    rows = (len(files) + cols - 1) // cols
+    heights = [max(im.shape[0] for im in images[r * cols : (r + 1) * cols]) for r in range(rows)]
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(8.0, sum(heights) / 64 * 1.25 + 0.4 * rows), squeeze=False, gridspec_kw=dict(height_ratios=heights)
+    )
+    for ax in axes.flat:
+        ax.axis("off")
+    for ax, f, im, c in zip(axes.flat, files, images, cut):
+        ax.imshow(im)
+        ax.set_anchor("N")
+        more = f" (first {STRIP_ROWS} decisions)" if c else ""
+        ax.set_title(os.path.splitext(os.path.basename(f))[0] + more + "\ncurrent | goal | predicted | executed", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 CURVE_METRICS = {
     "val_mse": ("action error (MSE), log scale", True),
     "val_psnr_last": ("last frame's PSNR (dB)", False),
@@ -520,6 +556,7 @@ def build(root: str = "docs/results", page: str = "docs/results.md", figures: bo
         ("prediction_per_frame.png", lambda p: figure_prediction(root, p)),
         ("bc_dataset_size.png", lambda p: figure_dataset_size(tables, p)),
         ("training_curves.png", lambda p: figure_training(root, p)),
+        ("strips.png", lambda p: figure_strips(root, p)),
     ]
     for name, make in makers:
         p = os.path.join(fig_dir, name)

@@ -102,6 +102,12 @@ def _fixture(root):
     )
     (root / "tables" / "t5.json").write_text(json.dumps(table))
     (root / "tables" / "size.json").write_text(json.dumps(size))
+    import imageio.v2 as imageio
+    import numpy as np
+
+    os.makedirs(root / "strips")
+    for name, rows in (("short", 2), ("long", 9)):  # rows of 4 images 8 px tall with 2-px gaps, as policies.evaluate writes
+        imageio.imwrite(root / "strips" / f"{name}_Task_seed1000.png", np.full((8 * rows, 4 * 8 + 3 * 2, 3), 128, np.uint8))
 
 
 def test_the_results_page_renders_every_table_and_figure_from_summaries(tmp_path):
@@ -115,7 +121,7 @@ def test_the_results_page_renders_every_table_and_figure_from_summaries(tmp_path
     assert "95% [76, 99] (19/20), 3 it" in page and "85% [64, 95] (17/20), 3.2 it" in page  # Wilson intervals computed here
     assert "30.00 ± 0.50 [29.00, 31.00]" in page and "| study: theirs | 70% | 10% |" in page
     assert "`python -m x` (notebook; seeds 1000-1019)" in page
-    for f in ("success.png", "prediction_per_frame.png", "bc_dataset_size.png", "training_curves.png"):
+    for f in ("success.png", "prediction_per_frame.png", "bc_dataset_size.png", "training_curves.png", "strips.png"):
         assert os.path.getsize(root / "figures" / f) > 1000, f
         assert f"results/figures/{f}" in page
 
