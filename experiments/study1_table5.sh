@@ -32,7 +32,7 @@ if [ "${MPC:-1}" = 1 ]; then
     $(for i in $(seq 0 $((PROCS - 1))); do echo runs/eval/table5/perfect_mpc_${COST}_s$SEED/HLRelocate-v1_$i; done)
 fi
 if [ "${VMPC:-1}" = 1 ]; then
-  VMPC_N=${VMPC_N:-9}
+  VMPC_N=${VMPC_N:-30}
   python -m hl_tasks.collect_demos --env HLPickPlaceRandom-v1 --policy foresight --T 33 --num-episodes 1000 --seed 0 \
     --num-procs $PROCS --out runs/data/foresight1000 --resume --quiet
   python -m policies.predictive.train --data runs/data/foresight1000 --out runs/train/foresight --init predictive \

@@ -80,8 +80,7 @@ class Args(TrainArgs):
     residual: bool = BCConfig.residual
     """sequence models add their window encoding to the current step's feature (False: the study's form)"""
     obs_steps: int = 1
-    """bc_state: the last K states side by side (Diffusion Policy's n_obs_steps; 2: it sees how things moved since the
-    last step); 1: the study's single state"""
+    """bc_state sees its last K states side by side (Diffusion Policy's n_obs_steps); 1: the study's single state"""
     gmm_modes: int = 0
     """the head's distribution: 0, one Gaussian; K > 0, a mixture of K Gaussians (robomimic's GMM policy, K = 5 there),
     acting with the most probable mode's mean"""
