@@ -160,7 +160,8 @@ def cell_text(c: dict) -> str:
         k, n = int(c["successes"]), int(c["episodes"])
         lo, hi = wilson(k, n)
         each = " / ".join(f"{100 * a / b:.0f}" for a, b in c["per_seed"])
-        s = f"median {100 * k / n:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}] of {len(c['per_seed'])} training seeds ({each}%)"
+        label = "median" if len(c["per_seed"]) % 2 else "lower median"  # an even count: the lower of the middle two
+        s = f"{label} {100 * k / n:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}] of {len(c['per_seed'])} training seeds ({each}%)"
     elif "successes" in c:
         k, n = int(c["successes"]), int(c["episodes"])
         lo, hi = wilson(k, n)
