@@ -195,8 +195,8 @@ def run_control_episode(policy, wenv, seed: int, video_every: int = 5, strips: b
     t0 = time.perf_counter()
     obs = wenv.reset(seed=seed)
     policy.reset(wenv.env, seed)
-    every = max(1, wenv.max_steps // CONTROL_STRIP_ROWS)
-    marks = [obs["rgb"] if "rgb" in obs else wenv.frame()]
+    every = max(1, wenv.max_steps // CONTROL_STRIP_ROWS) if strips else 0
+    marks = [obs["rgb"] if "rgb" in obs else wenv.frame()] if strips else []
     frames, score, success, success_end, plan_s, reason = [], 0, False, False, [], "never_succeeded"
     while True:
         try:
@@ -209,11 +209,13 @@ def run_control_episode(policy, wenv, seed: int, video_every: int = 5, strips: b
         score += int(info["at_goal"])
         success |= info["success"]
         success_end = info["success"]
-        if (video_every and wenv.t % video_every == 0) or wenv.t % every == 0 or done:
+        video = bool(video_every) and wenv.t % video_every == 0
+        mark = bool(every) and (wenv.t % every == 0 or done)
+        if video or mark:
             frame = obs["rgb"] if "rgb" in obs else wenv.frame()
-            if video_every and wenv.t % video_every == 0:
+            if video:
                 frames.append(frame)
-            if wenv.t % every == 0 or done:
+            if mark:
                 marks.append(frame)
         if done:
             break
@@ -234,8 +236,10 @@ def run_control_episode(policy, wenv, seed: int, video_every: int = 5, strips: b
         pick_outcomes=[],
         last_status=None,
     )
-    goal = _goal_frame(wenv) if strips else None
-    rows = [(a, goal, None, b) for a, b in zip(marks[:-1], marks[1:])][:CONTROL_STRIP_ROWS] if strips else []
+    rows = []
+    if strips:
+        goal = _goal_frame(wenv)
+        rows = [(a, goal, None, b) for a, b in zip(marks[:-1], marks[1:])][:CONTROL_STRIP_ROWS]
     return rec, rows, frames
 
 
