@@ -13,6 +13,7 @@ action is printed as a check).
 from __future__ import annotations
 
 import json
+import os
 import platform
 import sys
 import time
@@ -76,7 +77,7 @@ def main(args: Args) -> int:
     for k, v in medians.items():
         print(f"  {k}: {v:.2f} s")
     if args.json:
-        meta = dict(machine=f"{platform.machine()}, {torch.get_num_threads()} threads max", torch=torch.__version__)
+        meta = dict(machine=f"{platform.machine()}, {os.cpu_count()} CPUs", torch=torch.__version__)
         with open(args.json, "w") as f:
             json.dump(dict(args=vars(args), medians=medians, decisions=rows, **meta), f, indent=1)
     return 0
