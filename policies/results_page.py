@@ -266,7 +266,7 @@ def render_details(root: str, page: str) -> dict[str, str]:
     return pages
 
 
-def render_page(root: str, page_dir: str, figures: list[str], strips: list[str] = ()) -> str:
+def render_page(root: str, page_dir: str, figures: list[str]) -> str:
     studies = json.load(open(os.path.join(root, "studies.json")))
     tables = load_tables(root)
     intro = json.load(open(os.path.join(root, "page.json")))
@@ -286,20 +286,14 @@ def render_page(root: str, page_dir: str, figures: list[str], strips: list[str] 
         "",
         "## Figures",
         "",
-        "Drawn by `python -m policies.report` from the summaries below (success bars: the front rows of each table, Wilson",
-        "95% intervals; prediction curves: seeds 6000-6099 of HLPickPlaceRandom-v1; training curves: the trainers' own",
-        "`metrics.jsonl`, kept in `docs/results/training/`).",
+        "Drawn by `python -m policies.report` from the summaries below: success with Wilson 95% intervals (the front rows of",
+        "each table), PSNR and SSIM per predicted frame (seeds 6000-6099 of HLPickPlaceRandom-v1), the dataset-size curves,",
+        "the trainers' own validation curves (`docs/results/training/`) and the strips of `docs/results/strips/` (one",
+        "decision a row: current image, goal, predicted outcome where the policy predicts one, executed outcome; a control",
+        "policy's rows are a fifth of its episode apart; `python -m policies.evaluate ... --episodes 1` on test seed 1000).",
         "",
+        " ".join(f"![{os.path.basename(f)}]({os.path.relpath(f, page_dir)})" for f in figures),
     ]
-    for f in figures:
-        out.append(f"![{os.path.basename(f)}]({os.path.relpath(f, page_dir)})")
-    if strips:
-        out += [
-            "",
-            "The last figure puts the strips of `docs/results/strips/` together, one decision a row: the current image, the goal, the",
-            "predicted outcome where the policy predicts one, the executed outcome (a control policy's rows are a fifth of its",
-            "episode apart); `python -m policies.evaluate ... --episodes 1` on test seed 1000 made each.",
-        ]
     out.append("")
     for study in studies:
         ts = [t for t in tables if t["study"] == study]
@@ -569,9 +563,8 @@ def build(root: str = "docs/results", page: str = "docs/results.md", figures: bo
                 os.remove(p)
         elif os.path.exists(p):
             figs.append(p)
-    strips = sorted(glob.glob(os.path.join(root, "strips", "*.png")))
     page_dir = os.path.dirname(os.path.abspath(page)) if os.path.isabs(page) else os.path.dirname(page) or "."
-    return render_page(root, page_dir, figs, strips)
+    return render_page(root, page_dir, figs)
 
 
 def build_all(root: str = "docs/results", page: str = "docs/results.md", figures: bool = True) -> dict[str, str]:
