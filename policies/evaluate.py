@@ -179,11 +179,9 @@ CONTROL_STRIP_ROWS = 5
 
 def _goal_frame(wenv) -> np.ndarray | None:
     """The task's goal image (robot out of view) for the strip, rendered after the episode so the episode is the
-    same with or without it; None where the task has none (HLCubeToGoal-v1: its goal is a visible cube)."""
-    from hl_tasks.tasks.cube_to_goal import HLCubeToGoalEnv
-
+    same with or without it; None where the task has none (``has_goal_image``: HLCubeToGoal-v1's goal is a cube in view)."""
     u = wenv.env.unwrapped
-    if isinstance(u, HLCubeToGoalEnv) or not hasattr(u, "get_goal_images"):
+    if not getattr(u, "has_goal_image", False):
         return None
     return u.get_goal_images()["rgb"][0].cpu().numpy()
 

@@ -88,10 +88,7 @@ def _resolve(c: dict, root: str, where: str) -> dict:
         if "note_from" in c:
             raise SummaryError(f"{where}: note_from reads a result file, and the cell names none")
         return c
-    path = os.path.join(root, c["file"])
-    if not os.path.exists(path):
-        raise SummaryError(f"{where}: no file {path}")
-    d = json.load(open(path))
+    path, d = _load_result(root, c["file"], where)
     key = c.get("key", "success")
     out = {k: v for k, v in c.items() if k not in ("file", "key", "note_from")}
     if "note_from" in c:  # a number of the same summary printed beside the cell, e.g. the planner's CEM iterations
@@ -102,8 +99,7 @@ def _resolve(c: dict, root: str, where: str) -> dict:
             raise SummaryError(f"{path}: no field {field!r} for the cell's note ({where})")
         out["note"] = fmt.format(d[field])
     if key == "success":
-        if "successes" not in d or "episodes" not in d:
-            raise SummaryError(f"{path}: missing successes/episodes (not a policies.evaluate summary)")
+        _need_rate(d, path)
         out.update(successes=d["successes"], episodes=d["episodes"])
         return out
     if key == "first_pick":  # the episodes whose first pick held the task's object to the place
@@ -122,13 +118,22 @@ def _resolve(c: dict, root: str, where: str) -> dict:
     return out
 
 
-def _evaluation(root: str, name: str, where: str) -> dict:
+def _load_result(root: str, name: str, where: str) -> tuple[str, dict]:
+    """A committed result file named by a cell: its path and contents (an error naming the cell if it is missing)."""
     path = os.path.join(root, name)
     if not os.path.exists(path):
         raise SummaryError(f"{where}: no file {path}")
-    d = json.load(open(path))
+    return path, json.load(open(path))
+
+
+def _need_rate(d: dict, path: str) -> None:
     if "successes" not in d or "episodes" not in d:
         raise SummaryError(f"{path}: missing successes/episodes (not a policies.evaluate summary)")
+
+
+def _evaluation(root: str, name: str, where: str) -> dict:
+    path, d = _load_result(root, name, where)
+    _need_rate(d, path)
     return d
 
 

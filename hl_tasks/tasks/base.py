@@ -83,6 +83,8 @@ class HLTaskEnv(BaseEnv):
     goal_thresh = 0.03
     has_obstacles = False
     """whether the motion planner should plan around the objects seen in the depth image"""
+    has_goal_image = True
+    """whether ``get_goal_images`` renders the solved scene (False: the goal is an object in view)"""
     rest_lin_vel = 0.05  # m/s: an object moving slower is "at rest"
     rest_ang_vel = 1.0  # rad/s
     grasp_query_radius = 0.1

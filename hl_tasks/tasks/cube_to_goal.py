@@ -64,6 +64,7 @@ class HLCubeToGoalEnv(HLTaskEnv):
     """
 
     goal_thresh = SUCCESS_DISTANCE
+    has_goal_image = False
     object_kinds = ("cube",)
 
     def __init__(self, *args, goal_marker_visible: bool = True, render_goal_at_reset: bool = False, **kwargs):
