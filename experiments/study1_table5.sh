@@ -6,6 +6,7 @@
 # sequences (5 displacements x 3 repeats, autograsp, full-covariance CEM, 3 iterations), each candidate scored
 # after the retreat the goal image assumes. MPC_SAMPLES=200 MPC_ELITES=10 MPC_EXECUTE=1 is the anchor's budget
 # (~5 min a decision here); the default is the budget measured in docs/notebook/planning.md. MPC=0 skips it.
+# MPC_SEED starts its seeds elsewhere (a later run of more episodes: Table 5 pools seeds 1000-1008 and 1009 so).
 # The learned visual MPC (VMPC=1): visual foresight's own data (--policy foresight: its candidates, then the retreat
 # out of view), the shipped predictor fine-tuned on it with --tail 18 (one candidate and its retreat, the query the
 # MPC makes), then visual_mpc with retreat=1 at perfect_mpc's budget on the same seeds.
@@ -20,16 +21,16 @@ for t in HLRelocate-v1 HLRelocateObstacles-v1 HLPlaceRoundBowl-v1 HLPlaceRectBow
   python -m policies.evaluate $common --env $t --opt ckpt=cvae --out runs/eval/table5/visual_planner_cvae_s$SEED/$t
 done
 if [ "${MPC:-1}" = 1 ]; then
-  MPC_N=${MPC_N:-9}; COST=${COST:-l1_goal}
+  MPC_N=${MPC_N:-9}; MPC_SEED=${MPC_SEED:-$SEED}; COST=${COST:-l1_goal}
   for i in $(seq 0 $((PROCS - 1))); do
-    python -m policies.evaluate --policy perfect_mpc --env HLRelocate-v1 --episodes $MPC_N --seed $SEED --shard $i/$PROCS \
+    python -m policies.evaluate --policy perfect_mpc --env HLRelocate-v1 --episodes $MPC_N --seed $MPC_SEED --shard $i/$PROCS \
       --max-low-level-steps 40 --no-videos --resume --threads 1 \
       --opt samples=${MPC_SAMPLES:-40} elites=${MPC_ELITES:-5} execute=${MPC_EXECUTE:-3} cost=$COST \
-      --out runs/eval/table5/perfect_mpc_${COST}_s$SEED/HLRelocate-v1_$i &
+      --out runs/eval/table5/perfect_mpc_${COST}_s$MPC_SEED/HLRelocate-v1_$i &
   done
   wait
-  python -m policies.evaluate_merge --out runs/eval/table5/perfect_mpc_${COST}_s$SEED/HLRelocate-v1 \
-    $(for i in $(seq 0 $((PROCS - 1))); do echo runs/eval/table5/perfect_mpc_${COST}_s$SEED/HLRelocate-v1_$i; done)
+  python -m policies.evaluate_merge --out runs/eval/table5/perfect_mpc_${COST}_s$MPC_SEED/HLRelocate-v1 \
+    $(for i in $(seq 0 $((PROCS - 1))); do echo runs/eval/table5/perfect_mpc_${COST}_s$MPC_SEED/HLRelocate-v1_$i; done)
 fi
 if [ "${VMPC:-1}" = 1 ]; then
   VMPC_N=${VMPC_N:-30}

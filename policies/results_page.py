@@ -92,12 +92,7 @@ def _resolve(c: dict, root: str, where: str) -> dict:
     key = c.get("key", "success")
     out = {k: v for k, v in c.items() if k not in ("file", "key", "note_from")}
     if "note_from" in c:  # a number of the same summary printed beside the cell, e.g. the planner's CEM iterations
-        if "note" in c:
-            raise SummaryError(f"{where}: a cell takes a note or note_from, not both")
-        field, fmt = c["note_from"]
-        if d.get(field) is None:
-            raise SummaryError(f"{path}: no field {field!r} for the cell's note ({where})")
-        out["note"] = fmt.format(d[field])
+        out["note"] = _note(c, [(path, d)], where)
     if key == "success":
         _need_rate(d, path)
         out.update(successes=d["successes"], episodes=d["episodes"])
@@ -116,6 +111,20 @@ def _resolve(c: dict, root: str, where: str) -> dict:
         raise SummaryError(f"{path}: field {key!r} holds no mean ({where})")
     out.update(mean=v["mean"], se=v.get("se"), ci95=v.get("ci95"))
     return out
+
+
+def _note(c: dict, results: list[tuple[str, dict]], where: str) -> str:
+    """``note_from: [field, format]``: that field of the cell's summary, or of its pooled summaries their mean
+    weighted by episodes (a per-episode average such as ``avg_decisions`` stays one)."""
+    if "note" in c:
+        raise SummaryError(f"{where}: a cell takes a note or note_from, not both")
+    field, fmt = c["note_from"]
+    for path, d in results:
+        if d.get(field) is None:
+            raise SummaryError(f"{path}: no field {field!r} for the cell's note ({where})")
+    if len(results) == 1:
+        return fmt.format(results[0][1][field])
+    return fmt.format(sum(d[field] * d["episodes"] for _, d in results) / sum(d["episodes"] for _, d in results))
 
 
 def _load_result(root: str, name: str, where: str) -> tuple[str, dict]:
@@ -144,7 +153,7 @@ def _resolve_many(c: dict, root: str, where: str) -> dict:
     if not isinstance(names, list) or len(names) < 2:
         raise SummaryError(f"{where}: {kind} needs a list of at least two result files")
     runs = [_evaluation(root, n, where) for n in names]
-    out = {k: v for k, v in c.items() if k != kind}
+    out = {k: v for k, v in c.items() if k not in (kind, "note_from")}
     if kind == "pool":
         seen: dict[int, str] = {}
         for n, d in zip(names, runs):
@@ -153,7 +162,11 @@ def _resolve_many(c: dict, root: str, where: str) -> dict:
                     raise SummaryError(f"{where}: seed {sd} is in both {seen[sd]} and {n}; pooled runs need disjoint seeds")
                 seen[sd] = n
         out.update(successes=sum(d["successes"] for d in runs), episodes=sum(d["episodes"] for d in runs))
+        if "note_from" in c:
+            out["note"] = _note(c, [(os.path.join(root, n), d) for n, d in zip(names, runs)], where)
         return out
+    if "note_from" in c:
+        raise SummaryError(f"{where}: note_from is for one file or a pool, not per_seed cells")
     rates = [(d["successes"], d["episodes"]) for d in runs]
     mid = sorted(rates, key=lambda kn: kn[0] / kn[1])[(len(rates) - 1) // 2]
     out.update(successes=mid[0], episodes=mid[1], per_seed=rates)

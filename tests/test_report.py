@@ -173,8 +173,11 @@ def test_the_front_page_shows_the_front_rows_and_each_table_page_every_row(tmp_p
     root = tmp_path / "results"
     _fixture(root)
     for seed, k in enumerate((90, 79, 81)):
-        (root / f"s{seed}.json").write_text(json.dumps(dict(successes=k, episodes=100, seeds=list(range(1000, 1100)))))
-    (root / "late.json").write_text(json.dumps(dict(successes=5, episodes=10, seeds=list(range(1100, 1110)))))
+        (root / f"s{seed}.json").write_text(
+            json.dumps(dict(successes=k, episodes=100, seeds=list(range(1000, 1100)), avg_decisions=2.0))
+        )
+    late = dict(successes=5, episodes=10, seeds=list(range(1100, 1110)), avg_decisions=13.0)
+    (root / "late.json").write_text(json.dumps(late))
     t = json.loads((root / "tables" / "t5.json").read_text())
     t["rows"][0]["front"] = True
     t["rows"][0]["flag"] = "a caveat only the table's page prints"
@@ -185,7 +188,10 @@ def test_the_front_page_shows_the_front_rows_and_each_table_page_every_row(tmp_p
             command="c",
             source="s",
             front=True,
-            cells=[dict(per_seed=["s0.json", "s1.json", "s2.json"]), dict(pool=["s0.json", "late.json"])],
+            cells=[
+                dict(per_seed=["s0.json", "s1.json", "s2.json"]),
+                dict(pool=["s0.json", "late.json"], note_from=["avg_decisions", "{:.1f} decisions"]),
+            ],
         )
     )
     (root / "tables" / "t5.json").write_text(json.dumps(t))
@@ -196,6 +202,7 @@ def test_the_front_page_shows_the_front_rows_and_each_table_page_every_row(tmp_p
     assert "a caveat only" not in front and "What the table shows." in front and "(1 not shown here)" in front
     assert "median 81% [72, 87] of 3 training seeds (90 / 79 / 81%)" in front  # the median seed's interval
     assert "86% [79, 92] (95/110)" in front  # two runs of disjoint seeds pooled
+    assert "3.0 decisions" in front  # a pooled note is the episodes' mean: (100 * 2 + 10 * 13) / 110
     t["rows"][-1]["cells"][1] = dict(pool=["s0.json", "s1.json"])
     (root / "tables" / "t5.json").write_text(json.dumps(t))
     with pytest.raises(SummaryError, match="seed 1000 is in both s0.json and s1.json"):
