@@ -21,8 +21,9 @@ studies; ``docs/results/prediction/*.json`` (``policies.eval_prediction`` output
 ``docs/results/training/*.jsonl`` (trainers' ``metrics.jsonl``) the training curves.
 
 Two more cell forms read several files: ``{"pool": ["a.json", "b.json"]}`` adds the episodes of evaluations of
-disjoint seed ranges (one cell measured in two runs), ``{"per_seed": ["s0.json", "s1.json", "s2.json"]}`` prints
-one evaluation per training seed and their median (its rate is the median seed's, for the figure).
+disjoint seed ranges (one cell measured in two runs; its ``note_from`` is the runs' mean weighted by episodes),
+``{"per_seed": ["s0.json", "s1.json", "s2.json"]}`` prints one evaluation per training seed and their median (its
+rate is the median seed's, for the figure).
 
 The page shows, per table, the rows marked ``"front": true`` (all rows where none is) with their commands and the
 table's ``summary`` (a table marked ``"front": false``: its summary and a link); every row, its caveat (``flag``)
