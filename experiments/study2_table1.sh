@@ -10,9 +10,14 @@ set -euo pipefail
 SEEDS=${SEEDS:-"0 1 2"}; MODELS=${MODELS:-bc_state}; NLL_BETA=${NLL_BETA:-0}; OBS_STEPS=${OBS_STEPS:-1}; RECIPE=${RECIPE:-shared}
 tag=""; [ "$NLL_BETA" != 0 ] && tag="_beta$NLL_BETA"; [ "$OBS_STEPS" != 1 ] && tag="${tag}_obs$OBS_STEPS"
 round=r10; extra=""
-if [ "$RECIPE" = rm_mg ]; then
-  round=r12; tag="_rm_mg"; extra="--head-hidden 1024 --latent 1024 --batch-size 100 --lr 1e-3 --steps 200000 --eval-every 25000"
-fi
+case "$RECIPE" in
+  shared) ;;
+  rm_mg)
+    [ "$NLL_BETA" = 1 ] || { echo "RECIPE=rm_mg is run with beta-NLL: set NLL_BETA=1 (got $NLL_BETA)" >&2; exit 2; }
+    round=r12; tag="_rm_mg${tag#_beta1}"
+    extra="--head-hidden 1024 --latent 1024 --batch-size 100 --lr 1e-3 --steps 200000 --eval-every 25000" ;;
+  *) echo "unknown RECIPE=$RECIPE (shared or rm_mg)" >&2; exit 2 ;;
+esac
 python -m hl_tasks.collect_demos --env HLRelocate-v1 --num-episodes 600 --num-procs 2 --out runs/demos/relocate600 --resume
 python -m policies.bc.convert --src runs/demos/relocate600 --out runs/bc/relocate_state --no-images --num-procs 2 --resume
 for m in $MODELS; do
