@@ -191,6 +191,42 @@ def test_first_images_are_each_rows_episode_start(bc_data):
     assert torch.equal(ds.first_images(rows), want)
 
 
+@pytest.mark.slow
+def test_runs_cover_every_step_alike_and_shared_frames_rebuild_the_windows(bc_data):
+    from policies.bc.data import BCDataset
+    from policies.bc.train import Args, BCFamily
+
+    _, out, _ = bc_data
+    ds = BCDataset(out, images=True, window=5)
+    every = ds.runs_of(torch.arange(len(ds)), 4)  # every start once: each row is in exactly 4 runs, of its own demo
+    assert torch.equal(torch.bincount(every.flatten(), minlength=len(ds)), torch.full((len(ds),), 4))
+    assert torch.equal(ds.last_row[every], ds.last_row[every[:, :1]].expand_as(every))
+    last = int(ds.last_row[0])
+    assert ds.runs_of(torch.tensor([last]), 3).tolist() == [[last, 0, 1]]  # wraps to the demo's first step
+    rows = ds.runs_of(torch.tensor([0, 7, last - 1]), 4).flatten()
+    runs = torch.arange(3).repeat_interleave(4)
+    frame_rows, index, frame_run = ds.shared_frames(rows, runs)
+    x = ds.frames(frame_rows)
+    rebuilt = x[index.clamp_min(0)] * (index >= 0)[..., None, None, None]
+    assert torch.equal(rebuilt, ds.batch(rows)[0])  # the same windows, padding included
+    assert len(frame_rows) < index.numel() and torch.equal(
+        frame_run[index.clamp_min(0)][index >= 0], runs[:, None].expand_as(index)[index >= 0]
+    )
+    torch.manual_seed(0)
+    m = BCModel(BCConfig(model="bc_cnn_lstm", first_frame=True, residual=False))  # the window decides (the study's form)
+    p, first, first_u = ds.proprio(rows), ds.first_images(rows), ds.first_images(frame_rows)
+    want = m(ds.batch(rows)[0], p, first)[0]
+    err = (m._forward(x, p, first_u, frame_index=index)[0] - want).abs().max()  # each frame encoded once
+    err_wrong = (m._forward(x, p, first_u, frame_index=index.roll(1, 1))[0] - want).abs().max()  # frames out of order
+    assert err_wrong > 1e-5 and err < err_wrong / 100, (err, err_wrong)
+    fam = BCFamily(Args(model="bc_cnn_lstm", data=[out], out="unused", run_length=4, random_shift=2, batch_size=8))
+    b = fam.batch(0, torch.Generator().manual_seed(0), np.random.default_rng(0))
+    assert b["frame_index"].shape == (8, 5) and len(b["x"]) <= 2 * 8 and torch.isfinite(fam.loss(fam.build_model(), b)[0])
+    for bad, match in ((dict(model="bc_cnn", run_length=4), "one step"), (dict(model="bc_lstm", run_length=5), "whole number")):
+        with pytest.raises(SystemExit, match=match):
+            BCFamily(Args(data=[out], out="unused", **bad))
+
+
 def test_beta_nll_gives_the_mean_the_squared_errors_gradient():
     from policies.bc.models import beta_nll
 
@@ -551,6 +587,12 @@ def test_random_shift_moves_each_sample_by_at_most_the_pad_and_shares_it_across_
     w = random_shift(win, 3, g)
     assert torch.equal(w, w[:, :1].expand_as(w))  # the frames of one window share their shift
     assert torch.equal(random_shift(img, 0, g), img)
+    groups = torch.arange(64) // 4  # the shared frames of one run move together
+    s = random_shift(img, 3, g, groups=groups)
+    assert (
+        torch.equal(s, s[::4].repeat_interleave(4, 0))
+        and len({tuple(s[i, 0].nonzero()[0].tolist()) for i in range(0, 64, 4)}) > 1
+    )
 
 
 def test_a_mixture_head_keeps_two_modes_of_the_demos_apart_where_one_gaussian_averages_them():

@@ -140,14 +140,19 @@ def camera_input(rgb, depth) -> torch.Tensor:
     return image_tensor(rgb, depth)
 
 
-def random_shift(x: torch.Tensor, pad: int, gen: torch.Generator) -> torch.Tensor:
+def random_shift(x: torch.Tensor, pad: int, gen: torch.Generator, groups: torch.Tensor | None = None) -> torch.Tensor:
     """Each sample's image(s) shifted by up to ``pad`` pixels in x and y, the border replicated (the random-crop
     augmentation of robomimic's and Diffusion Policy's image policies, as in DrQ). ``x`` is (n, C, H, W) or
-    (n, window, C, H, W); the frames of one window share their shift. ``pad`` 0 returns ``x`` unchanged."""
+    (n, window, C, H, W); the frames of one window share their shift, and so do the samples of one group when
+    ``groups`` (n,) is given (the shared frames of one run, ``BCDataset.shared_frames``). ``pad`` 0 returns ``x``
+    unchanged."""
     if pad <= 0:
         return x
     n, (h, w) = x.shape[0], x.shape[-2:]
-    d = torch.randint(-pad, pad + 1, (n, 2), generator=gen)
+    if groups is None:
+        d = torch.randint(-pad, pad + 1, (n, 2), generator=gen)
+    else:
+        d = torch.randint(-pad, pad + 1, (int(groups.max()) + 1, 2), generator=gen)[groups]
     rows = (torch.arange(h)[None] + d[:, :1]).clamp(0, h - 1)  # (n, H)
     cols = (torch.arange(w)[None] + d[:, 1:]).clamp(0, w - 1)  # (n, W)
     lead = [1] * (x.dim() - 4)  # the window axis, if any
@@ -258,6 +263,36 @@ class BCDataset(torch.utils.data.Dataset):
         x = x.reshape(len(rows), self.window, *x.shape[1:])
         x = x * valid.reshape(len(rows), self.window, *([1] * (x.dim() - 2))).to(x.dtype)  # zeros before the start
         return x, self.actions[rows]
+
+    def frames(self, rows) -> torch.Tensor:
+        """The observations (n, ...) of dataset rows, without a window: states or camera frames."""
+        return self._obs(torch.as_tensor(rows))
+
+    def shared_frames(self, rows, runs) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The windows of ``rows`` with each frame held once per run: ``runs`` (n,) names the run of each row (the
+        rows of a run are consecutive steps of one demo, whose windows overlap). Returns the dataset rows (U,) of the
+        distinct frames, each window's index (n, window) into them (-1 before the episode's start: a zero frame, as
+        ``batch`` pads) and the run (U,) of each frame. ``frames`` of the rows and the index give ``batch``'s
+        windows."""
+        rows, runs = torch.as_tensor(rows), torch.as_tensor(runs)
+        offs = torch.arange(-self.window + 1, 1)
+        src = rows[:, None] + offs[None]
+        valid = offs[None] >= -self.step_in_episode[rows][:, None]
+        key = runs[:, None] * len(self) + src.clamp_min(0)  # a frame is shared within its run only
+        distinct, inverse = torch.unique(key[valid], return_inverse=True)
+        index = torch.full(src.shape, -1, dtype=torch.long)
+        index[valid] = inverse
+        return distinct % len(self), index, distinct // len(self)
+
+    def runs_of(self, starts: torch.Tensor, length: int) -> torch.Tensor:
+        """Runs (m, length) of consecutive rows from each start row, wrapping around to its demo's first step at
+        the demo's end, so that every row of a demo is in as many runs as any other when starts are drawn
+        uniformly."""
+        starts = torch.as_tensor(starts)
+        step = self.step_in_episode[starts]
+        first = starts - step
+        n = self.last_row[starts] - first + 1
+        return first[:, None] + (step[:, None] + torch.arange(length)[None]) % n[:, None]
 
     def chunk_actions(self, rows, chunk: int) -> tuple[torch.Tensor, torch.Tensor]:
         """The expert's next ``chunk`` actions from each row, (n, chunk, A), and the mask (n, chunk) of those inside the

@@ -427,11 +427,16 @@ class BCModel(nn.Module):
         proprio: torch.Tensor | None,
         first: torch.Tensor | None = None,
         readout: torch.Tensor | None = None,
+        frame_index: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """Mean, log standard deviation (n, A * chunk, or n, K * A for a mixture of K modes), the current step's
         encoded input (n, F; with ``cfg.bottleneck`` the read-out of the scene state), and the mixture's mode
-        logits (n, K; None for one Gaussian)."""
+        logits (n, K; None for one Gaussian). With ``frame_index`` (n, window; sequence models), ``x`` holds the
+        distinct frames (U, ...) of the windows (and ``first`` theirs), each encoded once, and the index names each
+        window's frames among them (-1: a zero frame before the episode's start; ``BCDataset.shared_frames``)."""
         takes_readout = self.cfg.uses_absolute_readout and self.cfg.uses_bottleneck and not self.cfg.sequence
+        if frame_index is not None and not self.cfg.sequence:
+            raise ValueError(f"{self.cfg.model}: only sequence models take shared frames (frame_index)")
         if readout is not None and not takes_readout:
             raise ValueError(
                 f"{self.cfg.model}: only a single-step model with the absolute read-out as its bottleneck takes a read-out"
@@ -442,11 +447,15 @@ class BCModel(nn.Module):
             now = readout
             f = self._scene(now, proprio)
         elif self.cfg.sequence:
-            n, w = x.shape[:2]
-            fw = None
-            if self.cfg.uses_first_frame:
-                fw = first[:, None].expand(n, w, *first.shape[1:]).reshape(n * w, *first.shape[1:])
-            f = self._features(x.reshape(n * w, *x.shape[2:]), fw).reshape(n, w, -1)
+            if frame_index is not None:
+                shared = self._features(x, first)
+                f = shared[frame_index.clamp_min(0)] * (frame_index >= 0)[..., None].to(shared.dtype)
+            else:
+                n, w = x.shape[:2]
+                fw = None
+                if self.cfg.uses_first_frame:
+                    fw = first[:, None].expand(n, w, *first.shape[1:]).reshape(n * w, *first.shape[1:])
+                f = self._features(x.reshape(n * w, *x.shape[2:]), fw).reshape(n, w, -1)
             now = f[:, -1]
             stop = self.cfg.uses_bottleneck and self.cfg.uses_absolute_readout  # the read-outs, not the encoder, train on
             f = self.seq(f.detach() if stop else f) + (self._scene(now, proprio) if self.cfg.residual else 0.0)
@@ -492,12 +501,13 @@ class BCModel(nn.Module):
         state: torch.Tensor | None = None,
         first: torch.Tensor | None = None,
         mask: torch.Tensor | None = None,
+        frame_index: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, dict]:
         """Training loss of a batch; ``a`` is (n, A), or (n, chunk, A) with ``mask`` (n, chunk) marking the steps
         inside the demo for chunking models; ``state`` (n, D), the current policy state, is the auxiliary target of
-        image models with ``aux_weight`` > 0 (required by them, unused by the others). ``mse`` is the error of the
-        first (executed) action's mean."""
-        mu, log_std, now, logits = self._forward(x, proprio, first)
+        image models with ``aux_weight`` > 0 (required by them, unused by the others); ``frame_index``: shared
+        frames, as in ``_forward``. ``mse`` is the error of the first (executed) action's mean."""
+        mu, log_std, now, logits = self._forward(x, proprio, first, frame_index=frame_index)
         if logits is not None:
             fit, nll, ent, parts = self._mixture_terms(mu, log_std, logits, a)
         elif self.cfg.chunk == 1:  # single actions: the study's loss as it was written, without the chunk's weights

@@ -91,6 +91,12 @@ class Args(TrainArgs):
     random_shift: int = 0
     """image models: shift each training image by up to this many pixels (border replicated), the random-crop
     augmentation of robomimic's and Diffusion Policy's image policies; 0: off"""
+    run_length: int = 1
+    """sequence models: draw each batch as batch_size / K runs of K consecutive steps of one demo (wrapping around
+    at its end, so every step is drawn as often as with independent windows), each frame encoded once a run and
+    shared by the overlapping windows that hold it: K = 4 with 5-frame windows encodes 64 frames a batch of 32
+    instead of 160 (robomimic's BC-RNN likewise trains on runs of consecutive steps); 1: independent windows, the
+    study's batches"""
     max_episodes: int | None = None
     """train on the first N successful demos of the training split only (the dataset-size study)"""
     val_batches: int = 20
@@ -132,6 +138,14 @@ class BCFamily:
             raise SystemExit(f"error: --random-shift must be >= 0 pixels, got {args.random_shift}")
         if args.random_shift and not probe.images:
             raise SystemExit(f"error: --random-shift augments images; {args.model} sees the state itself")
+        if args.run_length < 1:
+            raise SystemExit(f"error: --run-length must be >= 1 step, got {args.run_length}")
+        if args.run_length > 1 and not probe.sequence:
+            raise SystemExit(f"error: --run-length shares the frames of overlapping windows; {args.model} sees one step")
+        if args.batch_size % args.run_length:
+            raise SystemExit(
+                f"error: --batch-size {args.batch_size} is not a whole number of runs of --run-length {args.run_length}"
+            )
         if args.bottleneck and not probe.images:
             raise SystemExit(f"error: --bottleneck is for image models; {args.model} sees the state itself")
         if args.bottleneck and args.aux_weight <= 0:
@@ -205,9 +219,19 @@ class BCFamily:
                 model.state_mean[E.VELOCITY_SLICE] = 0.0
         return model
 
-    def _rows_batch(self, ds, rows) -> dict:
-        x, a = ds.batch(rows)
+    def _rows_batch(self, ds, rows, runs=None) -> dict:
+        """The batch of dataset ``rows``; with ``runs`` (the run of each row), the windows' frames held once a run
+        (``BCDataset.shared_frames``): ``x`` the distinct frames, ``frame_index`` the windows, ``frame_run`` each
+        frame's run."""
         cfg = self.cfg
+        frame_index = frame_run = None
+        if runs is None:
+            x, a = ds.batch(rows)
+            first = ds.first_images(rows) if cfg.uses_first_frame else None
+        else:
+            frame_rows, frame_index, frame_run = ds.shared_frames(rows, runs)
+            x, a = ds.frames(frame_rows), ds.actions[torch.as_tensor(rows)]
+            first = ds.first_images(frame_rows) if cfg.uses_first_frame else None
         mask = None
         if cfg.chunk > 1:
             a, mask = ds.chunk_actions(rows, cfg.chunk)
@@ -217,22 +241,29 @@ class BCFamily:
             mask=mask,
             proprio=ds.proprio(rows) if cfg.uses_proprio else None,
             state=ds.states[torch.as_tensor(rows)] if cfg.images and cfg.aux_weight > 0 else None,
-            first=ds.first_images(rows) if cfg.uses_first_frame else None,
+            first=first,
+            frame_index=frame_index,
+            frame_run=frame_run,
         )
 
-    def batch(self, step: int, gen: torch.Generator, rng: np.random.Generator) -> dict:
-        n = self.args.batch_size
+    def _draw(self, n: int, gen: torch.Generator) -> torch.Tensor:
         if self.weights is None:
-            rows = torch.randint(len(self.ds), (n,), generator=gen)
+            return torch.randint(len(self.ds), (n,), generator=gen)
+        return torch.multinomial(self.weights, n, replacement=True, generator=gen)
+
+    def batch(self, step: int, gen: torch.Generator, rng: np.random.Generator) -> dict:
+        n, k = self.args.batch_size, self.args.run_length
+        if k == 1:
+            b = self._rows_batch(self.ds, self._draw(n, gen))
         else:
-            rows = torch.multinomial(self.weights, n, replacement=True, generator=gen)
-        b = self._rows_batch(self.ds, rows)
+            rows = self.ds.runs_of(self._draw(n // k, gen), k)
+            b = self._rows_batch(self.ds, rows.flatten(), torch.arange(n // k).repeat_interleave(k))
         if self.args.random_shift:
-            b["x"] = random_shift(b["x"], self.args.random_shift, gen)
+            b["x"] = random_shift(b["x"], self.args.random_shift, gen, groups=b["frame_run"])
         return b
 
     def loss(self, model: BCModel, b: dict):
-        return model.loss(b["x"], b["a"], b["proprio"], b["state"], b["first"], b["mask"])
+        return model.loss(b["x"], b["a"], b["proprio"], b["state"], b["first"], b["mask"], b.get("frame_index"))
 
     def validate(self, model: BCModel, device: torch.device) -> dict:
         from policies.train.device import to_device
