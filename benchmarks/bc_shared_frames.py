@@ -15,6 +15,8 @@ batch and the hours 40,000 steps would take.
 from __future__ import annotations
 
 import json
+import os
+import platform
 import time
 from dataclasses import dataclass, field
 
@@ -40,6 +42,10 @@ class Args:
     head_hidden: int = 64
     toggle_weight: float = 1.0
     residual: bool = False
+    out: str | None = None
+    """also write the numbers as JSON here (docs/bench/bc_shared_frames.json)"""
+    note: str = ""
+    """what else ran on the machine meanwhile, written beside the numbers"""
 
 
 def main(args: Args) -> dict:
@@ -95,7 +101,21 @@ def main(args: Args) -> dict:
         print(
             f"run length {k}: {sps:.2f} steps/s, {np.mean(frames[k]):.0f} frames a batch, 40,000 steps ~ {40000 / sps / 3600:.1f} h"
         )
-    print(json.dumps(dict(model=args.model, data=args.data, results=out)))
+    record = dict(
+        model=args.model,
+        data=args.data,
+        steps_per_round=args.steps,
+        rounds=args.rounds,
+        random_shift=args.random_shift,
+        machine=f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, 1 thread",
+        note=args.note,
+        results=out,
+    )
+    print(json.dumps(record))
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(record, f, indent=1)
+            f.write("\n")
     return out
 
 
