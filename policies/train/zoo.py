@@ -121,10 +121,14 @@ SHIPPED: dict[str, Shipped] = {
             "bc_state",
             "bc",
             "bc",
-            "the state MLP (bc_state) cloned from converted relocate demos",
-            "python -m policies.train_bc --model bc_state --data runs/bc/relocate_v3 --out runs/bc_train3/bc_state --steps 40000 "
-            "--head-hidden 256 --lr 1e-3 --ignore-velocities --toggle-weight 10",
-            _RELOCATE,
+            "the state MLP (bc_state) with robomimic's low-dim recipe for machine-generated data (1024 x 1024, batch "
+            "100, 200,000 steps at lr 1e-3, beta-NLL, EMA), training seed 0, the step chosen by rollouts on seeds "
+            "2000-2049: Table 1's front row in HLRelocate (92% on seeds 1000-1099)",
+            "RECIPE=rm_mg NLL_BETA=1 SEEDS=0 experiments/study2_table1.sh "
+            "(then python -m policies.export_checkpoint runs/bc_train/r12_bc_state_rm_mg_s0/best.pt "
+            "policies/checkpoints/bc_state.pt)",
+            [_d("runs/bc/relocate_state", "HLRelocate-v1", 0, 599)],
+            code="71264e2",
         ),
         Shipped(
             "bc_transformer",
