@@ -6,11 +6,14 @@
 The episodes of the evaluation folders (their ``summary.json`` and ``episodes.jsonl``; shards of one cell are fine)
 that ran out of their low-level steps are evaluated again, one seed a folder under ``--out``, with the same policy,
 options and seeds and ``--max-low-level-steps STEPS`` (``policies.evaluate --resume``: a finished seed is not rerun).
-The planner does not see the budget and an episode is a function of its seed, so each rerun repeats its episode's
-actions up to the old budget and then goes on; the report checks that prefix for every rerun. An episode solved
-within the old budget ends there under either budget, so the cell's rate at STEPS is its solved episodes plus the
-reruns solved, reported with its Wilson 95% interval once every timeout has been rerun. ``--shard K/N`` reruns the
-timeouts with index % N == K (two processes side by side); ``--report-only`` reruns nothing.
+The planner does not see the budget, so a rerun repeats its episode's actions up to the old budget and then goes
+on, as far as the episode is a function of its seed; the report checks that prefix for every rerun (a rerun in a fresh
+process can part from its episode where the physics or the motion planner is not bit-exact across processes; it is
+then a new episode of that seed at the larger budget). An episode solved within the old budget ends there, so the
+cell's rate at STEPS is its solved episodes plus the reruns solved, with its Wilson 95% interval, once every timeout
+has been rerun; ``exact`` says whether every prefix matched (otherwise the 40-step successes were not replayed and
+the rate is an estimate). ``--shard K/N`` reruns the timeouts with index % N == K (two processes side by side);
+``--report-only`` reruns nothing.
 """
 
 from __future__ import annotations
@@ -113,15 +116,16 @@ def main(args: Args) -> int:
     for r in reruns:
         print(
             f"  seed {r['seed']}: {'solved' if r['success'] else 'not solved'} in {r['steps']} steps"
-            f" (first {budget} actions {'equal' if r['prefix_equal'] else 'DIFFERENT'})"
+            f" (first {budget} actions {'equal' if r['prefix_equal'] else 'not equal: a new episode of that seed'})"
         )
-    if len(reruns) == len(timeouts) and all(r["prefix_equal"] for r in reruns):
+    if len(reruns) == len(timeouts):
         total = solved + out["rescued"]
         lo, hi = wilson(total, len(records))
-        out.update(successes_at_steps=total, success_rate_at_steps=total / len(records), ci95_at_steps=[lo, hi])
+        exact = all(r["prefix_equal"] for r in reruns)
+        out.update(successes_at_steps=total, success_rate_at_steps=total / len(records), ci95_at_steps=[lo, hi], exact=exact)
         print(
             f"  within {args.steps} steps: {total}/{len(records)} = {100 * total / len(records):.0f}%"
-            f" [{100 * lo:.0f}, {100 * hi:.0f}]"
+            f" [{100 * lo:.0f}, {100 * hi:.0f}]" + ("" if exact else " (an estimate: not every prefix matched)")
         )
     else:
         print(f"  {len(timeouts) - len(reruns)} timeouts not rerun yet: no rate at {args.steps} steps")
