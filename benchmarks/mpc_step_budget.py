@@ -11,8 +11,8 @@ on, as far as the episode is a function of its seed; the report checks that pref
 process can part from its episode where the physics or the motion planner is not bit-exact across processes; it is
 then a new episode of that seed at the larger budget). An episode solved within the old budget ends there, so the
 cell's rate at STEPS is its solved episodes plus the reruns solved, with its Wilson 95% interval, once every timeout
-has been rerun; ``exact`` says whether every prefix matched (otherwise the 40-step successes were not replayed and
-the rate is an estimate). ``--shard K/N`` reruns the timeouts with index % N == K (two processes side by side);
+has been rerun; ``exact`` says whether every prefix matched (otherwise the old budget's successes were not replayed
+and the rate is an estimate). ``--shard K/N`` reruns the timeouts with index % N == K (two processes side by side);
 ``--report-only`` reruns nothing.
 """
 
