@@ -12,7 +12,8 @@ process can part from its episode where the physics or the motion planner is not
 then a new episode of that seed at the larger budget). An episode solved within the old budget ends there, so the
 cell's rate at STEPS is its solved episodes plus the reruns solved, with its Wilson 95% interval, once every timeout
 has been rerun; ``exact`` says whether every prefix matched (otherwise the old budget's successes were not replayed
-and the rate is an estimate). ``--shard K/N`` reruns the timeouts with index % N == K (two processes side by side);
+and the rate is an estimate; the report then also gives the floor that counts only the reruns whose prefix matched,
+each parted rerun keeping its episode's old outcome). ``--shard K/N`` reruns the timeouts with index % N == K (two processes side by side);
 ``--report-only`` reruns nothing.
 """
 
@@ -111,6 +112,7 @@ def main(args: Args) -> int:
         steps=args.steps,
         reruns=reruns,
         rescued=sum(r["success"] for r in reruns),
+        rescued_exact=sum(r["success"] and r["prefix_equal"] for r in reruns),
     )
     print(f"{policy} on {env_id}: {solved}/{len(records)} within {budget} low-level steps, {len(timeouts)} timeouts")
     for r in reruns:
@@ -127,8 +129,17 @@ def main(args: Args) -> int:
             f"  within {args.steps} steps: {total}/{len(records)} = {100 * total / len(records):.0f}%"
             f" [{100 * lo:.0f}, {100 * hi:.0f}]" + ("" if exact else " (an estimate: not every prefix matched)")
         )
+        if not exact:  # the floor: a rerun that parted from its episode keeps that episode's 40-step outcome
+            floor = solved + out["rescued_exact"]
+            lo, hi = wilson(floor, len(records))
+            out.update(successes_exact_only=floor, ci95_exact_only=[lo, hi])
+            print(
+                f"  counting only the exact continuations: {floor}/{len(records)} = {100 * floor / len(records):.0f}%"
+                f" [{100 * lo:.0f}, {100 * hi:.0f}]"
+            )
     else:
-        print(f"  {len(timeouts) - len(reruns)} timeouts not rerun yet: no rate at {args.steps} steps")
+        left = len(timeouts) - len(reruns)
+        print(f"  {left} timeout{'s' * (left != 1)} not rerun yet: no rate at {args.steps} steps")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)
