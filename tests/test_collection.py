@@ -48,6 +48,33 @@ def test_oracle_action_solves_fixed_seeds(env_id, seeds):
         env.close()
 
 
+def test_the_motion_planners_random_restarts_repeat_after_an_episode_seed():
+    """mplib's IK restarts draw from the C library's rand(): the harness and the collectors reseed it every episode."""
+    from hl_tasks.motion import PandaMotionPlanner
+    from hl_tasks.seeding import seed_native_rng
+
+    env = make_env("HLRelocate-v1", control_mode="pd_joint_pos")
+    try:
+        env.reset(seed=0)
+        planner = PandaMotionPlanner(env).planner
+        q0 = np.asarray(env.unwrapped.agent.robot.get_qpos()[0].cpu().numpy(), dtype=np.float64)
+        goal = np.array([0.45, 0.2, 0.1, 0.0, 1.0, 0.0, 0.0])  # base frame, pointing down
+
+        def draw():
+            status, sols = planner.IK(goal, q0.copy())
+            return status, np.asarray(sols), planner.pinocchio_model.get_random_configuration()
+
+        seed_native_rng(3)
+        s1, sols1, r1 = draw()
+        seed_native_rng(3)
+        s2, sols2, r2 = draw()
+        _, _, r3 = draw()
+        assert s1 == s2 == "Success" and np.array_equal(sols1, sols2) and np.array_equal(r1, r2)
+        assert not np.array_equal(r2, r3)  # unseeded, the generator goes on
+    finally:
+        env.close()
+
+
 def test_out_of_workspace_action_is_a_clear_error_and_clipping_is_reported():
     from hl_tasks.actions import ActionError
     from hl_tasks.wrappers import HighLevelActionWrapper, HighLevelConfig
