@@ -22,7 +22,6 @@ from hl_tasks.low_level_sequences import RETREAT_STEPS, ForesightBabblingConfig,
 from hl_tasks.objects import BOWL_KINDS
 from hl_tasks.oracles import grasp_of, oracle_action
 from hl_tasks.random_policies import BabblingConfig, RandomPickPlaceConfig, babbling_keyframes, random_pick_place
-from hl_tasks.seeding import seed_native_rng
 from hl_tasks.sim_state import StateLog
 from hl_tasks.wrappers import HighLevelConfig, default_executor_config, plan_pick_place
 
@@ -149,7 +148,6 @@ class EpisodeCollector:
         t0 = time.perf_counter()
         env = self.env
         if reset:
-            seed_native_rng(seed)
             env.reset(seed=seed)
         u = env.unwrapped
         self._traj = TrajectoryRecord(env_states=StateLog(env))  # bound to this reset's scene

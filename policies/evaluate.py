@@ -49,7 +49,6 @@ import tyro
 
 from demos.writer import write_json_atomic
 from hl_tasks.parallel import ScaleArgs, WorkError, WorkerSpec, run_indexed, shard_of
-from hl_tasks.seeding import seed_native_rng
 
 
 @dataclass
@@ -192,7 +191,6 @@ def run_control_episode(policy, wenv, seed: int, video_every: int = 5, strips: b
     stopped early; ``score`` = steps with the object at the goal, ``success`` = succeeded at some step. Its strip
     rows (``CONTROL_STRIP_ROWS``) pair the frame at a step with the frame a fifth of the episode later."""
     t0 = time.perf_counter()
-    seed_native_rng(seed)
     obs = wenv.reset(seed=seed)
     policy.reset(wenv.env, seed)
     every = max(1, wenv.max_steps // CONTROL_STRIP_ROWS) if strips else 0
@@ -246,7 +244,6 @@ def run_control_episode(policy, wenv, seed: int, video_every: int = 5, strips: b
 def run_episode(policy, wenv, seed: int) -> tuple[dict, list, list]:
     """One episode; returns its record, the strip rows and the executed frames."""
     t0 = time.perf_counter()
-    seed_native_rng(seed)
     obs, _ = wenv.reset(seed=seed)
     policy.reset(wenv.env, seed)
     rows, frames = [], [obs["rgb"]]

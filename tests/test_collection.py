@@ -49,7 +49,7 @@ def test_oracle_action_solves_fixed_seeds(env_id, seeds):
 
 
 def test_the_motion_planners_random_restarts_repeat_after_an_episode_seed():
-    """mplib's IK restarts draw from the C library's rand(): the harness and the collectors reseed it every episode."""
+    """mplib's IK restarts draw from the C library's rand(): a seeded reset of a task reseeds it."""
     from hl_tasks.motion import PandaMotionPlanner
     from hl_tasks.seeding import seed_native_rng
 
@@ -71,6 +71,8 @@ def test_the_motion_planners_random_restarts_repeat_after_an_episode_seed():
         _, _, r3 = draw()
         assert s1 == s2 == "Success" and np.array_equal(sols1, sols2) and np.array_equal(r1, r2)
         assert not np.array_equal(r2, r3)  # unseeded, the generator goes on
+        env.reset(seed=3)  # a seeded reset of a task reseeds it as well
+        assert np.array_equal(draw()[2], r1)
     finally:
         env.close()
 

@@ -22,6 +22,7 @@ from mani_skill.utils.structs.pose import Pose
 from hl_tasks import geometry as G
 from hl_tasks.layout import Footprint, PlacementError
 from hl_tasks.objects import BUILDERS, OBJECT_SPECS, build_workspace_surface
+from hl_tasks.seeding import seed_native_rng
 
 PARK_X = 3.0  # parked objects rest on the table here, far outside the view and the reach
 
@@ -243,6 +244,8 @@ class HLTaskEnv(BaseEnv):
         self._target_grasp_width = torch.as_tensor([OBJECT_SPECS[t].grasp_width for t in targets], device=self.device)
 
     def reset(self, seed=None, options=None):
+        if seed is not None:  # the motion planner's IK restarts: an episode must not depend on the episodes before it
+            seed_native_rng(int(seed if np.ndim(seed) == 0 else np.ravel(seed)[0]))
         obs, info = super().reset(seed=seed, options=options)
         self._init_state = self.get_state_dict()
         self._goal_images = self._render_goal() if self.render_goal_at_reset and self._can_render() else None
