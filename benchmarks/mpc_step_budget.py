@@ -13,8 +13,8 @@ then a new episode of that seed at the larger budget). An episode solved within 
 cell's rate at STEPS is its solved episodes plus the reruns solved, with its Wilson 95% interval, once every timeout
 has been rerun; ``exact`` says whether every prefix matched (otherwise the old budget's successes were not replayed
 and the rate is an estimate; the report then also gives the floor that counts only the reruns whose prefix matched,
-each parted rerun keeping its episode's old outcome). ``--shard K/N`` reruns the timeouts with index % N == K (two processes side by side);
-``--report-only`` reruns nothing.
+each parted rerun keeping its episode's old outcome). ``--shard K/N`` reruns the timeouts with index % N == K (two
+processes side by side); ``--report-only`` reruns nothing.
 """
 
 from __future__ import annotations
