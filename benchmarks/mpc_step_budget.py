@@ -129,10 +129,11 @@ def main(args: Args) -> int:
             f"  within {args.steps} steps: {total}/{len(records)} = {100 * total / len(records):.0f}%"
             f" [{100 * lo:.0f}, {100 * hi:.0f}]" + ("" if exact else " (an estimate: not every prefix matched)")
         )
-        if not exact:  # the floor: a rerun that parted from its episode keeps that episode's 40-step outcome
-            floor = solved + out["rescued_exact"]
-            lo, hi = wilson(floor, len(records))
-            out.update(successes_exact_only=floor, ci95_exact_only=[lo, hi])
+        # the floor: a rerun that parted from its episode keeps that episode's outcome at the old budget
+        floor = solved + out["rescued_exact"]
+        lo, hi = wilson(floor, len(records))
+        out.update(successes_exact_only=floor, success_rate_exact_only=floor / len(records), ci95_exact_only=[lo, hi])
+        if not exact:
             print(
                 f"  counting only the exact continuations: {floor}/{len(records)} = {100 * floor / len(records):.0f}%"
                 f" [{100 * lo:.0f}, {100 * hi:.0f}]"

@@ -11,7 +11,8 @@
 # MPC_STEPS (default 40, the floor) is the episode's low-level step budget; another budget gets its own folder.
 # The learned visual MPC (VMPC=1): visual foresight's own data (--policy foresight: its candidates, then the retreat
 # out of view), the shipped predictor fine-tuned on it with --tail 18 (one candidate and its retreat, the query the
-# MPC makes), then visual_mpc with retreat=1 at perfect_mpc's budget on the same seeds.
+# MPC makes), then visual_mpc with retreat=1 at perfect_mpc's budget on the same seeds (40 low-level steps, whatever
+# MPC_STEPS says).
 # SEED=0 N=20 with --opt samples=100 snap=1 cost=l1_tol tolerance=0.05 reproduces the earlier rows.
 set -euo pipefail
 SEED=${SEED:-1000}; N=${N:-30}; PROCS=${PROCS:-2}

@@ -244,8 +244,8 @@ class HLTaskEnv(BaseEnv):
         self._target_grasp_width = torch.as_tensor([OBJECT_SPECS[t].grasp_width for t in targets], device=self.device)
 
     def reset(self, seed=None, options=None):
-        if seed is not None:  # the motion planner's IK restarts: an episode must not depend on the episodes before it
-            seed_native_rng(int(seed if np.ndim(seed) == 0 else np.ravel(seed)[0]))
+        if seed is not None and np.size(seed) > 0:  # the motion planner's IK restarts draw from the C rand()
+            seed_native_rng(int(np.ravel(seed)[0]))
         obs, info = super().reset(seed=seed, options=options)
         self._init_state = self.get_state_dict()
         self._goal_images = self._render_goal() if self.render_goal_at_reset and self._can_render() else None
