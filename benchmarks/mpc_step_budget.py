@@ -7,9 +7,9 @@ The episodes of the evaluation folders (their ``summary.json`` and ``episodes.js
 that ran out of their low-level steps are evaluated again, one seed a folder under ``--out``, with the same policy,
 options and seeds and ``--max-low-level-steps STEPS`` (``policies.evaluate --resume``: a finished seed is not rerun).
 The planner does not see the budget, so a rerun repeats its episode's actions up to the old budget and then goes
-on, as far as the episode is a function of its seed; the report checks that prefix for every rerun (a rerun in a fresh
-process can part from its episode where the physics or the motion planner is not bit-exact across processes; it is
-then a new episode of that seed at the larger budget). An episode solved within the old budget ends there, so the
+on, as far as the episode is a function of its seed; the report checks that prefix for every rerun (each rerun is
+the first episode of a fresh process, which can part from its episode where a later episode of a process would not,
+docs/notebook/planning.md; it is then a new episode of that seed at the larger budget). An episode solved within the old budget ends there, so the
 cell's rate at STEPS is its solved episodes plus the reruns solved, with its Wilson 95% interval, once every timeout
 has been rerun; ``exact`` says whether every prefix matched (otherwise the old budget's successes were not replayed
 and the rate is an estimate; the report then also gives the floor that counts only the reruns whose prefix matched,

@@ -3,8 +3,8 @@
 The motion planner's inverse kinematics (mplib 0.1.1, ``Planner.IK``) restarts from random joint configurations that
 pinocchio draws with the C library's ``rand()``: one process-wide generator that every earlier episode has advanced.
 An episode with a given seed could then plan differently as the first episode of a process than as the fifth, and a
-rerun in a fresh process could part from the recorded episode (docs/notebook/planning.md: whether this generator is
-all that made two reruns part is not shown; the physics under random actions repeats). ``seed_native_rng`` reseeds
+rerun in a fresh process could part from the recorded episode. (It was not what parted the two perfect_mpc reruns of
+docs/notebook/planning.md: those parted as first episodes of their processes.) ``seed_native_rng`` reseeds
 that generator at the start of each episode: every task of the pack calls it on a seeded ``reset`` (the tasks' base
 class), so the collectors, the harness, the converters and the benchmarks all get it.
 Python's, NumPy's and torch's own generators are left alone: a training process that runs selection rollouts keeps
