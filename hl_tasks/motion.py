@@ -7,6 +7,7 @@ A thin layer over ``mplib.Planner`` that drives a ManiSkill env in ``pd_joint_po
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -18,6 +19,34 @@ import sapien
 GRIPPER_OPEN_CMD, GRIPPER_CLOSED_CMD = 1.0, -1.0
 
 StepCallback = Callable[[np.ndarray, tuple], None]
+
+
+def _toppra_logging_once() -> None:
+    """Make ``toppra.setup_logging`` add its console handler once, not on every call.
+
+    mplib 0.1.1's ``plan_screw`` calls it before every time parametrization, and each call adds a new handler to the
+    ``toppra`` logger: a process that plans for hours (``perfect_mpc`` plans thousands of moves an episode) collects
+    hundreds of thousands, each added after a scan of the whole list (so every plan is slower than the one before),
+    and every toppra message would be printed once per handler. The level it sets is kept.
+    """
+    import toppra
+
+    original = toppra.setup_logging
+    if getattr(original, "adds_one_handler", False):
+        return
+
+    def setup_logging(level="WARN"):
+        logger = logging.getLogger("toppra")
+        if logger.handlers:
+            logger.setLevel(level)
+        else:
+            original(level)
+
+    setup_logging.adds_one_handler = True  # type: ignore[attr-defined]
+    toppra.setup_logging = setup_logging
+
+
+_toppra_logging_once()
 
 
 class MotionError(RuntimeError):

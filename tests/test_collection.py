@@ -77,6 +77,27 @@ def test_the_motion_planners_random_restarts_repeat_after_an_episode_seed():
         env.close()
 
 
+def test_screw_plans_do_not_pile_up_log_handlers():
+    """mplib's plan_screw sets up toppra's logging on every plan; the console handler is added once."""
+    import logging
+
+    from hl_tasks.motion import PandaMotionPlanner
+
+    env = make_env("HLRelocate-v1", control_mode="pd_joint_pos")
+    try:
+        env.reset(seed=0)
+        planner = PandaMotionPlanner(env).planner
+        q0 = np.asarray(env.unwrapped.agent.robot.get_qpos()[0].cpu().numpy(), dtype=np.float64)
+        counts = []
+        for z in (0.15, 0.12, 0.1):
+            res = planner.plan_screw(np.array([0.45, 0.1, z, 0.0, 1.0, 0.0, 0.0]), q0, time_step=0.05)
+            assert res["status"] == "Success"
+            counts.append(len(logging.getLogger("toppra").handlers))
+        assert counts == [1, 1, 1]
+    finally:
+        env.close()
+
+
 def test_out_of_workspace_action_is_a_clear_error_and_clipping_is_reported():
     from hl_tasks.actions import ActionError
     from hl_tasks.wrappers import HighLevelActionWrapper, HighLevelConfig
