@@ -270,6 +270,30 @@ def test_keypoint_encoder_finds_a_bright_spot():
     assert e[0, 0] > 0.8 and abs(e[0, 1]) < 0.1 and e[1, 1] > 0.8 and abs(e[1, 0]) < 0.1, e
 
 
+def test_keypoint_moments_are_the_spatial_softmax_moments_with_their_gradients():
+    """The one-product form of the keypoints equals the moments written out over the grid, values and gradients."""
+    from policies.bc.models import KeypointCNN
+
+    torch.manual_seed(0)
+    enc = KeypointCNN(channels=3, size=16, feature=8, maps=4)
+    x = torch.rand(3, 3, 16, 16, requires_grad=True)
+    kp = enc.keypoints(x)
+    h = enc.convs(x).flatten(2)
+    p = torch.softmax(h, dim=-1)
+    lin = torch.linspace(-1, 1, 8)
+    gx, gy = lin.repeat(8), lin.repeat_interleave(8)  # column (x) varies fastest, as the maps flatten
+    mx, my = (p * gx).sum(-1), (p * gy).sum(-1)
+    vx, vy = (p * gx * gx).sum(-1) - mx**2, (p * gy * gy).sum(-1) - my**2
+    cxy = (p * gx * gy).sum(-1) - mx * my
+    tot = vx + vy
+    want = torch.stack([mx, my, tot.sqrt(), (vx - vy) / tot, 2 * cxy / tot, h.amax(-1)], dim=-1)
+    assert torch.allclose(kp, want, atol=1e-5)
+    w = torch.randn_like(kp)
+    (g_kp,) = torch.autograd.grad((kp * w).sum(), x, retain_graph=True)
+    (g_want,) = torch.autograd.grad((want * w).sum(), x)
+    assert torch.allclose(g_kp, g_want, atol=1e-5)  # random maps have no tied maxima
+
+
 def test_configs_of_earlier_checkpoints_keep_their_architecture():
     old = {
         k: v

@@ -280,21 +280,23 @@ class KeypointCNN(nn.Module):
         )
         side = (size + 1) // 2
         lin = torch.linspace(-1.0, 1.0, side)
-        self.register_buffer("grid_x", lin[None, :].expand(side, side).reshape(-1), persistent=False)
-        self.register_buffer("grid_y", lin[:, None].expand(side, side).reshape(-1), persistent=False)
+        gx, gy = lin[None, :].expand(side, side).reshape(-1), lin[:, None].expand(side, side).reshape(-1)
+        # the five raw moments' weights as one (5, side * side) matrix: a single product per batch, which costs a
+        # fraction of five broadcast products and their sums (and of their backward passes)
+        self.register_buffer("moment_weights", torch.stack([gx, gy, gx * gx, gy * gy, gx * gy]), persistent=False)
         self.fc = nn.Linear(self.per_map * maps, feature)
 
     def keypoints(self, x: torch.Tensor) -> torch.Tensor:
         """(n, maps, 6): x, y, spread, elongation cos / sin of the double angle, peak."""
         h = self.convs(x).flatten(2)  # (n, maps, side * side)
         p = torch.softmax(h, dim=-1)
-        gx, gy = self.grid_x, self.grid_y
-        mx, my = (p * gx).sum(-1), (p * gy).sum(-1)
-        vx = (p * gx * gx).sum(-1) - mx * mx
-        vy = (p * gy * gy).sum(-1) - my * my
-        cxy = (p * gx * gy).sum(-1) - mx * my
+        mx, my, mxx, myy, mxy = F.linear(p, self.moment_weights).unbind(-1)
+        vx = mxx - mx * mx
+        vy = myy - my * my
+        cxy = mxy - mx * my
         tot = (vx + vy).clamp_min(1e-6)
-        return torch.stack([mx, my, tot.sqrt(), (vx - vy) / tot, 2 * cxy / tot, h.amax(-1)], dim=-1)
+        peak = h.max(-1).values  # the gradient goes to one maximum (amax would split it over ties, at 3x the cost)
+        return torch.stack([mx, my, tot.sqrt(), (vx - vy) / tot, 2 * cxy / tot, peak], dim=-1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return F.relu(self.fc(self.keypoints(x).flatten(1)))
