@@ -10,7 +10,8 @@ so the actions replay); optionally the scene camera's frame at every step. Writt
     traj/actions (N, A) float32          traj/expert_actions (N, A) float32
     traj/obs (N + 1, D) float32          traj/success, is_obj_at_goal, terminated, truncated, fail (N,) bool
     traj/env_states/{actors,articulations}/<name> (N + 1, S) float32
-    traj/rgb (N + 1, H, W, 3) uint8, traj/depth (N + 1, H, W) int16 mm (with images)
+    traj/rgb (N + 1, H, W, 3) uint8 and traj/depth (N + 1, H, W) int16 mm (with images; depth where the
+    camera gives one)
     attrs: format, format_version, env_id, episode_index, seed, success, success_at_end, num_steps, noise,
            control_mode, control_freq, source, target_kind, labeler, env_kwargs_json, seconds
 """
@@ -44,6 +45,7 @@ class ControlEpisode:
     obs: np.ndarray
     rgb: np.ndarray | None
     depth: np.ndarray | None
+    """None without images, or where the camera gives no depth (panda-gym's)"""
     at_goal: np.ndarray
     step_success: np.ndarray
     env_states: Any
@@ -79,9 +81,9 @@ def write_control_episode(out_dir: str, c: ControlEpisode) -> str:
         ):
             t.create_dataset(key, data=np.asarray(val, bool))
         write_states(t.create_group("env_states"), c.env_states)
-        if c.rgb is not None:
-            t.create_dataset("rgb", data=c.rgb, compression="gzip", compression_opts=4)
-            t.create_dataset("depth", data=c.depth, compression="gzip", compression_opts=4)
+        for key, frames in (("rgb", c.rgb), ("depth", c.depth)):
+            if frames is not None:
+                t.create_dataset(key, data=frames, compression="gzip", compression_opts=4)
         attrs = dict(
             format=CONTROL_FORMAT,
             format_version=CONTROL_FORMAT_VERSION,

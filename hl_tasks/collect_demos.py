@@ -6,6 +6,8 @@
     python -m hl_tasks.collect_demos --out DIR --resume    # continue an interrupted collection
     python -m hl_tasks.collect_demos --env HLCubeToGoal-v1 --num-episodes 3000 --seed 10000 --num-procs 2
                                # the behaviour-cloning study's setting: its reactive expert, state + image every step
+    python -m hl_tasks.collect_demos --env PandaPickAndPlace-v3 --num-episodes 3000 --seed 10000 --no-images
+                               # the same expert in panda-gym itself, the study's simulator (the [pandagym] extra)
 
     python -m hl_tasks.collect_demos ... --backend ray --num-procs 16 --ray-address auto   # on a Ray cluster
     python -m hl_tasks.collect_demos ... --shard 3/8 --out DIR_3   # one task of a job array (then demos.merge)
@@ -19,7 +21,8 @@ the only writer: every finished episode is written atomically to ``DIR/episodes/
 failure reasons. Shards (``--shard K/N``: the episodes with ``i % N == K``) are joined, indices kept, by
 ``python -m demos.merge --out ALL DIR_0 ... DIR_N-1``. A control task (``HLCubeToGoal-v1``) writes control
 episodes instead (``demos.control_episode``: the state, the 96x96 frame, the expert's action and the env state
-at every step), one file each, with the same resume, workers and manifest; its shards are joined by
+at every step), one file each, with the same resume, workers and manifest (panda-gym's ``PandaPickAndPlace-v3``
+likewise, ``hl_tasks.panda_gym_setting``); their shards are joined by
 ``python -m policies.bc.merge`` (the behaviour-cloning data's join, by episode index).
 """
 
@@ -37,7 +40,12 @@ import tyro
 
 from demos.format import EPISODES_DIR, MANIFEST_JSON
 from demos.reader import DatasetError, episode_index_of, episode_paths, load_manifest, read_episode
+from hl_tasks.panda_gym_setting import PANDA_GYM_ENV_ID
 from hl_tasks.parallel import ScaleArgs, WorkError, WorkerSpec, run_indexed, shard_of
+from hl_tasks.tasks import CONTROL_TASK_IDS
+
+CONTROL_ENV_IDS = CONTROL_TASK_IDS + (PANDA_GYM_ENV_ID,)
+"""the tasks with a reactive expert: this pack's, and panda-gym's own (the behaviour-cloning study's simulator)"""
 
 DEFAULT_ENV = "HLPlaceRoundBowl-v1"
 
@@ -54,7 +62,8 @@ class Args(ScaleArgs):
     """oracle: the scripted task expert; random: random pick-and-place; babbling: 20 random end-effector moves;
     foresight: random visual-foresight candidates (5 displacements x 3 steps, biased down, autograsp), then the
     retreat out of view, the data of a low-level MPC model that predicts the arm-free frame (needs --T 33 or
-    18); expert: a control task's reactive expert (HLCubeToGoal-v1; its only policy, chosen by itself)"""
+    18); expert: a control task's reactive expert (HLCubeToGoal-v1, PandaPickAndPlace-v3; their only policy, chosen
+    by itself)"""
     seed: int = 0
     """seed of episode 0; episode i uses seed + i"""
     image_size: int = 64
@@ -70,6 +79,8 @@ class Args(ScaleArgs):
     place_in_bowl_prob: float = 0.0
     """random policy: probability that an episode with a bowl and another object in the scene puts that
     object in the bowl (``RandomPickPlaceConfig.place_in_bowl_prob``; 0: every place uniform)"""
+    images: bool = True
+    """control tasks: record the camera's frame at every step (--no-images: the state only, for state models)"""
     quiet: bool = False
     """no progress bar"""
 
@@ -84,8 +95,8 @@ def check_args(args: Args) -> str:
 
     import hl_tasks
 
-    if args.env not in hl_tasks.TASK_IDS + hl_tasks.CONTROL_TASK_IDS:
-        known = ", ".join(hl_tasks.TASK_IDS + hl_tasks.CONTROL_TASK_IDS)
+    if args.env not in hl_tasks.TASK_IDS + CONTROL_ENV_IDS:
+        known = ", ".join(hl_tasks.TASK_IDS + CONTROL_ENV_IDS)
         hint = " (a ManiSkill task, but not an hl-tasks one)" if args.env in REGISTERED_ENVS else ""
         raise CollectError(f"unknown env id {args.env!r}{hint}; choose one of: {known}")
     if is_control(args) and args.policy == "oracle":
@@ -98,6 +109,8 @@ def check_args(args: Args) -> str:
                 f"{', '.join('--' + k.replace('_', '-') for k in changed)} do(es) not apply to the control task {args.env} "
                 "(its camera is 96x96 and it has no pick-and-place)"
             )
+    if not args.images and not is_control(args):
+        raise CollectError(f"--no-images is for the control tasks; {args.env}'s examples are their keyframe images")
     if is_control(args) != (args.policy == "expert"):
         raise CollectError(
             f"--policy {args.policy} does not apply to {args.env}: "
@@ -149,9 +162,7 @@ def check_args(args: Args) -> str:
 
 def is_control(args: Args) -> bool:
     """Whether the task is a closed-loop control task (control episodes, ``demos.control_episode``)."""
-    import hl_tasks
-
-    return args.env in hl_tasks.CONTROL_TASK_IDS
+    return args.env in CONTROL_ENV_IDS
 
 
 def control_status(success: bool) -> str:
@@ -230,10 +241,15 @@ class CollectWorker:
         torch.set_num_threads(1)
         a = Args(**args_dict)
         self.seed = a.seed
+        if a.policy == "expert" and a.env == PANDA_GYM_ENV_ID:
+            from hl_tasks.panda_gym_setting import PandaGymCollector
+
+            self.collector = PandaGymCollector(a.images)
+            return
         if a.policy == "expert":
             from hl_tasks.control_collection import ControlCollector
 
-            self.collector = ControlCollector(a.env)
+            self.collector = ControlCollector(a.env, a.images)
             return
         self.collector = EpisodeCollector(
             CollectConfig(a.env, a.policy, a.image_size, a.T, a.pick_object_prob, a.pick_jitter, a.place_in_bowl_prob)

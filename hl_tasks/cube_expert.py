@@ -19,6 +19,8 @@ STEP = 0.1
 
 @dataclass(frozen=True)
 class CubeExpertConfig:
+    step: float = STEP
+    """m of the hand's move for a normalised translation of 1 (panda-gym: 0.05)"""
     gain: float = 1.0
     """fraction of the remaining distance asked for in one step (before the [-1, 1] clip)"""
     hover: float = 0.06
@@ -47,5 +49,5 @@ def cube_expert_action(state: np.ndarray, cfg: CubeExpertConfig = CubeExpertConf
         else:  # over it: down to it, and close once there
             target, grip = cube.copy(), (-1.0 if abs(to_cube[2]) <= cfg.grasp_z else 1.0)
     target[2] = max(target[2], CUBE_HALF * 0.5)
-    move = np.clip(cfg.gain * (target - tcp) / STEP, -1.0, 1.0)
+    move = np.clip(cfg.gain * (target - tcp) / cfg.step, -1.0, 1.0)
     return np.r_[move, grip].astype(np.float32)

@@ -389,10 +389,10 @@ def summarize(records: list[dict], args: Args, policy, options: dict) -> dict:
 
 def _max_steps(args: Args, policy) -> int:
     if policy.kind == "control":
-        from policies.bc.cube_env import CUBE_ENV_ID
+        from policies.bc.cube_env import CUBE_ENV_IDS
         from policies.bc.env import EPISODE_STEPS
 
-        if args.env == CUBE_ENV_ID:
+        if args.env in CUBE_ENV_IDS:  # 50 steps in the study's setting, panda-gym's included
             from hl_tasks.tasks.cube_to_goal import EPISODE_STEPS as CUBE_STEPS
 
             return args.max_control_steps or CUBE_STEPS
@@ -455,7 +455,7 @@ class EpisodeWorker:
         freeze_startup_heap()  # after the policy's imports and weights, before its env
         env_kwargs = parse_env_kwargs(args.env_kwarg)
         if self.policy.kind == "control":
-            from policies.bc.cube_env import CUBE_ENV_ID, CubeControlWrapper, setting_of
+            from policies.bc.cube_env import cube_control_wrapper, setting_of
             from policies.bc.env import ControlWrapper
 
             if env_kwargs:
@@ -466,8 +466,9 @@ class EpisodeWorker:
                     f"{args.policy} acts in the BC {setting!r} setting, but {args.env} is a {setting_of(args.env)!r} task "
                     f"(HLCubeToGoal-v1 is 'cube', the relocation tasks 'relocate'); pass a checkpoint of this task's setting"
                 )
-            if args.env == CUBE_ENV_ID:
-                self.wenv = CubeControlWrapper(_max_steps(args, self.policy), images=getattr(self.policy, "needs_images", True))
+            if setting_of(args.env) == "cube":
+                images = getattr(self.policy, "needs_images", True)
+                self.wenv = cube_control_wrapper(args.env, _max_steps(args, self.policy), images=images)
             else:
                 self.wenv = ControlWrapper(
                     args.env,

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # One-step set-up for hl-tasks on a fresh machine (idempotent; a second run takes seconds).
-#   1. creates .venv with Python 3.11 and installs the package with its [dev] and [cluster] (Ray) extras;
+#   1. creates .venv with Python 3.11 and installs the package with its [dev], [cluster] (Ray) and [pandagym]
+#      (panda-gym, the behaviour-cloning study's simulator) extras;
 #   2. makes sure SAPIEN finds a Vulkan render device. On Debian 12 as root with none, it installs
 #      Mesa >= 24.3 (lavapipe) from bookworm-backports, reusing the URIs of the machine's own Debian
 #      source; elsewhere it stops and says what to install.
@@ -27,9 +28,9 @@ fi
 STAMP="$VENV/.hl_tasks_installed"
 WANT="$(cat pyproject.toml | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$WANT" ]; then
-    log "installing hl-tasks[dev,cluster] into $VENV (first run: a few minutes)"
+    log "installing hl-tasks[dev,cluster,pandagym] into $VENV (first run: a few minutes)"
     "$VENV/bin/python" -m pip install -q --upgrade "pip>=23" >/dev/null
-    "$VENV/bin/python" -m pip install -q -e ".[dev,cluster]"
+    "$VENV/bin/python" -m pip install -q -e ".[dev,cluster,pandagym]"
     echo "$WANT" > "$STAMP"
 else
     log "package already installed ($VENV)"

@@ -43,14 +43,22 @@ class RandomPolicy(Policy):
 @register("cube_expert")
 class CubeExpertPolicy(Policy):
     """HLCubeToGoal-v1's reactive scripted expert (``hl_tasks.cube_expert``), from the study's state: the expert
-    row of the behaviour-cloning study's Table 1."""
+    row of the behaviour-cloning study's Table 1; in panda-gym's PandaPickAndPlace-v3 with its settings there
+    (``hl_tasks.panda_gym_setting.PANDA_GYM_EXPERT``)."""
 
     kind = "control"
     setting = "cube"
     needs_images = False
     needs_views = ()
 
+    def reset(self, env, seed: int) -> None:
+        from hl_tasks.cube_expert import CubeExpertConfig
+        from hl_tasks.panda_gym_setting import PANDA_GYM_ENV_ID, PANDA_GYM_EXPERT
+
+        super().reset(env, seed)
+        self.cfg = PANDA_GYM_EXPERT if env.spec is not None and env.spec.id == PANDA_GYM_ENV_ID else CubeExpertConfig()
+
     def act(self, obs, env) -> Decision:
         from hl_tasks.cube_expert import cube_expert_action
 
-        return Decision(cube_expert_action(obs["state"]))
+        return Decision(cube_expert_action(obs["state"], self.cfg))

@@ -11,7 +11,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from hl_tasks.panda_gym_setting import PANDA_GYM_ENV_ID
+
 CUBE_ENV_ID = "HLCubeToGoal-v1"
+CUBE_ENV_IDS = (CUBE_ENV_ID, PANDA_GYM_ENV_ID)
+"""the tasks of the 'cube' setting: this pack's, and panda-gym's own as a cross-check (``hl_tasks.panda_gym_setting``)"""
 SETTINGS = ("relocate", "cube")
 """``relocate``: HLRelocate-v1 etc. with converted motion-planned demos (``policies.bc.env``); ``cube``: this one"""
 
@@ -28,8 +32,15 @@ def proprio_index(setting: str) -> list[int]:
 
 
 def setting_of(env_id: str) -> str:
-    """The BC setting an env id belongs to."""
-    return "cube" if env_id == CUBE_ENV_ID else "relocate"
+    """The BC setting an env id belongs to (panda-gym's ``PandaPickAndPlace-v3``, the cross-check, is 'cube')."""
+    return "cube" if env_id in CUBE_ENV_IDS else "relocate"
+
+
+def cube_control_wrapper(env_id: str, max_steps: int | None = None, images: bool = True):
+    """The harness's env of a 'cube' setting task: ``CubeControlWrapper`` or ``PandaGymControlWrapper``."""
+    if env_id == PANDA_GYM_ENV_ID:
+        return PandaGymControlWrapper(max_steps, images)
+    return CubeControlWrapper(max_steps, images)
 
 
 def cube_image_input(rgb) -> torch.Tensor:
@@ -81,6 +92,47 @@ class CubeControlWrapper:
 
     def frame(self) -> np.ndarray:
         return self.u.render_scene_camera()["rgb"][0].cpu().numpy()
+
+    def close(self) -> None:
+        self.env.close()
+
+
+class PandaGymControlWrapper:
+    """panda-gym's ``PandaPickAndPlace-v3`` with ``CubeControlWrapper``'s interface (``obs`` without depth: its camera
+    gives none); ``success`` and ``at_goal`` are both panda-gym's ``is_success`` at the step."""
+
+    picks = False
+
+    def __init__(self, max_steps: int | None = None, images: bool = True):
+        from hl_tasks.panda_gym_setting import EPISODE_STEPS, make_panda_gym
+
+        self.env = make_panda_gym()
+        self.max_steps, self.images = max_steps or EPISODE_STEPS, images
+        self.t = 0
+        self._o = None
+
+    def _obs(self) -> dict:
+        from hl_tasks.panda_gym_setting import panda_gym_state
+
+        out = dict(state=panda_gym_state(self._o), target_kind="cube")
+        if self.images:
+            out["rgb"] = self.env.render()
+        return out
+
+    def reset(self, seed: int) -> dict:
+        self._o, _ = self.env.reset(seed=seed)
+        self.t = 0
+        return self._obs()
+
+    def step(self, action) -> tuple[dict, dict, bool]:
+        a = np.clip(np.asarray(action, np.float32).reshape(4), -1.0, 1.0)
+        self._o, _, _, _, info = self.env.step(a)
+        self.t += 1
+        ok = bool(info["is_success"])
+        return self._obs(), dict(success=ok, at_goal=ok), self.t >= self.max_steps
+
+    def frame(self) -> np.ndarray:
+        return self.env.render()
 
     def close(self) -> None:
         self.env.close()

@@ -22,10 +22,10 @@ class BCDataError(RuntimeError):
 
 
 def _images_of(path: str, t) -> dict:
-    """The scene camera's frames of an open episode's ``traj`` group: ``rgb``, ``depth``."""
+    """The scene camera's frames of an open episode's ``traj`` group: ``rgb``, and ``depth`` where it was recorded."""
     if "rgb" not in t:
         raise BCDataError(f"{path}: converted without images (--images)")
-    return dict(rgb=t["rgb"][()], depth=t["depth"][()])
+    return dict(rgb=t["rgb"][()], **({"depth": t["depth"][()]} if "depth" in t else {}))
 
 
 def read_bc_images(path: str) -> dict:
@@ -187,7 +187,7 @@ class BCDataset(torch.utils.data.Dataset):
             if images:
                 e.update(read_bc_images(p))
                 if setting_of(str(e["attrs"]["env_id"])) == "cube":
-                    e.pop("depth")  # RGB only in this setting: its depth is never held (2.2 GB for 2,400 demos)
+                    e.pop("depth", None)  # RGB only in this setting: its depth is never held (2.2 GB for 2,400 demos)
             eps.append(e)
             if max_episodes is not None and len(eps) >= max_episodes:
                 break
