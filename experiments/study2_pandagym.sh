@@ -3,9 +3,9 @@
 # reactive expert of HLCubeToGoal-v1 (hl_tasks.panda_gym_setting: panda-gym's 5 cm action scale, its looser grip),
 # 3,000 of its demos (seeds 10000-12999; 2,400 train by the index split), then bc_state in Table 1's cube recipe
 # (experiments/study2_table1_cube.sh) with beta-NLL and with the study's plain NLL, each chosen by rollouts on seeds
-# 2000+ and tested on 200 episodes (seeds 1000-1199). Table 1's panda-gym rows: this, then MODELS=bc_lstm BETAS=1 and
-# MODELS=bc_transformer BETAS=1 (the expert and the demos are kept and skipped on a rerun). IMAGES=1 collects the 96x96 frames too (about 3.5 s an episode
-# on one core instead of 0.5 s) and adds bc_cnn to MODELS' default.
+# 2000+ and tested on 200 episodes (seeds 1000-1199). Table 1's panda-gym rows: this, then MODELS=bc_lstm BETAS=1
+# and MODELS=bc_transformer BETAS=1 (the expert and the demos are kept and skipped on a rerun). IMAGES=1 collects the
+# 96x96 frames too (about 3 s an episode on one core instead of 0.3 s) and adds bc_cnn to MODELS' default.
 set -euo pipefail
 IMAGES=${IMAGES:-0}; STEPS=${STEPS:-40000}; PROCS=${PROCS:-2}
 data=runs/demos/pandagym3000; img="--no-images"
