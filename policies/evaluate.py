@@ -56,7 +56,7 @@ class Args(ScaleArgs):
     policy: str
     """registered policy name"""
     env: str = ""
-    """task id, e.g. HLRelocate-v1"""
+    """task id, e.g. HLRelocate-v1 (control policies also PandaPickAndPlace-v3, panda-gym's own, the [pandagym] extra)"""
     out: str = ""
     """output folder"""
     episodes: int = 20
