@@ -57,7 +57,7 @@ def test_the_reactive_expert_solves_test_seeds():
 
 
 def test_demos_train_both_model_kinds_that_run_in_the_harness(tmp_path):
-    from hl_tasks.collect_demos import Args, run_collection
+    from hl_tasks.collect_demos import Args, CollectError, run_collection
     from policies.bc.data import BCDataError, BCDataset, read_bc_episode
     from policies.bc.train import Args as TrainArgs
     from policies.bc.train import train
@@ -79,6 +79,8 @@ def test_demos_train_both_model_kinds_that_run_in_the_harness(tmp_path):
     assert state_only["complete"]
     with pytest.raises(BCDataError, match="converted without images"):
         read_bc_episode(str(tmp_path / "s" / "episodes" / "ep_000000.h5"))
+    with pytest.raises(CollectError, match="--no-images is for the control tasks"):
+        run_collection(Args(env="HLRelocate-v1", images=False, out=str(tmp_path / "x")), log=lambda *_: None)
 
     expert = evaluate(
         EvalArgs(policy="cube_expert", env=PANDA_GYM_ENV_ID, out=str(tmp_path / "ex"), episodes=2, seed=1000, quiet=True)
