@@ -392,10 +392,12 @@ def _max_steps(args: Args, policy) -> int:
         from policies.bc.cube_env import CUBE_ENV_IDS
         from policies.bc.env import EPISODE_STEPS
 
-        if args.env in CUBE_ENV_IDS:  # 50 steps in the study's setting, panda-gym's included
+        if args.env in CUBE_ENV_IDS:
+            from hl_tasks.panda_gym_setting import EPISODE_STEPS as PANDA_GYM_STEPS
+            from hl_tasks.panda_gym_setting import PANDA_GYM_ENV_ID
             from hl_tasks.tasks.cube_to_goal import EPISODE_STEPS as CUBE_STEPS
 
-            return args.max_control_steps or CUBE_STEPS
+            return args.max_control_steps or (PANDA_GYM_STEPS if args.env == PANDA_GYM_ENV_ID else CUBE_STEPS)
         return args.max_control_steps or EPISODE_STEPS
     return args.max_steps if policy.kind == "high_level" else args.max_low_level_steps
 
