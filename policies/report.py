@@ -174,6 +174,14 @@ def picks(paths: list[str]) -> str:
 
 def main(argv: list[str]) -> int:
     tables = {"prediction": prediction, "evaluation": evaluation, "bc": bc, "picks": picks}
+    if "-h" in argv or "--help" in argv:
+        print(__doc__)
+        return 0
+    known = {"--check"} if not argv or argv[0] not in tables else {"--eval-root"} if argv[0] == "bc" else set()
+    unknown = [a for a in argv if a.startswith("-") and a not in known]
+    if unknown:
+        print(f"error: unknown option {unknown[0]} (see python -m policies.report --help)", file=sys.stderr)
+        return 2
     if not argv or argv == ["--check"]:
         from policies.results_page import SummaryError, build_all, with_headline
 

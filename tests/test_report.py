@@ -240,3 +240,14 @@ def test_a_training_curve_without_a_known_metric_is_an_error_naming_the_file(tmp
     (tmp_path / "training" / "odd.jsonl").write_text(json.dumps(dict(step=10, val_loss=0.1)) + "\n")
     with pytest.raises(SummaryError, match="odd.jsonl: no validation metric"):
         figure_training(str(tmp_path), str(tmp_path / "curves.png"))
+
+
+def test_help_prints_the_usage_and_an_unknown_option_is_an_error_naming_it(capsys):
+    assert report.main(["bc", "--help"]) == 0
+    assert "python -m policies.report bc" in capsys.readouterr().out
+    assert report.main(["bc", "--eval-roots", "runs/eval/x", "runs/bc_train/y"]) == 2
+    assert "unknown option --eval-roots" in capsys.readouterr().err
+    assert report.main(["--chek"]) == 2
+    assert "unknown option --chek" in capsys.readouterr().err
+    assert report.main(["evaluation", "--eval-root", "x", "y.json"]) == 2
+    assert "unknown option --eval-root" in capsys.readouterr().err
