@@ -2,7 +2,8 @@
 # Study 2, Table 1 in the study's own setting (HLCubeToGoal-v1): 3,000 expert demos (seeds 10000-12999; 2,400 train
 # by the index split), the six models in the study's form (head 64/32, plain NLL, uniform rows, no residual, the
 # plain CNN on the 96x96 RGB frame alone) with the shared schedule and EMA, each checkpoint chosen by rollouts on
-# seeds 2000+, then 200 test episodes (seeds 1000-1199). MODELS= picks a subset.
+# seeds 2000+, then 200 test episodes (seeds 1000-1199). MODELS= picks a subset; SIDE_BY_SIDE=1 trains and tests
+# them at once, one process (one torch thread) each: two models on the two cores.
 set -euo pipefail
 MODELS=${MODELS:-"bc_state bc_lstm bc_transformer bc_cnn bc_cnn_lstm bc_cnn_transformer"}
 STEPS=${STEPS:-40000}
@@ -15,7 +16,8 @@ RUN_LENGTH=${RUN_LENGTH:-1}   # sequence models: batches of runs of K consecutiv
     --out runs/demos/cube3000 --resume
 [ "${SKIP_COLLECT:-0}" = 1 ] || python -m policies.evaluate --policy cube_expert --env HLCubeToGoal-v1 --episodes 200 --seed 1000 \
     --out runs/eval/cube/expert --resume
-for m in $MODELS; do
+model() {
+  local m=$1 run aug
   run=cube_${m}_b$NLL_BETA; aug=""
   if [ "$SHIFT" != 0 ] && [[ $m == bc_cnn* ]]; then run=${run}_shift$SHIFT; aug="--random-shift $SHIFT"; fi
   if [ "$PROPRIO" = on ] && [[ $m == bc_cnn* ]]; then run=${run}_proprio; aug="$aug --proprio on"; fi
@@ -25,5 +27,10 @@ for m in $MODELS; do
       --select-episodes $SELECT_EPISODES --auto-resume
   python -m policies.evaluate --policy $m --env HLCubeToGoal-v1 --episodes 200 --seed 1000 --no-videos --no-strips \
       --opt ckpt=runs/bc_train/$run/best.pt --out runs/eval/cube/$run --resume
+}
+for m in $MODELS; do
+  if [ "${SIDE_BY_SIDE:-0}" = 1 ]; then model $m & else model $m; fi
 done
+fail=0; for j in $(jobs -p); do wait $j || fail=1; done
+[ $fail = 0 ] || { echo "a model failed (its log above); rerun the same command to resume" >&2; exit 1; }
 python -m policies.report bc --eval-root runs/eval/cube runs/bc_train/cube_*
