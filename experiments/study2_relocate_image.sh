@@ -18,6 +18,9 @@ python -m hl_tasks.collect_demos --env HLRelocate-v1 --num-episodes 600 --num-pr
 python -m policies.bc.convert --src runs/demos/relocate600 --out runs/bc/relocate_images --num-procs 2 --resume
 common="--data runs/bc/relocate_images --readout absolute --bottleneck --first-frame --nll-beta 1 \
   --random-shift $SHIFT --select-by rollouts --auto-resume"
+# one torch thread a process when the variants share the two cores: two processes of two threads each ran the test
+# episodes 4x slower (28 s against 7 s an episode)
+threads=2; [ "${SIDE_BY_SIDE:-0}" = 1 ] && threads=1
 variant() {
   local r=$1 m extra
   case $r in
@@ -27,7 +30,7 @@ variant() {
     transformer_rl4) m=bc_cnn_transformer; extra="--run-length 4" ;;
   esac
   python -m policies.bc.train $common --model $m $extra --out runs/bc_train/relocate_cnn_abs_$r
-  python -m policies.evaluate --policy $m --env HLRelocate-v1 --episodes 100 --seed 1000 --no-videos --no-strips \
+  python -m policies.evaluate --policy $m --env HLRelocate-v1 --episodes 100 --seed 1000 --no-videos --no-strips --threads $threads \
       --opt ckpt=runs/bc_train/relocate_cnn_abs_$r/best.pt --out runs/eval/relocate_image/relocate_cnn_abs_$r --resume
   python -m policies.bc.probes closed-loop --ckpt runs/bc_train/relocate_cnn_abs_$r/best.pt --episodes 20 --seed 2000 \
       --out runs/probes/closed_loop_relocate_cnn_abs_$r

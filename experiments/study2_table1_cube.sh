@@ -16,6 +16,7 @@ RUN_LENGTH=${RUN_LENGTH:-1}   # sequence models: batches of runs of K consecutiv
     --out runs/demos/cube3000 --resume
 [ "${SKIP_COLLECT:-0}" = 1 ] || python -m policies.evaluate --policy cube_expert --env HLCubeToGoal-v1 --episodes 200 --seed 1000 \
     --out runs/eval/cube/expert --resume
+threads=2; [ "${SIDE_BY_SIDE:-0}" = 1 ] && threads=1  # one torch thread a process when two models share the cores
 model() {
   local m=$1 run aug
   run=cube_${m}_b$NLL_BETA; aug=""
@@ -26,7 +27,7 @@ model() {
       --head-hidden 64 --toggle-weight 1 --no-residual --encoder conv --nll-beta $NLL_BETA $aug --select-by rollouts \
       --select-episodes $SELECT_EPISODES --auto-resume
   python -m policies.evaluate --policy $m --env HLCubeToGoal-v1 --episodes 200 --seed 1000 --no-videos --no-strips \
-      --opt ckpt=runs/bc_train/$run/best.pt --out runs/eval/cube/$run --resume
+      --threads $threads --opt ckpt=runs/bc_train/$run/best.pt --out runs/eval/cube/$run --resume
 }
 for m in $MODELS; do
   if [ "${SIDE_BY_SIDE:-0}" = 1 ]; then model $m & else model $m; fi
