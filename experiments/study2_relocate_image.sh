@@ -33,7 +33,7 @@ variant() {
   python -m policies.evaluate --policy $m --env HLRelocate-v1 --episodes 100 --seed 1000 --no-videos --no-strips --threads $threads \
       --opt ckpt=runs/bc_train/relocate_cnn_abs_$r/best.pt --out runs/eval/relocate_image/relocate_cnn_abs_$r --resume
   python -m policies.bc.probes closed-loop --ckpt runs/bc_train/relocate_cnn_abs_$r/best.pt --episodes 20 --seed 2000 \
-      --out runs/probes/closed_loop_relocate_cnn_abs_$r
+      --threads $threads --out runs/probes/closed_loop_relocate_cnn_abs_$r
 }
 for r in $RUNS; do
   if [ "${SIDE_BY_SIDE:-0}" = 1 ]; then variant $r & else variant $r; fi

@@ -287,6 +287,8 @@ class ClosedLoopArgs:
     latch: bool = False
     """act as the policy option ``latch=True`` does (the goal, and the object until the first close, from the first
     frame's read-out), and score that read-out"""
+    threads: int = 2
+    """torch threads of this process (1 when two jobs share the two cores)"""
     quiet: bool = False
 
 
@@ -334,6 +336,7 @@ def closed_loop_probe(args: ClosedLoopArgs) -> dict:
             f"error: seeds {args.seed}-{args.seed + args.episodes - 1} reach the test seeds {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1}, "
             "which only the tables use; probe on the selection seeds (--seed 2000)"
         )
+    torch.set_num_threads(args.threads)
     pol = make_policy_from_ckpt(args.ckpt, latch=args.latch)
     if not pol.model.cfg.images or not hasattr(pol.model, "aux"):
         raise SystemExit(f"error: {args.ckpt} holds no image model with a scene read-out (aux_weight > 0)")
