@@ -12,19 +12,22 @@ NLL_BETA=${NLL_BETA:-0}   # 0: the study's plain Gaussian NLL; 1: beta-NLL (docs
 SHIFT=${SHIFT:-0}   # image models: random-shift augmentation of up to SHIFT pixels (the anchors' random crop); 0: off
 PROPRIO=${PROPRIO:-auto}   # image models: on = the robot's own state beside the frame (the anchors' form); auto: the frame alone
 RUN_LENGTH=${RUN_LENGTH:-1}   # sequence models: batches of runs of K consecutive steps sharing their frames (--run-length); 1: independent windows
+RESIDUAL=${RESIDUAL:-off}   # sequence models: on = the current step's feature also goes straight to the head (--residual, the HLRelocate form); off: the study's
+case $RESIDUAL in on|off) ;; *) echo "error: RESIDUAL must be on or off, got '$RESIDUAL'" >&2; exit 2 ;; esac
 [ "${SKIP_COLLECT:-0}" = 1 ] || python -m hl_tasks.collect_demos --env HLCubeToGoal-v1 --num-episodes 3000 --seed 10000 --num-procs 2 \
     --out runs/demos/cube3000 --resume
 [ "${SKIP_COLLECT:-0}" = 1 ] || python -m policies.evaluate --policy cube_expert --env HLCubeToGoal-v1 --episodes 200 --seed 1000 \
     --out runs/eval/cube/expert --resume
 threads=2; [ "${SIDE_BY_SIDE:-0}" = 1 ] && threads=1  # one torch thread a process when two models share the cores
 model() {
-  local m=$1 run aug
+  local m=$1 run aug res=--no-residual
   run=cube_${m}_b$NLL_BETA; aug=""
   if [ "$SHIFT" != 0 ] && [[ $m == bc_cnn* ]]; then run=${run}_shift$SHIFT; aug="--random-shift $SHIFT"; fi
   if [ "$PROPRIO" = on ] && [[ $m == bc_cnn* ]]; then run=${run}_proprio; aug="$aug --proprio on"; fi
   if [ "$RUN_LENGTH" != 1 ] && [[ $m == *_lstm || $m == *_transformer ]]; then run=${run}_rl$RUN_LENGTH; aug="$aug --run-length $RUN_LENGTH"; fi
+  if [ "$RESIDUAL" = on ] && [[ $m == *_lstm || $m == *_transformer ]]; then run=${run}_res; res=--residual; fi
   python -m policies.bc.train --model $m --data runs/demos/cube3000 --out runs/bc_train/$run --steps $STEPS \
-      --head-hidden 64 --toggle-weight 1 --no-residual --encoder conv --nll-beta $NLL_BETA $aug --select-by rollouts \
+      --head-hidden 64 --toggle-weight 1 $res --encoder conv --nll-beta $NLL_BETA $aug --select-by rollouts \
       --select-episodes $SELECT_EPISODES --auto-resume
   python -m policies.evaluate --policy $m --env HLCubeToGoal-v1 --episodes 200 --seed 1000 --no-videos --no-strips \
       --threads $threads --opt ckpt=runs/bc_train/$run/best.pt --out runs/eval/cube/$run --resume
