@@ -1,15 +1,18 @@
-"""Training steps per second of an image-sequence model with independent windows against runs of consecutive
-steps whose overlapping windows share their frames (``--run-length``), in one process on one thread.
+"""Training steps per second of an image-sequence model under variants of its recipe, in one process on one thread:
+independent windows against runs of consecutive steps whose overlapping windows share their frames (``--run-length``),
+and the anchors' levers beside the recipe (a wider LSTM, a shorter window).
 
     python -m hl_tasks.collect_demos --env HLCubeToGoal-v1 --num-episodes 20 --seed 10000 --out runs/demos/cube_bench
-    python benchmarks/bc_shared_frames.py --data runs/demos/cube_bench [--model bc_cnn_lstm] [--lengths 1 4] [--steps 20]
+    python benchmarks/bc_shared_frames.py --data runs/demos/cube_bench [--model bc_cnn_lstm] [--steps 20] \
+        [--variants run_length=1 run_length=4 run_length=4,lstm_hidden=1000 run_length=4,window=2]
 
-Defaults are the cube setting's recipe; a relocation folder takes --encoder keypoints --head-hidden 256 --toggle-weight 10
---residual.
+A variant is a comma-separated list of the trainer's options (``policies.bc.train.Args`` fields, as field=value) set
+over the recipe below. Defaults are the cube setting's recipe; a relocation folder takes --encoder keypoints
+--head-hidden 256 --toggle-weight 10 --residual.
 
-Each setting runs the trainer's own batch, loss, backward pass and Adam step (``policies.bc.train.BCFamily``); the
-settings alternate (1, 4, 1, 4, ...) so a drift of the machine hits each alike. Prints steps/s, frames encoded a
-batch and the hours 40,000 steps would take.
+Each variant runs the trainer's own batch, loss, backward pass and Adam step (``policies.bc.train.BCFamily``); the
+variants alternate (a, b, a, b, ...) so a drift of the machine hits each alike. Prints steps/s, frames encoded a
+batch, parameters and the hours 40,000 steps would take.
 """
 
 from __future__ import annotations
@@ -30,8 +33,8 @@ class Args:
     data: str
     """a converted BC folder with images (the cube setting's demos are one as collected)"""
     model: str = "bc_cnn_lstm"
-    lengths: list[int] = field(default_factory=lambda: [1, 4])
-    """--run-length settings to compare"""
+    variants: list[str] = field(default_factory=lambda: ["run_length=1", "run_length=4"])
+    """the settings to compare, each field=value[,field=value] of the trainer's options over the recipe"""
     steps: int = 20
     """timed steps a setting a round (after 3 untimed ones)"""
     rounds: int = 2
@@ -48,58 +51,84 @@ class Args:
     """what else ran on the machine meanwhile, written beside the numbers"""
 
 
+def parse_variant(text: str, fields: dict) -> dict:
+    """``run_length=4,window=2`` as the trainer's options, each value of its field's type; an unknown field or a bad
+    value stops with the variant named."""
+    out = {}
+    for part in filter(None, text.split(",")):
+        key, sep, value = part.partition("=")
+        if not sep or key not in fields:
+            raise SystemExit(
+                f"error: variant {text!r}: {part!r} is not field=value of a trainer option ({', '.join(sorted(fields))})"
+            )
+        if fields[key] is None:
+            raise SystemExit(f"error: variant {text!r}: {key} has no default to take its type from; set it in the recipe")
+        kind = type(fields[key])
+        try:
+            out[key] = {"True": True, "False": False}[value] if kind is bool else kind(value)
+        except (KeyError, ValueError):
+            raise SystemExit(f"error: variant {text!r}: {key} takes a {kind.__name__}, got {value!r}") from None
+    return out
+
+
 def main(args: Args) -> dict:
+    from dataclasses import fields as dc_fields
+
     from policies.bc.train import Args as TrainArgs
     from policies.bc.train import BCFamily
 
     torch.set_num_threads(1)
+    defaults = {f.name: getattr(TrainArgs, f.name) for f in dc_fields(TrainArgs) if hasattr(TrainArgs, f.name)}
+    recipe = dict(
+        model=args.model,
+        data=[args.data],
+        out="unused",
+        random_shift=args.random_shift,
+        encoder=args.encoder,
+        head_hidden=args.head_hidden,
+        toggle_weight=args.toggle_weight,
+        residual=args.residual,
+    )
     setups = {}
-    for k in args.lengths:
-        fam = BCFamily(
-            TrainArgs(
-                model=args.model,
-                data=[args.data],
-                out="unused",
-                run_length=k,
-                random_shift=args.random_shift,
-                encoder=args.encoder,
-                head_hidden=args.head_hidden,
-                toggle_weight=args.toggle_weight,
-                residual=args.residual,
-            )
-        )
+    for v in args.variants:
+        fam = BCFamily(TrainArgs(**{**recipe, **parse_variant(v, defaults)}))
         model = fam.build_model()
-        setups[k] = (fam, model, torch.optim.Adam(model.parameters(), lr=1e-4), torch.Generator().manual_seed(0))
+        setups[v] = (fam, model, torch.optim.Adam(model.parameters(), lr=1e-4), torch.Generator().manual_seed(0))
     rng = np.random.default_rng(0)
-    times = {k: [] for k in args.lengths}
-    frames = {k: [] for k in args.lengths}
+    times = {v: [] for v in args.variants}
+    frames = {v: [] for v in args.variants}
 
-    def step(k: int) -> None:
-        fam, model, opt, gen = setups[k]
+    def step(v: str) -> None:
+        fam, model, opt, gen = setups[v]
         b = fam.batch(0, gen, rng)
-        frames[k].append(len(b["x"]) if b["frame_index"] is not None else b["x"].shape[0] * b["x"].shape[1])
+        frames[v].append(len(b["x"]) if b["frame_index"] is not None else b["x"].shape[0] * b["x"].shape[1])
         loss, _ = fam.loss(model, b)
         opt.zero_grad()
         loss.backward()
         opt.step()
 
-    for k in args.lengths:
+    for v in args.variants:
         for _ in range(3):
-            step(k)
+            step(v)
     for _ in range(args.rounds):
-        for k in args.lengths:
+        for v in args.variants:
             t = time.perf_counter()
             for _ in range(args.steps):
-                step(k)
-            times[k].append((time.perf_counter() - t) / args.steps)
+                step(v)
+            times[v].append((time.perf_counter() - t) / args.steps)
     out = {}
-    for k in args.lengths:
-        sps = 1.0 / float(np.mean(times[k]))
-        out[k] = dict(
-            steps_per_second=round(sps, 2), frames_per_batch=float(np.mean(frames[k])), hours_40k=round(40000 / sps / 3600, 2)
+    for v in args.variants:
+        sps = 1.0 / float(np.mean(times[v]))
+        params = sum(p.numel() for p in setups[v][1].parameters())
+        out[v] = dict(
+            steps_per_second=round(sps, 2),
+            frames_per_batch=float(np.mean(frames[v])),
+            params=params,
+            hours_40k=round(40000 / sps / 3600, 2),
         )
         print(
-            f"run length {k}: {sps:.2f} steps/s, {np.mean(frames[k]):.0f} frames a batch, 40,000 steps ~ {40000 / sps / 3600:.1f} h"
+            f"{v}: {sps:.2f} steps/s, {np.mean(frames[v]):.0f} frames a batch, {params:,} parameters, "
+            f"40,000 steps ~ {40000 / sps / 3600:.1f} h"
         )
     record = dict(
         model=args.model,

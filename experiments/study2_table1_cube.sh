@@ -14,6 +14,10 @@ PROPRIO=${PROPRIO:-auto}   # image models: on = the robot's own state beside the
 RUN_LENGTH=${RUN_LENGTH:-1}   # sequence models: batches of runs of K consecutive steps sharing their frames (--run-length); 1: independent windows
 RESIDUAL=${RESIDUAL:-off}   # sequence models: on = the current step's feature also goes straight to the head (--residual, the HLRelocate form); off: the study's
 case $RESIDUAL in on|off) ;; *) echo "error: RESIDUAL must be on or off, got '$RESIDUAL'" >&2; exit 2 ;; esac
+WINDOW=${WINDOW:-5}   # sequence models: steps seen, the current one included (--window); 5: the study's, 2: Diffusion Policy's
+LSTM_HIDDEN=${LSTM_HIDDEN:-32}   # CNN+LSTM / LSTM: the width of its two layers (--lstm-hidden); 32: the study's, 1000: robomimic's image BC-RNN
+[[ $WINDOW =~ ^[0-9]+$ && $WINDOW -ge 2 ]] || { echo "error: WINDOW must be a whole number of steps >= 2, got '$WINDOW'" >&2; exit 2; }
+[[ $LSTM_HIDDEN =~ ^[0-9]+$ && $LSTM_HIDDEN -ge 1 ]] || { echo "error: LSTM_HIDDEN must be a positive width, got '$LSTM_HIDDEN'" >&2; exit 2; }
 [ "${SKIP_COLLECT:-0}" = 1 ] || python -m hl_tasks.collect_demos --env HLCubeToGoal-v1 --num-episodes 3000 --seed 10000 --num-procs 2 \
     --out runs/demos/cube3000 --resume
 [ "${SKIP_COLLECT:-0}" = 1 ] || python -m policies.evaluate --policy cube_expert --env HLCubeToGoal-v1 --episodes 200 --seed 1000 \
@@ -26,6 +30,8 @@ model() {
   if [ "$PROPRIO" = on ] && [[ $m == bc_cnn* ]]; then run=${run}_proprio; aug="$aug --proprio on"; fi
   if [ "$RUN_LENGTH" != 1 ] && [[ $m == *_lstm || $m == *_transformer ]]; then run=${run}_rl$RUN_LENGTH; aug="$aug --run-length $RUN_LENGTH"; fi
   if [ "$RESIDUAL" = on ] && [[ $m == *_lstm || $m == *_transformer ]]; then run=${run}_res; res=--residual; fi
+  if [ "$WINDOW" != 5 ] && [[ $m == *_lstm || $m == *_transformer ]]; then run=${run}_w$WINDOW; aug="$aug --window $WINDOW"; fi
+  if [ "$LSTM_HIDDEN" != 32 ] && [[ $m == *_lstm ]]; then run=${run}_h$LSTM_HIDDEN; aug="$aug --lstm-hidden $LSTM_HIDDEN"; fi
   python -m policies.bc.train --model $m --data runs/demos/cube3000 --out runs/bc_train/$run --steps $STEPS \
       --head-hidden 64 --toggle-weight 1 $res --encoder conv --nll-beta $NLL_BETA $aug --select-by rollouts \
       --select-episodes $SELECT_EPISODES --auto-resume

@@ -222,7 +222,17 @@ def test_runs_cover_every_step_alike_and_shared_frames_rebuild_the_windows(bc_da
     fam = BCFamily(Args(model="bc_cnn_lstm", data=[out], out="unused", run_length=4, random_shift=2, batch_size=8))
     b = fam.batch(0, torch.Generator().manual_seed(0), np.random.default_rng(0))
     assert b["frame_index"].shape == (8, 5) and len(b["x"]) <= 2 * 8 and torch.isfinite(fam.loss(fam.build_model(), b)[0])
-    for bad, match in ((dict(model="bc_cnn", run_length=4), "one step"), (dict(model="bc_lstm", run_length=5), "whole number")):
+    fam = BCFamily(Args(model="bc_cnn_lstm", data=[out], out="unused", run_length=4, batch_size=8, window=2, lstm_hidden=16))
+    b, model = fam.batch(0, torch.Generator().manual_seed(0), np.random.default_rng(0)), fam.build_model()
+    assert b["frame_index"].shape == (8, 2) and model.seq.lstm.hidden_size == 16 and model.cfg.input_window == 2
+    assert torch.isfinite(fam.loss(model, b)[0])
+    for bad, match in (
+        (dict(model="bc_cnn", run_length=4), "one step"),
+        (dict(model="bc_lstm", run_length=5), "whole number"),
+        (dict(model="bc_cnn", window=2), "one step"),
+        (dict(model="bc_transformer", lstm_hidden=64), "no LSTM"),
+        (dict(model="bc_lstm", window=1), "at least 2 steps"),
+    ):
         with pytest.raises(SystemExit, match=match):
             BCFamily(Args(data=[out], out="unused", **bad))
 

@@ -139,6 +139,10 @@ class BCConfig:
                 f"obs_steps stacks the last states of the state MLP: 1, or more with bc_state (got {self.obs_steps} "
                 f"with {self.model}; the sequence models have their window)"
             )
+        if self.sequence and self.window < 2:
+            raise ValueError(f"a sequence model's window holds at least 2 steps, got {self.window} (1 is the single-step model)")
+        if self.lstm_hidden < 1:
+            raise ValueError(f"lstm_hidden must be a positive width, got {self.lstm_hidden}")
         if self.gmm_modes < 0:
             raise ValueError(f"gmm_modes must be 0 (one Gaussian) or a number of modes, got {self.gmm_modes}")
         if self.gmm_modes and (self.chunk > 1 or self.nll_beta > 0):

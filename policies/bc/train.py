@@ -79,6 +79,12 @@ class Args(TrainArgs):
     robot's state)"""
     residual: bool = BCConfig.residual
     """sequence models add their window encoding to the current step's feature (False: the study's form)"""
+    window: int = BCConfig.window
+    """sequence models: the steps they see, the current one included (the study's 5; Diffusion Policy's image
+    policies see 2 observations)"""
+    lstm_hidden: int = BCConfig.lstm_hidden
+    """bc_lstm / bc_cnn_lstm: the width of each of the LSTM's two layers (the study's 32; robomimic's image BC-RNN
+    has 1,000)"""
     obs_steps: int = 1
     """bc_state sees its last K states side by side (Diffusion Policy's n_obs_steps); 1: the study's single state"""
     gmm_modes: int = 0
@@ -124,6 +130,8 @@ class BCFamily:
                 nll_beta=args.nll_beta,
                 gmm_modes=args.gmm_modes,
                 obs_steps=args.obs_steps,
+                window=args.window,
+                lstm_hidden=args.lstm_hidden,
                 readout=args.readout,
                 encoder=args.encoder,
                 proprio=args.proprio != "off",
@@ -138,6 +146,10 @@ class BCFamily:
             raise SystemExit(f"error: --random-shift must be >= 0 pixels, got {args.random_shift}")
         if args.random_shift and not probe.images:
             raise SystemExit(f"error: --random-shift augments images; {args.model} sees the state itself")
+        if args.window != BCConfig.window and not probe.sequence:
+            raise SystemExit(f"error: --window is the sequence models' history; {args.model} sees one step")
+        if args.lstm_hidden != BCConfig.lstm_hidden and args.model not in ("bc_lstm", "bc_cnn_lstm"):
+            raise SystemExit(f"error: --lstm-hidden is the LSTM's width; {args.model} has no LSTM")
         if args.run_length < 1:
             raise SystemExit(f"error: --run-length must be >= 1 step, got {args.run_length}")
         if args.run_length > 1 and not probe.sequence:
@@ -194,6 +206,8 @@ class BCFamily:
             chunk=args.chunk,
             gmm_modes=args.gmm_modes,
             obs_steps=args.obs_steps,
+            window=args.window,
+            lstm_hidden=args.lstm_hidden,
         )
         self.weights = self.ds.sampling_weights(args.toggle_weight) if args.toggle_weight != 1.0 else None
 
