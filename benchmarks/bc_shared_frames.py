@@ -21,7 +21,7 @@ import json
 import os
 import platform
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import torch
@@ -72,13 +72,11 @@ def parse_variant(text: str, fields: dict) -> dict:
 
 
 def main(args: Args) -> dict:
-    from dataclasses import fields as dc_fields
-
     from policies.bc.train import Args as TrainArgs
     from policies.bc.train import BCFamily
 
     torch.set_num_threads(1)
-    defaults = {f.name: getattr(TrainArgs, f.name) for f in dc_fields(TrainArgs) if hasattr(TrainArgs, f.name)}
+    defaults = {f.name: getattr(TrainArgs, f.name) for f in fields(TrainArgs) if hasattr(TrainArgs, f.name)}
     recipe = dict(
         model=args.model,
         data=[args.data],
