@@ -24,13 +24,14 @@ LSTM_HIDDEN=${LSTM_HIDDEN:-32}   # CNN+LSTM / LSTM: the width of its two layers 
     --out runs/eval/cube/expert --resume
 threads=2; [ "${SIDE_BY_SIDE:-0}" = 1 ] && threads=1  # one torch thread a process when two models share the cores
 model() {
-  local m=$1 run aug res=--no-residual
+  local m=$1 run aug res=--no-residual seq=0
+  [[ $m == *_lstm || $m == *_transformer ]] && seq=1
   run=cube_${m}_b$NLL_BETA; aug=""
   if [ "$SHIFT" != 0 ] && [[ $m == bc_cnn* ]]; then run=${run}_shift$SHIFT; aug="--random-shift $SHIFT"; fi
   if [ "$PROPRIO" = on ] && [[ $m == bc_cnn* ]]; then run=${run}_proprio; aug="$aug --proprio on"; fi
-  if [ "$RUN_LENGTH" != 1 ] && [[ $m == *_lstm || $m == *_transformer ]]; then run=${run}_rl$RUN_LENGTH; aug="$aug --run-length $RUN_LENGTH"; fi
-  if [ "$RESIDUAL" = on ] && [[ $m == *_lstm || $m == *_transformer ]]; then run=${run}_res; res=--residual; fi
-  if [ "$WINDOW" != 5 ] && [[ $m == *_lstm || $m == *_transformer ]]; then run=${run}_w$WINDOW; aug="$aug --window $WINDOW"; fi
+  if [ "$RUN_LENGTH" != 1 ] && [ $seq = 1 ]; then run=${run}_rl$RUN_LENGTH; aug="$aug --run-length $RUN_LENGTH"; fi
+  if [ "$RESIDUAL" = on ] && [ $seq = 1 ]; then run=${run}_res; res=--residual; fi
+  if [ "$WINDOW" != 5 ] && [ $seq = 1 ]; then run=${run}_w$WINDOW; aug="$aug --window $WINDOW"; fi
   if [ "$LSTM_HIDDEN" != 32 ] && [[ $m == *_lstm ]]; then run=${run}_h$LSTM_HIDDEN; aug="$aug --lstm-hidden $LSTM_HIDDEN"; fi
   python -m policies.bc.train --model $m --data runs/demos/cube3000 --out runs/bc_train/$run --steps $STEPS \
       --head-hidden 64 --toggle-weight 1 $res --encoder conv --nll-beta $NLL_BETA $aug --select-by rollouts \

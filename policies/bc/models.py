@@ -35,6 +35,7 @@ from policies.bc import readout as R
 MODELS = ("bc_state", "bc_lstm", "bc_transformer", "bc_cnn", "bc_cnn_lstm", "bc_cnn_transformer")
 IMAGE_MODELS = ("bc_cnn", "bc_cnn_lstm", "bc_cnn_transformer")
 SEQUENCE_MODELS = ("bc_lstm", "bc_transformer", "bc_cnn_lstm", "bc_cnn_transformer")
+LSTM_MODELS = ("bc_lstm", "bc_cnn_lstm")
 ENCODERS = ("keypoints", "conv")
 REMOVED_OPTIONS = ("hand_camera", "fovea")
 """``BCConfig`` fields of earlier versions (the eye-in-hand camera and the fovea views): ``from_dict`` drops them when
@@ -360,7 +361,7 @@ class BCModel(nn.Module):
         if cfg.images:
             cnn = KeypointCNN if cfg.encoder == "keypoints" else ImageCNN
             self.cnn = cnn(cfg.image_channels * (2 if cfg.first_frame else 1), cfg.image_size, cfg.feature)
-        if cfg.model in ("bc_lstm", "bc_cnn_lstm"):
+        if cfg.model in LSTM_MODELS:
             self.seq = LSTMEncoder(step, cfg.lstm_hidden, cfg.lstm_layers, feat)
         elif cfg.model in ("bc_transformer", "bc_cnn_transformer"):
             self.seq = CausalTransformer(step, cfg.d_model, cfg.heads, feat, cfg.window)

@@ -25,7 +25,7 @@ import tyro
 
 from policies.bc import env as E
 from policies.bc.data import random_shift
-from policies.bc.models import MODELS, BCConfig, BCModel
+from policies.bc.models import LSTM_MODELS, MODELS, BCConfig, BCModel
 from policies.train import TrainArgs
 from policies.train.seeds import data_entry, merge_entries, split_of
 from policies.train_cli import fit_selected, run_cli
@@ -148,7 +148,7 @@ class BCFamily:
             raise SystemExit(f"error: --random-shift augments images; {args.model} sees the state itself")
         if args.window != BCConfig.window and not probe.sequence:
             raise SystemExit(f"error: --window is the sequence models' history; {args.model} sees one step")
-        if args.lstm_hidden != BCConfig.lstm_hidden and args.model not in ("bc_lstm", "bc_cnn_lstm"):
+        if args.lstm_hidden != BCConfig.lstm_hidden and args.model not in LSTM_MODELS:
             raise SystemExit(f"error: --lstm-hidden is the LSTM's width; {args.model} has no LSTM")
         if args.run_length < 1:
             raise SystemExit(f"error: --run-length must be >= 1 step, got {args.run_length}")
