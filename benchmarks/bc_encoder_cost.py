@@ -4,8 +4,9 @@ batch 32 on one CPU thread, with Adam.
 
     python benchmarks/bc_encoder_cost.py [--steps 20] [--size 96] [--crop 84]
 
-The plain CNN is the study's (``policies.bc.models.ImageCNN`` on the 96x96 RGB frame); the ResNet-18 sees the
-anchors' random crop (84 of 96 px). Prints each one's steps/s, parameters and the hours 40,000 steps would take.
+The plain CNN is the study's (``policies.bc.models.ImageCNN`` on the 96x96 RGB frame); the spatial soft-argmax encoder
+(``policies.bc.models.KeypointCNN``, robomimic's SpatialSoftmax read-out on three small convolutions) sees the same
+frame; the ResNet-18 sees the anchors' random crop (84 of 96 px). Prints each one's steps/s, parameters and the hours 40,000 steps would take.
 """
 
 from __future__ import annotations
@@ -68,10 +69,11 @@ def main() -> int:
     args = ap.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(0)
-    from policies.bc.models import ImageCNN, num_params
+    from policies.bc.models import ImageCNN, KeypointCNN, num_params
 
     for name, model, size in (
         ("plain CNN (the study's)", ImageCNN(3, args.size, 128), args.size),
+        ("spatial soft-argmax CNN (robomimic's read-out)", KeypointCNN(3, args.size, 128), args.size),
         ("ResNet-18 + GroupNorm (the anchors')", resnet18(), args.crop),
     ):
         sps = steps_per_second(model, size, args.steps)

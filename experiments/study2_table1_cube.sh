@@ -16,6 +16,10 @@ RESIDUAL=${RESIDUAL:-off}   # sequence models: on = the current step's feature a
 case $RESIDUAL in on|off) ;; *) echo "error: RESIDUAL must be on or off, got '$RESIDUAL'" >&2; exit 2 ;; esac
 WINDOW=${WINDOW:-5}   # sequence models: steps seen, the current one included (--window); 5: the study's, 2: Diffusion Policy's
 LSTM_HIDDEN=${LSTM_HIDDEN:-32}   # CNN+LSTM / LSTM: the width of its two layers (--lstm-hidden); 32: the study's, 1000: robomimic's image BC-RNN
+ENCODER=${ENCODER:-conv}   # image models: conv = the study's plain CNN; keypoints = a spatial soft-argmax read-out (robomimic's SpatialSoftmax; not the study's form)
+case $ENCODER in conv|keypoints) ;; *) echo "error: ENCODER must be conv or keypoints, got '$ENCODER'" >&2; exit 2 ;; esac
+CHUNK=${CHUNK:-1}   # actions predicted a step, executed as their temporal ensemble (--chunk; ACT / Diffusion Policy); 1: the study's single action
+[[ $CHUNK =~ ^[0-9]+$ && $CHUNK -ge 1 ]] || { echo "error: CHUNK must be a whole number of actions >= 1, got '$CHUNK'" >&2; exit 2; }
 [[ $WINDOW =~ ^[0-9]+$ && $WINDOW -ge 2 ]] || { echo "error: WINDOW must be a whole number of steps >= 2, got '$WINDOW'" >&2; exit 2; }
 [[ $LSTM_HIDDEN =~ ^[0-9]+$ && $LSTM_HIDDEN -ge 1 ]] || { echo "error: LSTM_HIDDEN must be a positive width, got '$LSTM_HIDDEN'" >&2; exit 2; }
 [ "${SKIP_COLLECT:-0}" = 1 ] || python -m hl_tasks.collect_demos --env HLCubeToGoal-v1 --num-episodes 3000 --seed 10000 --num-procs 2 \
@@ -28,13 +32,16 @@ model() {
   [[ $m == *_lstm || $m == *_transformer ]] && seq=1
   run=cube_${m}_b$NLL_BETA; aug=""
   if [ "$SHIFT" != 0 ] && [[ $m == bc_cnn* ]]; then run=${run}_shift$SHIFT; aug="--random-shift $SHIFT"; fi
+  if [ "$ENCODER" = keypoints ] && [[ $m == bc_cnn* ]]; then run=${run}_kp; fi
   if [ "$PROPRIO" = on ] && [[ $m == bc_cnn* ]]; then run=${run}_proprio; aug="$aug --proprio on"; fi
   if [ "$RUN_LENGTH" != 1 ] && [ $seq = 1 ]; then run=${run}_rl$RUN_LENGTH; aug="$aug --run-length $RUN_LENGTH"; fi
   if [ "$RESIDUAL" = on ] && [ $seq = 1 ]; then run=${run}_res; res=--residual; fi
   if [ "$WINDOW" != 5 ] && [ $seq = 1 ]; then run=${run}_w$WINDOW; aug="$aug --window $WINDOW"; fi
   if [ "$LSTM_HIDDEN" != 32 ] && [[ $m == *_lstm ]]; then run=${run}_h$LSTM_HIDDEN; aug="$aug --lstm-hidden $LSTM_HIDDEN"; fi
+  if [ "$CHUNK" != 1 ]; then run=${run}_chunk$CHUNK; aug="$aug --chunk $CHUNK"; fi
+  local enc=conv; [[ $m == bc_cnn* ]] && enc=$ENCODER
   python -m policies.bc.train --model $m --data runs/demos/cube3000 --out runs/bc_train/$run --steps $STEPS \
-      --head-hidden 64 --toggle-weight 1 $res --encoder conv --nll-beta $NLL_BETA $aug --select-by rollouts \
+      --head-hidden 64 --toggle-weight 1 $res --encoder $enc --nll-beta $NLL_BETA $aug --select-by rollouts \
       --select-episodes $SELECT_EPISODES --auto-resume
   python -m policies.evaluate --policy $m --env HLCubeToGoal-v1 --episodes 200 --seed 1000 --no-videos --no-strips \
       --threads $threads --opt ckpt=runs/bc_train/$run/best.pt --out runs/eval/cube/$run --resume
