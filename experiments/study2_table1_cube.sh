@@ -20,6 +20,8 @@ ENCODER=${ENCODER:-conv}   # image models: conv = the study's plain CNN; keypoin
 case $ENCODER in conv|keypoints) ;; *) echo "error: ENCODER must be conv or keypoints, got '$ENCODER'" >&2; exit 2 ;; esac
 CHUNK=${CHUNK:-1}   # actions predicted a step, executed as their temporal ensemble (--chunk; ACT / Diffusion Policy); 1: the study's single action
 [[ $CHUNK =~ ^[0-9]+$ && $CHUNK -ge 1 ]] || { echo "error: CHUNK must be a whole number of actions >= 1, got '$CHUNK'" >&2; exit 2; }
+SEED=${SEED:-0}   # the training seed (--seed); run names gain _s$SEED when it is not 0
+[[ $SEED =~ ^[0-9]+$ ]] || { echo "error: SEED must be a whole number, got '$SEED'" >&2; exit 2; }
 [[ $WINDOW =~ ^[0-9]+$ && $WINDOW -ge 2 ]] || { echo "error: WINDOW must be a whole number of steps >= 2, got '$WINDOW'" >&2; exit 2; }
 [[ $LSTM_HIDDEN =~ ^[0-9]+$ && $LSTM_HIDDEN -ge 1 ]] || { echo "error: LSTM_HIDDEN must be a positive width, got '$LSTM_HIDDEN'" >&2; exit 2; }
 [ "${SKIP_COLLECT:-0}" = 1 ] || python -m hl_tasks.collect_demos --env HLCubeToGoal-v1 --num-episodes 3000 --seed 10000 --num-procs 2 \
@@ -39,10 +41,11 @@ model() {
   if [ "$WINDOW" != 5 ] && [ $seq = 1 ]; then run=${run}_w$WINDOW; aug="$aug --window $WINDOW"; fi
   if [ "$LSTM_HIDDEN" != 32 ] && [[ $m == *_lstm ]]; then run=${run}_h$LSTM_HIDDEN; aug="$aug --lstm-hidden $LSTM_HIDDEN"; fi
   if [ "$CHUNK" != 1 ]; then run=${run}_chunk$CHUNK; aug="$aug --chunk $CHUNK"; fi
+  if [ "$SEED" != 0 ]; then run=${run}_s$SEED; fi
   local enc=conv; [[ $m == bc_cnn* ]] && enc=$ENCODER
   python -m policies.bc.train --model $m --data runs/demos/cube3000 --out runs/bc_train/$run --steps $STEPS \
       --head-hidden 64 --toggle-weight 1 $res --encoder $enc --nll-beta $NLL_BETA $aug --select-by rollouts \
-      --select-episodes $SELECT_EPISODES --auto-resume
+      --select-episodes $SELECT_EPISODES --seed $SEED --auto-resume
   python -m policies.evaluate --policy $m --env HLCubeToGoal-v1 --episodes 200 --seed 1000 --no-videos --no-strips \
       --threads $threads --opt ckpt=runs/bc_train/$run/best.pt --out runs/eval/cube/$run --resume
 }
